@@ -1,0 +1,228 @@
+//! Classification: scalar values (or labels) → material ids (paper §1, "classification").
+//!
+//! A [`Classification`] is compiled into *cells*: the value axis is cut at every range
+//! edge, and each cell maps to one material. Two samples in the same cell need no
+//! boundary search; samples in different cells let the trace place the material boundary
+//! between them (by linear interpolation of the value for [`Interpolation::Trilinear`], at
+//! the midpoint for [`Interpolation::Nearest`]).
+
+use serde::{Deserialize, Serialize};
+
+/// Index into the scene's material database. `EMPTY` (0) is "no material": invisible.
+pub type MaterialId = u16;
+
+/// The material id of empty space.
+pub const EMPTY: MaterialId = 0;
+
+/// Values in `[from, to)` are `material`.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Range {
+    /// Lowest value included.
+    pub from: f32,
+    /// First value excluded.
+    pub to: f32,
+    /// The material of these values.
+    pub material: MaterialId,
+}
+
+/// How the volume is reconstructed between voxels before classifying.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub enum Interpolation {
+    /// The nearest voxel's value (or label): blocky, exact labels.
+    Nearest,
+    /// Trilinear interpolation of the scalar, then classification.
+    #[default]
+    Trilinear,
+}
+
+/// Scalar ranges or a label table, compiled into cells.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Classification {
+    /// Sorted cut points of the value axis (ranges only; empty for labels).
+    edges: Vec<f32>,
+    /// Material of each cell; for labels, indexed by the label value.
+    cells: Vec<MaterialId>,
+    /// True for a label table.
+    labels: bool,
+}
+
+impl Classification {
+    /// Classify by value ranges. Where ranges overlap, the one listed first wins; values
+    /// outside every range are [`EMPTY`].
+    pub fn ranges(ranges: &[Range]) -> Classification {
+        let mut edges: Vec<f32> = ranges
+            .iter()
+            .flat_map(|r| [r.from, r.to])
+            .filter(|v| v.is_finite())
+            .collect();
+        edges.sort_by(f32::total_cmp);
+        edges.dedup();
+        // Cell c spans [edges[c-1], edges[c]); pick each cell's material at a point inside.
+        let cells = (0..=edges.len())
+            .map(|c| {
+                let probe = match (c.checked_sub(1).map(|i| edges[i]), edges.get(c).copied()) {
+                    (Some(lo), Some(hi)) => lo + (hi - lo) * 0.5,
+                    (Some(lo), None) => lo + 1.0 + lo.abs(),
+                    (None, Some(hi)) => hi - 1.0 - hi.abs(),
+                    (None, None) => 0.0,
+                };
+                ranges
+                    .iter()
+                    .find(|r| probe >= r.from && probe < r.to)
+                    .map_or(EMPTY, |r| r.material)
+            })
+            .collect();
+        Classification {
+            edges,
+            cells,
+            labels: false,
+        }
+    }
+
+    /// Classify a label volume: label value `l` is `table[l]`, other labels are empty.
+    pub fn labels(table: Vec<MaterialId>) -> Classification {
+        Classification {
+            edges: Vec::new(),
+            cells: table,
+            labels: true,
+        }
+    }
+
+    /// True for a label table.
+    pub fn is_labels(&self) -> bool {
+        self.labels
+    }
+
+    /// Cut points of the value axis, ascending.
+    pub fn edges(&self) -> &[f32] {
+        &self.edges
+    }
+
+    /// The cell of value `v`.
+    #[inline]
+    pub fn cell(&self, v: f32) -> u32 {
+        if self.labels {
+            let l = v.round();
+            if l >= 0.0 && (l as usize) < self.cells.len() {
+                l as u32
+            } else {
+                u32::MAX
+            }
+        } else {
+            // Number of edges <= v: cells are half-open [lo, hi).
+            self.edges.partition_point(|&e| e <= v) as u32
+        }
+    }
+
+    /// The material of a cell.
+    #[inline]
+    pub fn cell_material(&self, c: u32) -> MaterialId {
+        self.cells.get(c as usize).copied().unwrap_or(EMPTY)
+    }
+
+    /// The material of value `v`.
+    #[inline]
+    pub fn material(&self, v: f32) -> MaterialId {
+        self.cell_material(self.cell(v))
+    }
+
+    /// Every material id this classification can produce.
+    pub fn materials(&self) -> impl Iterator<Item = MaterialId> + '_ {
+        self.cells.iter().copied().filter(|&m| m != EMPTY)
+    }
+}
+
+/// Three-class Otsu thresholds `(t1, t2)` of a value histogram: background below `t1`,
+/// a middle class up to `t2`, a dense class above. Used for the automatic transfer
+/// function of `brewster render FILE`.
+pub fn otsu3(hist: &[u64], lo: f32, hi: f32) -> (f32, f32) {
+    let n = hist.len();
+    if n < 3 {
+        return (lo, hi);
+    }
+    let total: f64 = hist.iter().map(|&h| h as f64).sum();
+    let mut p = vec![0.0f64; n + 1];
+    let mut s = vec![0.0f64; n + 1];
+    for i in 0..n {
+        p[i + 1] = p[i] + hist[i] as f64 / total;
+        s[i + 1] = s[i] + i as f64 * hist[i] as f64 / total;
+    }
+    let class = |a: usize, b: usize| {
+        let w = p[b] - p[a];
+        if w <= 0.0 {
+            0.0
+        } else {
+            let m = s[b] - s[a];
+            m * m / w
+        }
+    };
+    let mut best = (f64::MIN, 1, 2);
+    for t1 in 1..n - 1 {
+        for t2 in t1 + 1..n {
+            let v = class(0, t1) + class(t1, t2) + class(t2, n);
+            if v > best.0 {
+                best = (v, t1, t2);
+            }
+        }
+    }
+    let scale = (hi - lo) / n as f32;
+    (lo + best.1 as f32 * scale, lo + best.2 as f32 * scale)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn c() -> Classification {
+        Classification::ranges(&[
+            Range { from: 40.0, to: 120.0, material: 1 },
+            Range { from: 120.0, to: 200.0, material: 2 },
+            Range { from: 200.0, to: 256.0, material: 3 },
+        ])
+    }
+
+    #[test]
+    fn ranges_are_half_open_and_outside_is_empty() {
+        let c = c();
+        assert_eq!(c.material(0.0), EMPTY);
+        assert_eq!(c.material(39.99), EMPTY);
+        assert_eq!(c.material(40.0), 1);
+        assert_eq!(c.material(119.9), 1);
+        assert_eq!(c.material(120.0), 2);
+        assert_eq!(c.material(255.0), 3);
+        assert_eq!(c.material(256.0), EMPTY);
+        assert_eq!(c.materials().collect::<Vec<_>>(), vec![1, 2, 3]);
+    }
+
+    #[test]
+    fn first_listed_range_wins_on_overlap() {
+        let c = Classification::ranges(&[
+            Range { from: 0.0, to: 10.0, material: 5 },
+            Range { from: 5.0, to: 20.0, material: 6 },
+        ]);
+        assert_eq!(c.material(7.0), 5);
+        assert_eq!(c.material(12.0), 6);
+    }
+
+    #[test]
+    fn labels_map_rounded_values_and_reject_others() {
+        let c = Classification::labels(vec![EMPTY, 4, 7]);
+        assert_eq!(c.material(1.0), 4);
+        assert_eq!(c.material(2.2), 7);
+        assert_eq!(c.material(3.0), EMPTY);
+        assert_eq!(c.material(-1.0), EMPTY);
+    }
+
+    #[test]
+    fn otsu_separates_three_clusters() {
+        let mut h = vec![0u64; 256];
+        for (centre, n) in [(10usize, 5000u64), (100, 3000), (200, 1000)] {
+            for d in 0..5 {
+                h[centre + d] += n;
+            }
+        }
+        let (t1, t2) = otsu3(&h, 0.0, 256.0);
+        assert!(t1 > 14.0 && t1 <= 100.0, "t1 = {t1}");
+        assert!(t2 > 104.0 && t2 <= 200.0, "t2 = {t2}");
+    }
+}

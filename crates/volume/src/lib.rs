@@ -1,0 +1,18 @@
+//! Voxel data: the scalar [`Grid`] with spacing and origin, its loaders (NIfTI-1,
+//! MetaImage, raw, slice stacks), the procedural head [`phantom`], and [`classify`]:
+//! mapping scalar values or labels to material ids with selectable [`Interpolation`].
+//!
+//! World coordinates of voxel `(i, j, k)` are `origin + (i, j, k) × spacing`; the data
+//! is point-sampled at voxel centres and the volume's box runs from the first centre to
+//! the last. Loaders go in `load/`, one file per format; new classification schemes go in
+//! `classify.rs`.
+
+pub mod classify;
+mod error;
+mod grid;
+pub mod load;
+pub mod phantom;
+
+pub use classify::{Classification, Interpolation, MaterialId, Range, EMPTY};
+pub use error::VolumeError;
+pub use grid::{Grid, ScalarData, ScalarType};

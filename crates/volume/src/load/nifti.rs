@@ -1,0 +1,96 @@
+//! NIfTI-1 (`.nii`, `.nii.gz`). The header is parsed by the `nifti` crate (it handles byte
+//! order and validation); voxel data is read here so that the read is bounded by the file
+//! and, later, can be streamed slice by slice.
+
+use super::{data_size, decode, read_voxels, FileType};
+use crate::{Grid, VolumeError};
+use brewster_math::Vec3;
+use flate2::read::MultiGzDecoder;
+use std::fs::File;
+use std::io::{BufReader, Read};
+use std::path::Path;
+
+/// Load a NIfTI-1 single file (`.nii` or gzip-compressed `.nii.gz`); the first volume of a
+/// 4-D series. Spacing from `pixdim`, `scl_slope`/`scl_inter` applied; the
+/// orientation matrices are ignored (world = index × spacing).
+pub fn load_nifti(path: &Path) -> Result<Grid, VolumeError> {
+    let file = File::open(path).map_err(|e| VolumeError::io(path, e))?;
+    let mut reader = BufReader::new(file);
+    let mut magic = [0u8; 2];
+    let n = reader
+        .read(&mut magic)
+        .map_err(|e| VolumeError::io(path, e))?;
+    // Re-open so the header parser sees the stream from its start.
+    let file = File::open(path).map_err(|e| VolumeError::io(path, e))?;
+    let mut stream: Box<dyn Read> = if n == 2 && magic == [0x1f, 0x8b] {
+        Box::new(BufReader::new(MultiGzDecoder::new(BufReader::new(file))))
+    } else {
+        Box::new(BufReader::new(file))
+    };
+    let header = ::nifti::NiftiHeader::from_reader(&mut stream)
+        .map_err(|e| VolumeError::format(path, format!("bad NIfTI header: {e}")))?;
+    if &header.magic != b"n+1\0" {
+        return Err(VolumeError::Unsupported {
+            path: path.to_owned(),
+            what: "NIfTI header/image pairs (.hdr/.img); use a single .nii file".into(),
+        });
+    }
+    let ndim = header.dim[0] as usize;
+    if !(1..=7).contains(&ndim) {
+        return Err(VolumeError::format(path, format!("dim[0] = {ndim} is not in 1..7")));
+    }
+    let mut dims = [1usize; 3];
+    for (a, d) in dims.iter_mut().enumerate().take(ndim.min(3)) {
+        *d = header.dim[a + 1] as usize;
+    }
+    let ty = match header.datatype {
+        2 => FileType::U8,
+        4 => FileType::I16,
+        8 => FileType::I32,
+        16 => FileType::F32,
+        64 => FileType::F64,
+        256 => FileType::I8,
+        512 => FileType::U16,
+        768 => FileType::U32,
+        t => {
+            return Err(VolumeError::Unsupported {
+                path: path.to_owned(),
+                what: format!("NIfTI datatype code {t} (RGB, complex and 64-bit integers)"),
+            })
+        }
+    };
+    let mut spacing = Vec3::ONE;
+    for a in 0..3 {
+        let s = header.pixdim[a + 1].abs();
+        if dims[a] > 1 || s > 0.0 {
+            if !(s.is_finite() && s > 0.0) {
+                tracing::warn!(file = %path.display(), axis = a, pixdim = s,
+                    "NIfTI pixdim is not a positive spacing; using 1");
+                continue;
+            }
+            spacing[a] = s;
+        }
+    }
+    let offset = header.vox_offset;
+    if !(offset.is_finite() && offset >= 348.0) {
+        return Err(VolumeError::format(path, format!("vox_offset {offset} is before the data")));
+    }
+    // The header parser consumed 348 bytes; skip extensions up to the voxel data.
+    let skip = offset as u64 - 348;
+    let skipped = std::io::copy(&mut stream.by_ref().take(skip), &mut std::io::sink())
+        .map_err(|e| VolumeError::io(path, e))?;
+    if skipped < skip {
+        return Err(VolumeError::Truncated {
+            path: path.to_owned(),
+            expected: skip,
+            found: skipped,
+        });
+    }
+    let size = data_size(dims, ty, path)?;
+    let bytes = read_voxels(stream, size, path)?;
+    let big = header.endianness == ::nifti::Endianness::Big;
+    let (slope, inter) = (header.scl_slope, header.scl_inter);
+    let scale = (slope != 0.0 && slope.is_finite() && inter.is_finite()).then_some((slope, inter));
+    let data = decode(&bytes, ty, big, scale);
+    Grid::new(dims, spacing, Vec3::ZERO, data, path)
+}
