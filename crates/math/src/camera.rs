@@ -123,7 +123,7 @@ impl CameraDesc {
         let d = delta / f;
         // Rx: rotate about x until the view direction has no y component.
         let ax = d.y.atan2(d.z);
-        let rx = rot_x(-ax);
+        let rx = rot_x(ax);
         let d1 = rx.transform_vector3(d);
         // Ry: rotate about y until it points along +z.
         let ay = (-d1.x).atan2(d1.z);
@@ -142,7 +142,9 @@ impl CameraDesc {
             let r1 = ryx.transform_vector3(right);
             r1.y.atan2(-r1.x)
         };
-        let rz = rot_z(-az + self.roll_deg.to_radians());
+        // After the mirror S, a positive angle here turns the image clockwise; the roll turns
+        // the camera counter-clockwise about its axis, so the image turns clockwise too.
+        let rz = rot_z(az + self.roll_deg.to_radians());
         let t1 = Mat4::from_translation(-self.from);
         let s = Mat4::from_scale(Vec3::new(-1.0, 1.0, 1.0));
         let t2 = Mat4::from_translation(Vec3::new(0.0, 0.0, -f));
@@ -297,6 +299,31 @@ mod tests {
         let r = v.ray(x, y);
         let t = (p - r.origin).dot(r.dir);
         assert!((r.at(t) - p).length() < 1e-3);
+    }
+
+    #[test]
+    fn forward_is_the_view_direction_for_oblique_cameras() {
+        for (from, at) in [
+            (Vec3::new(-300.0, -470.0, 190.0), Vec3::new(0.0, -10.0, 5.0)),
+            (Vec3::new(10.0, 20.0, -30.0), Vec3::new(-5.0, 7.0, 2.0)),
+            (Vec3::new(0.0, 0.0, 0.0), Vec3::new(0.0, 0.0, -1.0)),
+        ] {
+            let v = cam(from, at, Vec3::Z).view(32, 32).unwrap();
+            let d = (at - from).normalize();
+            assert!((v.forward() - d).length() < 1e-5, "{:?} vs {d:?}", v.forward());
+            assert!((v.ray(16.0, 16.0).dir - d).length() < 1e-5);
+            let up = v.screen_to_world.transform_vector3(Vec3::Y);
+            assert!(up.dot(Vec3::Z) >= -1e-6, "screen up must not point down");
+        }
+    }
+
+    #[test]
+    fn roll_turns_the_image() {
+        let mut c = cam(Vec3::new(0.0, -100.0, 0.0), Vec3::ZERO, Vec3::Z);
+        c.roll_deg = 90.0;
+        let v = c.view(100, 100).unwrap();
+        let (x, y, _) = v.project(Vec3::new(0.0, 0.0, 10.0)).unwrap();
+        assert!((y - 50.0).abs() < 1e-3 && (x - 50.0).abs() > 5.0);
     }
 
     #[test]

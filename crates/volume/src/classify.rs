@@ -114,6 +114,11 @@ impl Classification {
         }
     }
 
+    /// Number of cells (value intervals, or label table entries).
+    pub fn cell_count(&self) -> usize {
+        self.cells.len()
+    }
+
     /// The material of a cell.
     #[inline]
     pub fn cell_material(&self, c: u32) -> MaterialId {

@@ -10,7 +10,7 @@ use brewster_math::Vec3;
 pub const SKIN: f32 = 80.0;
 /// Value of bone.
 pub const BONE: f32 = 160.0;
-/// Value of brain (gyri vary it by ±20).
+/// Value of brain (gyri shape its surface).
 pub const BRAIN: f32 = 230.0;
 /// Suggested class edges: skin `[40, 120)`, bone `[120, 195)`, brain `[195, 256)`.
 pub const EDGES: [f32; 4] = [40.0, 120.0, 195.0, 256.0];
@@ -67,13 +67,10 @@ fn skin(p: Vec3) -> f32 {
     d = smin(d, ears, 4.0);
     d = smin(d, brow, 6.0);
     d = smin(d, lips, 4.0);
-    // Eye sockets with eyeballs in them.
-    let eye_c = Vec3::new(31.0, -76.0, 6.0);
+    // Closed eyes: the eyeballs bulge under the lids.
     let q = Vec3::new(p.x.abs(), p.y, p.z);
-    let socket = (q - eye_c).length() - 15.0;
-    let ball = (q - (eye_c + Vec3::new(0.0, 2.0, 0.0))).length() - 11.5;
-    d = d.max(-socket);
-    d.min(ball)
+    let ball = (q - Vec3::new(30.0, -70.0, 6.0)).length() - 12.0;
+    smin(d, ball, 3.0)
 }
 
 /// Depth below the inner cranium ellipsoid (mm, positive inside).
@@ -92,8 +89,8 @@ fn gyri(p: Vec3) -> f32 {
 /// The phantom's value at world point `p` (mm, head centred at the origin, face −y,
 /// top +z).
 pub fn value(p: Vec3) -> f32 {
-    let w = 0.9;
-    let mut v = SKIN * inside(-skin(p), w);
+    let w = 1.2;
+    let mut v = SKIN * inside(-skin(p), 2.0);
     let depth = cranium_depth(p);
     // Skull: a shell of the cranium, above the cheekbones.
     let above = inside(p.z + 18.0 + 0.1 * p.y, 2.0);
@@ -106,39 +103,36 @@ pub fn value(p: Vec3) -> f32 {
     let fissure = (p.x.abs() - 1.2).min(10.0);
     let brain_d = (depth - 10.5 - 1.6 * (1.0 + g)).min(fissure + 0.5 * (depth - 20.0).max(0.0));
     let brain = inside(brain_d, w) * above;
-    v += (BRAIN + 20.0 * g - v) * brain;
+    v += (BRAIN - v) * brain;
     v
 }
 
-/// Sample the phantom into a `u8` grid of `dims` voxels `spacing` apart, centred on the
-/// origin.
+/// Sample the phantom into a float grid of `dims` voxels `spacing` apart, centred on
+/// the head (float storage: a u8 phantom shows quantisation rings on smooth surfaces).
 pub fn head(dims: [usize; 3], spacing: f32) -> Grid {
+    use rayon::prelude::*;
     let sp = Vec3::splat(spacing);
-    let origin = -Vec3::new(
-        (dims[0] - 1) as f32,
-        (dims[1] - 1) as f32,
-        (dims[2] - 1) as f32,
-    ) * 0.5
-        * sp
-        + Vec3::new(0.0, -5.0, -15.0);
-    let mut data = Vec::with_capacity(dims[0] * dims[1] * dims[2]);
-    for k in 0..dims[2] {
+    let extent = Vec3::new((dims[0] - 1) as f32, (dims[1] - 1) as f32, (dims[2] - 1) as f32) * sp;
+    let origin = -extent * 0.5 + Vec3::new(0.0, -4.0, -10.0);
+    let slice = dims[0] * dims[1];
+    let mut data = vec![0.0f32; slice * dims[2]];
+    data.par_chunks_mut(slice).enumerate().for_each(|(k, out)| {
         for j in 0..dims[1] {
             for i in 0..dims[0] {
                 let p = origin + Vec3::new(i as f32, j as f32, k as f32) * sp;
-                data.push(value(p).round().clamp(0.0, 255.0) as u8);
+                out[i + dims[0] * j] = value(p).clamp(0.0, 255.0);
             }
         }
-    }
+    });
     Grid {
         dims,
         spacing: sp,
         origin,
-        data: ScalarData::U8(data),
+        data: ScalarData::F32(data),
     }
 }
 
-/// The demo's default phantom: 144 × 176 × 176 voxels of 1.25 mm.
+/// The demo's default phantom: 144 × 176 × 184 voxels of 1.25 mm (180 × 219 × 229 mm).
 pub fn default_head() -> Grid {
-    head([144, 176, 176], 1.25)
+    head([144, 176, 184], 1.25)
 }

@@ -1,0 +1,157 @@
+//! Writing frames to disk. Every file is written to a temporary name in the target
+//! directory and renamed into place, so an interrupted run never leaves a partial file
+//! under the final name. Colour is linear inside Brewster and sRGB-encoded here (unless
+//! the scene asks for linear output).
+
+use brewster_math::Vec3;
+use brewster_render::Frame;
+use brewster_scene::Encoding;
+use std::io::Write;
+use std::path::{Path, PathBuf};
+
+/// Why an image could not be written.
+#[derive(Debug, thiserror::Error)]
+pub enum OutputError {
+    /// The file could not be created, written or renamed.
+    #[error("{path}: {source}")]
+    Io {
+        /// The target file.
+        path: PathBuf,
+        /// The cause.
+        source: std::io::Error,
+    },
+    /// Encoding failed.
+    #[error("{path}: cannot encode image: {message}")]
+    Encode {
+        /// The target file.
+        path: PathBuf,
+        /// The encoder's message.
+        message: String,
+    },
+}
+
+/// Bits per channel of a PNG.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum Depth {
+    /// 8-bit channels.
+    #[default]
+    Eight,
+    /// 16-bit channels.
+    Sixteen,
+}
+
+/// The sRGB transfer curve for a linear value in `[0, 1]`.
+#[inline]
+pub fn srgb_encode(v: f32) -> f32 {
+    let v = if v.is_finite() { v.clamp(0.0, 1.0) } else { 0.0 };
+    if v <= 0.003_130_8 {
+        12.92 * v
+    } else {
+        1.055 * v.powf(1.0 / 2.4) - 0.055
+    }
+}
+
+/// Encode a linear colour to display values in `[0, 1]`.
+#[inline]
+pub fn encode(c: Vec3, enc: Encoding) -> Vec3 {
+    match enc {
+        Encoding::Srgb => Vec3::new(srgb_encode(c.x), srgb_encode(c.y), srgb_encode(c.z)),
+        Encoding::Linear => {
+            let f = |v: f32| if v.is_finite() { v.clamp(0.0, 1.0) } else { 0.0 };
+            Vec3::new(f(c.x), f(c.y), f(c.z))
+        }
+    }
+}
+
+/// 8-bit RGB bytes of a frame.
+pub fn rgb8(frame: &Frame, enc: Encoding) -> Vec<u8> {
+    frame
+        .color
+        .iter()
+        .flat_map(|&c| {
+            let e = encode(c, enc) * 255.0 + Vec3::splat(0.5);
+            [e.x as u8, e.y as u8, e.z as u8]
+        })
+        .collect()
+}
+
+/// Write `frame` as an RGB PNG.
+pub fn write_png(path: &Path, frame: &Frame, enc: Encoding, depth: Depth) -> Result<(), OutputError> {
+    let (w, h) = (frame.width, frame.height);
+    let bytes = match depth {
+        Depth::Eight => {
+            let buf = image::RgbImage::from_raw(w, h, rgb8(frame, enc)).expect("buffer size");
+            encode_png(path, image::DynamicImage::ImageRgb8(buf))?
+        }
+        Depth::Sixteen => {
+            let data: Vec<u16> = frame
+                .color
+                .iter()
+                .flat_map(|&c| {
+                    let e = encode(c, enc) * 65535.0 + Vec3::splat(0.5);
+                    [e.x as u16, e.y as u16, e.z as u16]
+                })
+                .collect();
+            let buf = image::ImageBuffer::<image::Rgb<u16>, _>::from_raw(w, h, data).expect("buffer size");
+            encode_png(path, image::DynamicImage::ImageRgb16(buf))?
+        }
+    };
+    write_atomic(path, &bytes)
+}
+
+fn encode_png(path: &Path, img: image::DynamicImage) -> Result<Vec<u8>, OutputError> {
+    let mut out = std::io::Cursor::new(Vec::new());
+    img.write_to(&mut out, image::ImageFormat::Png).map_err(|e| OutputError::Encode {
+        path: path.to_owned(),
+        message: e.to_string(),
+    })?;
+    Ok(out.into_inner())
+}
+
+/// Write `bytes` to `path` through a temporary file in the same directory and a rename.
+pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), OutputError> {
+    let io = |source| OutputError::Io { path: path.to_owned(), source };
+    let dir = match path.parent() {
+        Some(d) if !d.as_os_str().is_empty() => d,
+        _ => Path::new("."),
+    };
+    let name = path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
+    let mut tmp = tempfile::Builder::new()
+        .prefix(&format!(".{name}."))
+        .suffix(".tmp")
+        .tempfile_in(dir)
+        .map_err(io)?;
+    tmp.write_all(bytes).map_err(io)?;
+    tmp.as_file().sync_all().map_err(io)?;
+    tmp.persist(path).map_err(|e| io(e.error))?;
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn srgb_curve_endpoints_and_midpoint() {
+        assert_eq!(srgb_encode(0.0), 0.0);
+        assert!((srgb_encode(1.0) - 1.0).abs() < 1e-6);
+        assert!((srgb_encode(0.214_041_14) - 0.5).abs() < 1e-4);
+        assert_eq!(srgb_encode(f32::NAN), 0.0);
+    }
+
+    #[test]
+    fn atomic_write_replaces_and_leaves_no_temporary() {
+        let dir = tempfile::tempdir().unwrap();
+        let p = dir.path().join("a.bin");
+        write_atomic(&p, b"one").unwrap();
+        write_atomic(&p, b"two").unwrap();
+        assert_eq!(std::fs::read(&p).unwrap(), b"two");
+        assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 1);
+    }
+
+    #[test]
+    fn write_into_missing_directory_is_an_error_naming_the_file() {
+        let e = write_atomic(Path::new("/nonexistent-dir/x.png"), b"x").unwrap_err();
+        assert!(e.to_string().contains("/nonexistent-dir/x.png"));
+    }
+}

@@ -1,0 +1,52 @@
+//! The hybrid ray-casting pipeline (paper §3, DESIGN §2).
+//!
+//! [`Renderer::render`] runs the stages of figure 8 in `pipeline.rs`; the per-pixel work
+//! is the Trace in `trace.rs` (volume samples, surfaces and cutting boundaries merged in
+//! ray order), shading in `shade.rs`, volume point queries in `sample.rs`, and the
+//! resumable per-pixel ray state in `zbuffer.rs`. What Global_Update prepares lives in
+//! `prepare.rs`. A new effect goes in its stage; the trace only composites.
+
+mod pipeline;
+mod prepare;
+mod sample;
+mod shade;
+pub mod stats;
+mod trace;
+pub mod zbuffer;
+
+pub use pipeline::Renderer;
+pub use stats::{FrameStats, StageState, STAGES};
+
+use brewster_math::{camera::CameraError, Vec3};
+use brewster_scene::SceneError;
+
+/// Why a frame cannot be rendered.
+#[derive(Debug, thiserror::Error)]
+pub enum RenderError {
+    /// The scene is invalid.
+    #[error(transparent)]
+    Scene(#[from] SceneError),
+    /// The camera is degenerate.
+    #[error("camera: {0}")]
+    Camera(#[from] CameraError),
+    /// The worker pool could not start.
+    #[error("cannot start render threads: {0}")]
+    Threads(String),
+}
+
+/// A rendered frame: linear colour, coverage and depth per pixel, and its statistics.
+#[derive(Clone, Debug)]
+pub struct Frame {
+    /// Width in pixels.
+    pub width: u32,
+    /// Height in pixels.
+    pub height: u32,
+    /// Linear RGB over the background, row by row.
+    pub color: Vec<Vec3>,
+    /// Coverage `1 − transmittance`.
+    pub alpha: Vec<f32>,
+    /// Distance of the first significant hit along the ray (∞ where none).
+    pub depth: Vec<f32>,
+    /// What the frame cost and which stages ran.
+    pub stats: FrameStats,
+}

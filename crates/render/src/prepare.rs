@@ -1,0 +1,262 @@
+//! Global_Update's products: the scene turned into what the trace reads directly —
+//! float voxels, cell and material tables, lights and objects with their roles.
+
+use brewster_geometry::Object;
+use brewster_math::{Aabb, Vec3};
+use brewster_scene::{Classification, Interpolation, LightKind, MaterialId, Role, Scene, Shading};
+use std::sync::Arc;
+
+/// A material as the trace needs it.
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct MaterialInfo {
+    pub color: Vec3,
+    /// Volume extinction per world unit.
+    pub sigma: f32,
+    /// Surface opacity per crossing.
+    pub surface_alpha: f32,
+    pub phong: bool,
+    pub ambient: f32,
+    pub diffuse: f32,
+    pub specular: f32,
+    pub shininess: f32,
+}
+
+/// A classification cell as the trace needs it.
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct CellInfo {
+    pub material: MaterialId,
+    /// Extinction of the cell's material (0 for empty).
+    pub sigma: f32,
+    /// Opacity of one full sample step.
+    pub alpha_step: f32,
+}
+
+/// The classified volume, ready for sampling (index space: voxel centres at integers).
+#[derive(Debug)]
+pub(crate) struct PreparedVolume {
+    pub data: Vec<f32>,
+    pub labels: Option<Vec<f32>>,
+    pub dims: [usize; 3],
+    pub inv_spacing: Vec3,
+    pub origin: Vec3,
+    pub bounds: Aabb,
+    pub class: Classification,
+    pub interp: Interpolation,
+    pub cells: Vec<CellInfo>,
+    /// Where the prepared data came from, to decide reuse across frames.
+    pub key: VolumeKey,
+}
+
+/// Identity of a volume layer's inputs: same grids (by pointer), same classification.
+#[derive(Clone, Debug, PartialEq)]
+pub(crate) struct VolumeKey {
+    grid: usize,
+    labels: usize,
+    class: Classification,
+    interp: Interpolation,
+    step: f32,
+    materials: Vec<(u32, u32)>,
+}
+
+pub(crate) fn volume_key(scene: &Scene, step: f32) -> Option<VolumeKey> {
+    let v = scene.volume.as_ref()?;
+    Some(VolumeKey {
+        grid: Arc::as_ptr(&v.grid) as usize,
+        labels: v.labels.as_ref().map_or(0, |l| Arc::as_ptr(l) as usize),
+        class: v.classification.clone(),
+        interp: v.interpolation,
+        step,
+        materials: scene
+            .materials
+            .iter()
+            .map(|m| (m.opacity.to_bits(), m.unit_distance.to_bits()))
+            .collect(),
+    })
+}
+
+impl PreparedVolume {
+    pub fn new(scene: &Scene, materials: &[MaterialInfo], step: f32, key: VolumeKey) -> Option<Self> {
+        let v = scene.volume.as_ref()?;
+        let g = &v.grid;
+        let class = v.classification.clone();
+        let cell_count = class.cell_count();
+        let cells = (0..cell_count as u32)
+            .map(|c| {
+                let m = class.cell_material(c);
+                let sigma = materials.get(m as usize).map_or(0.0, |i| i.sigma);
+                CellInfo { material: m, sigma, alpha_step: 1.0 - (-sigma * step).exp() }
+            })
+            .collect();
+        Some(PreparedVolume {
+            data: g.to_f32(),
+            labels: v.labels.as_ref().map(|l| l.to_f32()),
+            dims: g.dims,
+            inv_spacing: Vec3::ONE / g.spacing,
+            origin: g.origin,
+            bounds: g.bounds(),
+            class,
+            interp: v.interpolation,
+            cells,
+            key,
+        })
+    }
+
+    /// The cell info of cell `c` (empty for unknown cells).
+    #[inline]
+    pub fn cell(&self, c: u32) -> CellInfo {
+        self.cells.get(c as usize).copied().unwrap_or(CellInfo {
+            material: 0,
+            sigma: 0.0,
+            alpha_step: 0.0,
+        })
+    }
+}
+
+/// How a light reaches a point.
+#[derive(Clone, Copy, Debug)]
+pub(crate) enum LightDir {
+    /// Towards the light, fixed.
+    Fixed(Vec3),
+    /// A point light's position.
+    Point(Vec3),
+    /// Towards the eye.
+    Head,
+}
+
+/// A light with its colour scaled by intensity.
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct PreparedLight {
+    pub dir: LightDir,
+    pub color: Vec3,
+}
+
+/// An object as the trace needs it.
+#[derive(Clone, Debug)]
+pub(crate) struct PreparedObject {
+    pub object: Arc<dyn Object>,
+    pub bounds: Aabb,
+    pub material: MaterialId,
+    /// Bit of this object in the cut masks, if it is a cutting object.
+    pub cut_bit: u64,
+}
+
+/// A cutting object: the materials it allows inside it.
+#[derive(Clone, Debug)]
+pub(crate) struct PreparedCut {
+    pub object: Arc<dyn Object>,
+    pub bounds: Aabb,
+    pub allow: Vec<bool>,
+}
+
+/// Everything that does not depend on the volume: materials, lights, objects, cuts.
+#[derive(Debug)]
+pub(crate) struct PreparedScene {
+    pub materials: Vec<MaterialInfo>,
+    pub lights: Vec<PreparedLight>,
+    /// Objects whose surfaces are drawn.
+    pub surfaces: Vec<PreparedObject>,
+    pub cuts: Vec<PreparedCut>,
+    pub background: Vec3,
+    pub min_transmittance: f32,
+    /// Sample distance in world units.
+    pub step: f32,
+}
+
+/// World-unit sample distance of a scene.
+pub(crate) fn world_step(scene: &Scene) -> f32 {
+    let base = scene.volume.as_ref().map_or(1.0, |v| v.grid.spacing.min_element());
+    scene.settings.step * base
+}
+
+impl PreparedScene {
+    pub fn new(scene: &Scene) -> PreparedScene {
+        let materials: Vec<MaterialInfo> = scene
+            .materials
+            .iter()
+            .map(|m| MaterialInfo {
+                color: m.color,
+                sigma: m.extinction(),
+                surface_alpha: m.opacity.clamp(0.0, 1.0),
+                phong: m.shading == Shading::Phong,
+                ambient: m.ambient,
+                diffuse: m.diffuse,
+                specular: m.specular,
+                shininess: m.shininess,
+            })
+            .collect();
+        let lights = scene
+            .lights
+            .iter()
+            .map(|l| PreparedLight {
+                dir: match l.kind {
+                    LightKind::Directional { dir } => {
+                        LightDir::Fixed(-dir.try_normalize().unwrap_or(Vec3::NEG_Z))
+                    }
+                    LightKind::Point { position } => LightDir::Point(position),
+                    LightKind::Headlight => LightDir::Head,
+                },
+                color: l.color * l.intensity,
+            })
+            .collect();
+        let nmat = materials.len();
+        let mut surfaces = Vec::new();
+        let mut cuts = Vec::new();
+        for o in &scene.objects {
+            let bounds = o.object.bounds();
+            match &o.role {
+                Role::Visible => surfaces.push(PreparedObject {
+                    object: o.object.clone(),
+                    bounds,
+                    material: o.material,
+                    cut_bit: 0,
+                }),
+                Role::Cutting { allow, visible } => {
+                    if cuts.len() == 64 {
+                        tracing::warn!("more than 64 cutting objects; the rest are ignored");
+                        continue;
+                    }
+                    let bit = 1u64 << cuts.len();
+                    let mut mask = vec![false; nmat];
+                    for &m in allow {
+                        if let Some(x) = mask.get_mut(m as usize) {
+                            *x = true;
+                        }
+                    }
+                    cuts.push(PreparedCut { object: o.object.clone(), bounds, allow: mask });
+                    if *visible {
+                        surfaces.push(PreparedObject {
+                            object: o.object.clone(),
+                            bounds,
+                            material: o.material,
+                            cut_bit: bit,
+                        });
+                    }
+                }
+            }
+        }
+        PreparedScene {
+            materials,
+            lights,
+            surfaces,
+            cuts,
+            background: scene.settings.background,
+            min_transmittance: scene.settings.min_transmittance,
+            step: world_step(scene),
+        }
+    }
+
+    /// Whether material `m` may exist where the cutting objects in `mask` are active
+    /// (`except` is a cutting object's own bit, which never cuts its own surface).
+    #[inline]
+    pub fn allowed(&self, m: MaterialId, mask: u64, except: u64) -> bool {
+        let mut bits = mask & !except;
+        while bits != 0 {
+            let i = bits.trailing_zeros() as usize;
+            if !self.cuts[i].allow.get(m as usize).copied().unwrap_or(false) {
+                return false;
+            }
+            bits &= bits - 1;
+        }
+        true
+    }
+}

@@ -1,0 +1,87 @@
+//! Point queries on the prepared volume: reconstruction (nearest, trilinear), the cell
+//! of a position, and gradients by central differences.
+
+use crate::prepare::PreparedVolume;
+use brewster_math::Vec3;
+use brewster_scene::Interpolation;
+
+/// Lower index, upper index and fraction along one axis of `n` voxels (clamped).
+#[inline]
+fn axis(x: f32, n: usize) -> (usize, usize, f32) {
+    if n < 2 {
+        return (0, 0, 0.0);
+    }
+    let x = x.clamp(0.0, (n - 1) as f32);
+    let i = (x as usize).min(n - 2);
+    (i, i + 1, x - i as f32)
+}
+
+impl PreparedVolume {
+    /// Trilinear reconstruction of `data` at index-space point `q`.
+    #[inline]
+    pub fn trilinear(&self, data: &[f32], q: Vec3) -> f32 {
+        let [nx, ny, nz] = self.dims;
+        let (x0, x1, fx) = axis(q.x, nx);
+        let (y0, y1, fy) = axis(q.y, ny);
+        let (z0, z1, fz) = axis(q.z, nz);
+        let row = |y: usize, z: usize| (y + ny * z) * nx;
+        let (r00, r10, r01, r11) = (row(y0, z0), row(y1, z0), row(y0, z1), row(y1, z1));
+        let l = |r: usize| {
+            let a = data[r + x0];
+            a + (data[r + x1] - a) * fx
+        };
+        let c00 = l(r00);
+        let c10 = l(r10);
+        let c01 = l(r01);
+        let c11 = l(r11);
+        let c0 = c00 + (c10 - c00) * fy;
+        let c1 = c01 + (c11 - c01) * fy;
+        c0 + (c1 - c0) * fz
+    }
+
+    /// The nearest voxel's value of `data` at index-space point `q`.
+    #[inline]
+    pub fn nearest(&self, data: &[f32], q: Vec3) -> f32 {
+        let [nx, ny, nz] = self.dims;
+        let c = |x: f32, n: usize| (x + 0.5).floor().clamp(0.0, (n - 1) as f32) as usize;
+        data[c(q.x, nx) + nx * (c(q.y, ny) + ny * c(q.z, nz))]
+    }
+
+    /// The reconstructed scalar value at `q`.
+    #[inline]
+    pub fn value(&self, q: Vec3) -> f32 {
+        match self.interp {
+            Interpolation::Nearest => self.nearest(&self.data, q),
+            Interpolation::Trilinear => self.trilinear(&self.data, q),
+        }
+    }
+
+    /// The scalar value and classification cell at `q`.
+    #[inline]
+    pub fn value_and_cell(&self, q: Vec3) -> (f32, u32) {
+        let v = self.value(q);
+        let c = match &self.labels {
+            Some(l) => self.class.cell(self.nearest(l, q)),
+            None => self.class.cell(v),
+        };
+        (v, c)
+    }
+
+    /// World-space gradient of the scalar field at index-space point `q` (central
+    /// differences of the trilinear reconstruction, one voxel either side).
+    #[inline]
+    pub fn gradient(&self, q: Vec3) -> Vec3 {
+        let d = &self.data;
+        let gx = self.trilinear(d, q + Vec3::X) - self.trilinear(d, q - Vec3::X);
+        let gy = self.trilinear(d, q + Vec3::Y) - self.trilinear(d, q - Vec3::Y);
+        let gz = self.trilinear(d, q + Vec3::Z) - self.trilinear(d, q - Vec3::Z);
+        Vec3::new(gx, gy, gz) * self.inv_spacing * 0.5
+    }
+
+    /// True when the label volume, not the scalar, decides the material (boundaries
+    /// between samples then sit at the midpoint).
+    #[inline]
+    pub fn midpoint_boundaries(&self) -> bool {
+        self.labels.is_some() || self.interp == Interpolation::Nearest || self.class.is_labels()
+    }
+}

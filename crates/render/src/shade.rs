@@ -1,0 +1,55 @@
+//! Shading models: unlit emission and Phong, for volume samples (two-sided, normals from
+//! gradients) and surfaces (normals facing the viewer).
+
+use crate::prepare::{LightDir, MaterialInfo, PreparedLight};
+use brewster_math::Vec3;
+
+/// Gradient magnitudes below this (per world unit) give no usable normal.
+const MIN_GRADIENT: f32 = 1e-6;
+
+/// The colour a material emits at world point `p` with unit normal `n` (if any), seen
+/// along `-view_dir`. `two_sided` lights both faces (volume samples).
+#[inline]
+pub(crate) fn shade(
+    m: &MaterialInfo,
+    n: Option<Vec3>,
+    view_dir: Vec3,
+    p: Vec3,
+    lights: &[PreparedLight],
+    two_sided: bool,
+) -> Vec3 {
+    if !m.phong {
+        return m.color;
+    }
+    let to_eye = -view_dir;
+    let mut c = m.color * m.ambient;
+    for l in lights {
+        let ldir = match l.dir {
+            LightDir::Fixed(d) => d,
+            LightDir::Point(pos) => (pos - p).try_normalize().unwrap_or(to_eye),
+            LightDir::Head => to_eye,
+        };
+        match n {
+            Some(n) => {
+                let ndl = n.dot(ldir);
+                let ndl = if two_sided { ndl.abs() } else { ndl.max(0.0) };
+                c += m.color * l.color * (m.diffuse * ndl);
+                if m.specular > 0.0 && ndl > 0.0 {
+                    let h = (ldir + to_eye).normalize_or_zero();
+                    let ndh = n.dot(h);
+                    let ndh = if two_sided { ndh.abs() } else { ndh.max(0.0) };
+                    c += l.color * (m.specular * ndh.powf(m.shininess));
+                }
+            }
+            None => c += m.color * l.color * m.diffuse,
+        }
+    }
+    c
+}
+
+/// A unit normal from a gradient, or `None` where the field is flat.
+#[inline]
+pub(crate) fn normal_from_gradient(g: Vec3) -> Option<Vec3> {
+    let len = g.length();
+    (len > MIN_GRADIENT && len.is_finite()).then(|| -g / len)
+}

@@ -1,0 +1,95 @@
+//! Per-frame statistics, the `frames[]` entries of `--stats-json` (DESIGN §6).
+
+use serde::Serialize;
+use std::collections::BTreeMap;
+
+/// What a pipeline stage did this frame.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum StageState {
+    /// The stage did its work this frame.
+    Ran,
+    /// The stage's result from an earlier frame was still valid and was used.
+    Reused,
+    /// The scene did not call for the stage.
+    Skipped,
+}
+
+/// Every stage name of DESIGN §2, in pipeline order (snake_case, as in the stats).
+pub const STAGES: [&str; 13] = [
+    "global_update",
+    "global_relocate",
+    "global_startup",
+    "z_buffer_irrelevant",
+    "shadow_calculation",
+    "scan_data",
+    "hybrid_box",
+    "loading_direction",
+    "block_and_bucket_management",
+    "hybrid_scanning",
+    "z_buffer_terminated",
+    "write_image",
+    "global_cleanup",
+];
+
+/// Counters and stage states of one rendered frame.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct FrameStats {
+    /// Frame name.
+    pub name: String,
+    /// Image width.
+    pub width: u32,
+    /// Image height.
+    pub height: u32,
+    /// Wall-clock seconds for the frame.
+    pub wall_s: f64,
+    /// Primary rays cast.
+    pub rays: u64,
+    /// Volume samples taken (interpolated positions along rays).
+    pub volume_samples: u64,
+    /// Ray–object intersection tests.
+    pub geometry_tests: u64,
+    /// Each stage of DESIGN §2 → ran / reused / skipped.
+    pub stages: BTreeMap<&'static str, StageState>,
+}
+
+impl FrameStats {
+    /// Fresh stats with every stage `skipped`.
+    pub fn new(name: &str, width: u32, height: u32) -> FrameStats {
+        FrameStats {
+            name: name.to_owned(),
+            width,
+            height,
+            wall_s: 0.0,
+            rays: 0,
+            volume_samples: 0,
+            geometry_tests: 0,
+            stages: STAGES.iter().map(|&s| (s, StageState::Skipped)).collect(),
+        }
+    }
+
+    /// Record a stage's state.
+    pub fn stage(&mut self, name: &'static str, state: StageState) {
+        debug_assert!(STAGES.contains(&name), "unknown stage {name}");
+        self.stages.insert(name, state);
+    }
+}
+
+/// Work counters summed over tiles.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub(crate) struct Counters {
+    pub rays: u64,
+    pub volume_samples: u64,
+    pub geometry_tests: u64,
+}
+
+impl std::ops::Add for Counters {
+    type Output = Counters;
+    fn add(self, o: Counters) -> Counters {
+        Counters {
+            rays: self.rays + o.rays,
+            volume_samples: self.volume_samples + o.volume_samples,
+            geometry_tests: self.geometry_tests + o.geometry_tests,
+        }
+    }
+}

@@ -1,0 +1,133 @@
+//! Scenes Brewster builds by itself: the embedded demo and the automatic scene for a bare
+//! volume file.
+
+use crate::{Light, LightKind, Material, Role, Scene, SceneObject, VolumeLayer};
+use brewster_geometry::{Mesh, Sphere};
+use brewster_math::{CameraDesc, Vec3};
+use brewster_volume::{classify, phantom, Classification, Grid, Interpolation, Range};
+use std::sync::Arc;
+
+/// The embedded demo (DESIGN §1.1): the procedural head phantom with skin, skull and
+/// brain; a cutting sphere that removes skin and skull over the left forehead but keeps
+/// the brain; an opaque implant sphere and a probe (a triangle mesh) beside the head; one
+/// directional light.
+pub fn demo() -> Scene {
+    demo_with(Arc::new(phantom::default_head()))
+}
+
+/// The demo around a given phantom grid (tests use smaller grids).
+pub fn demo_with(grid: Arc<Grid>) -> Scene {
+    let mut s = Scene::default();
+    let db = &mut s.materials;
+    let mut skin = Material::new("skin", Vec3::new(0.93, 0.62, 0.48), 0.16);
+    skin.specular = 0.1;
+    let skin = db.add(skin);
+    let mut bone = Material::new("bone", Vec3::new(0.92, 0.88, 0.78), 0.7);
+    bone.specular = 0.3;
+    let bone = db.add(bone);
+    let mut brain = Material::new("brain", Vec3::new(0.85, 0.52, 0.55), 0.9);
+    brain.specular = 0.25;
+    brain.shininess = 30.0;
+    let brain = db.add(brain);
+    let mut metal = Material::new("implant", Vec3::new(0.25, 0.42, 0.85), 1.0);
+    metal.specular = 0.6;
+    metal.shininess = 60.0;
+    let metal = db.add(metal);
+    let mut steel = Material::new("probe", Vec3::new(0.75, 0.76, 0.8), 1.0);
+    steel.specular = 0.8;
+    steel.shininess = 80.0;
+    let steel = db.add(steel);
+    let cut = db.add(Material::new("cut", Vec3::ONE, 0.0));
+
+    let [e0, e1, e2, e3] = phantom::EDGES;
+    s.volume = Some(VolumeLayer {
+        grid,
+        labels: None,
+        classification: Classification::ranges(&[
+            Range { from: e0, to: e1, material: skin },
+            Range { from: e1, to: e2, material: bone },
+            Range { from: e2, to: e3, material: brain },
+        ]),
+        interpolation: Interpolation::Trilinear,
+    });
+    // The cutting object: a sphere opening the skull over the left forehead.
+    s.objects.push(SceneObject {
+        object: Arc::new(Sphere { center: Vec3::new(-48.0, -52.0, 62.0), radius: 55.0 }),
+        material: cut,
+        role: Role::Cutting { allow: vec![brain], visible: false },
+    });
+    s.objects.push(SceneObject {
+        object: Arc::new(Sphere { center: Vec3::new(125.0, -40.0, -40.0), radius: 26.0 }),
+        material: metal,
+        role: Role::Visible,
+    });
+    let probe = Mesh::tube(Vec3::new(-150.0, -150.0, 150.0), Vec3::new(-52.0, -58.0, 58.0), 3.5, 24)
+        .expect("a valid tube");
+    s.objects.push(SceneObject { object: Arc::new(probe), material: steel, role: Role::Visible });
+    s.lights.push(Light {
+        kind: LightKind::Directional { dir: Vec3::new(0.5, 0.8, -0.6).normalize() },
+        color: Vec3::ONE,
+        intensity: 1.0,
+        shadows: false,
+    });
+    s.camera = CameraDesc {
+        from: Vec3::new(-230.0, -500.0, 170.0),
+        at: Vec3::new(0.0, -10.0, 5.0),
+        up: Vec3::Z,
+        right: None,
+        fov_deg: 34.0,
+        roll_deg: 0.0,
+    };
+    s.settings.background = Vec3::new(0.02, 0.025, 0.04);
+    s
+}
+
+/// A scene for a bare volume file: three-class Otsu thresholds on the histogram give a
+/// semi-transparent "tissue" and a denser "dense" material; a three-quarter view that
+/// frames the whole volume; a headlight.
+pub fn auto_scene(grid: Arc<Grid>) -> Scene {
+    let (lo, hi) = grid.value_range();
+    let bins = 256usize;
+    let mut hist = vec![0u64; bins];
+    let scale = if hi > lo { bins as f32 / (hi - lo) } else { 0.0 };
+    for i in 0..grid.len() {
+        let v = grid.data.get(i);
+        if v.is_finite() {
+            hist[(((v - lo) * scale) as usize).min(bins - 1)] += 1;
+        }
+    }
+    let (t1, t2) = classify::otsu3(&hist, lo, hi + (hi - lo) / bins as f32);
+    let mut s = Scene::default();
+    let spacing = grid.spacing.min_element();
+    let mut tissue = Material::new("tissue", Vec3::new(0.9, 0.72, 0.6), 0.08);
+    tissue.unit_distance = spacing;
+    let tissue = s.materials.add(tissue);
+    let mut dense = Material::new("dense", Vec3::new(1.0, 0.96, 0.9), 0.6);
+    dense.unit_distance = spacing;
+    dense.specular = 0.3;
+    let dense = s.materials.add(dense);
+    let b = grid.bounds();
+    s.volume = Some(VolumeLayer {
+        labels: None,
+        classification: Classification::ranges(&[
+            Range { from: t1, to: t2, material: tissue },
+            Range { from: t2, to: f32::INFINITY, material: dense },
+        ]),
+        interpolation: Interpolation::Trilinear,
+        grid,
+    });
+    let fov = 30.0f32;
+    let radius = b.size().length() * 0.5;
+    let dist = radius / (fov.to_radians() * 0.5).sin() * 1.02;
+    let dir = Vec3::new(0.55, 1.0, 0.35).normalize();
+    s.camera = CameraDesc {
+        from: b.center() + dir * dist,
+        at: b.center(),
+        up: Vec3::Z,
+        right: None,
+        fov_deg: fov,
+        roll_deg: 0.0,
+    };
+    s.lights.push(Light { kind: LightKind::Headlight, color: Vec3::ONE, intensity: 1.0, shadows: false });
+    s
+}

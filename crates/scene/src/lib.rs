@@ -1,0 +1,215 @@
+//! What a frame is made of, as plain data: the [`MaterialDb`] shared by volume and
+//! geometry (paper §2: "optical material properties are stored in the same data base"),
+//! the classified [`VolumeLayer`], [`SceneObject`]s (visible or cutting), [`Light`]s, the
+//! camera and the [`Settings`]. Nothing here renders; `brewster-render` consumes a
+//! [`Scene`]. The embedded demo scene is built by [`demo`].
+
+mod demo;
+mod material;
+
+pub use demo::{auto_scene, demo, demo_with};
+pub use material::{Material, MaterialDb, Shading};
+
+pub use brewster_math::CameraDesc;
+pub use brewster_volume::{Classification, Grid, Interpolation, MaterialId, EMPTY};
+
+use brewster_geometry::Object;
+use brewster_math::Vec3;
+use serde::{Deserialize, Serialize};
+use std::sync::Arc;
+
+/// A classified volume: scalar data for values and gradients, optionally a separate
+/// label volume that decides the material.
+#[derive(Clone, Debug)]
+pub struct VolumeLayer {
+    /// The scalar voxels.
+    pub grid: Arc<Grid>,
+    /// A label volume of the same dimensions; when present it is classified instead of
+    /// `grid` (nearest label), and `grid` still supplies the shading gradients.
+    pub labels: Option<Arc<Grid>>,
+    /// Values (or labels) → materials.
+    pub classification: Classification,
+    /// Reconstruction between voxels.
+    pub interpolation: Interpolation,
+}
+
+/// What an object does in the scene.
+#[derive(Clone, Debug, PartialEq)]
+pub enum Role {
+    /// A visible surface with the object's material.
+    Visible,
+    /// A cutting object (paper §1): inside it only the listed materials exist, in volume
+    /// and geometry alike; `visible` also draws its surface with its material.
+    Cutting {
+        /// Materials allowed to remain inside.
+        allow: Vec<MaterialId>,
+        /// Draw the cutting object's own surface.
+        visible: bool,
+    },
+}
+
+/// A geometric object with its material and role.
+#[derive(Clone, Debug)]
+pub struct SceneObject {
+    /// The shape.
+    pub object: Arc<dyn Object>,
+    /// Its surface material.
+    pub material: MaterialId,
+    /// Visible or cutting.
+    pub role: Role,
+}
+
+/// Where a light comes from.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub enum LightKind {
+    /// Parallel light travelling along `dir`.
+    Directional {
+        /// Direction the light travels.
+        dir: Vec3,
+    },
+    /// A point light.
+    Point {
+        /// Its position.
+        position: Vec3,
+    },
+    /// A directional light from the eye along the viewing ray (VTK's headlight).
+    Headlight,
+}
+
+/// A light source.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Light {
+    /// Kind and placement.
+    pub kind: LightKind,
+    /// Linear RGB colour.
+    pub color: Vec3,
+    /// Scale of `color`.
+    pub intensity: f32,
+    /// Whether the light casts shadows (Shadow_Calculation runs only if one does).
+    pub shadows: bool,
+}
+
+/// How pixel values are encoded on output.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub enum Encoding {
+    /// sRGB transfer curve (the default: internal colour is linear).
+    #[default]
+    Srgb,
+    /// Linear values written as they are (matches VTK's output).
+    Linear,
+}
+
+/// Image and integration settings; every field has a default.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Settings {
+    /// Image width in pixels.
+    pub width: u32,
+    /// Image height in pixels.
+    pub height: u32,
+    /// Linear RGB background.
+    pub background: Vec3,
+    /// Volume sample distance in voxels (of the smallest spacing).
+    pub step: f32,
+    /// A ray ends when its transmittance falls below this (the transparency limit).
+    pub min_transmittance: f32,
+    /// Output encoding.
+    pub encoding: Encoding,
+}
+
+impl Default for Settings {
+    fn default() -> Self {
+        Settings {
+            width: 512,
+            height: 512,
+            background: Vec3::ZERO,
+            step: 0.5,
+            min_transmittance: 1.0 / 512.0,
+            encoding: Encoding::Srgb,
+        }
+    }
+}
+
+/// Why a scene cannot be rendered.
+#[derive(Debug, thiserror::Error, PartialEq)]
+pub enum SceneError {
+    /// A setting is out of its domain.
+    #[error("setting '{name}' = {value}: {why}")]
+    Setting {
+        /// The setting.
+        name: &'static str,
+        /// Its value.
+        value: String,
+        /// What is allowed.
+        why: &'static str,
+    },
+    /// An object or classification refers to a material id that does not exist.
+    #[error("material id {0} is not in the material database")]
+    UnknownMaterial(MaterialId),
+    /// Label volume and scalar volume differ in size.
+    #[error("label volume is {labels:?} voxels, the scalar volume {grid:?}")]
+    LabelDims {
+        /// Label dims.
+        labels: [usize; 3],
+        /// Scalar dims.
+        grid: [usize; 3],
+    },
+}
+
+/// Everything one frame needs.
+#[derive(Clone, Debug, Default)]
+pub struct Scene {
+    /// The shared material database.
+    pub materials: MaterialDb,
+    /// The volume, if any.
+    pub volume: Option<VolumeLayer>,
+    /// Geometric objects.
+    pub objects: Vec<SceneObject>,
+    /// Light sources.
+    pub lights: Vec<Light>,
+    /// The camera.
+    pub camera: CameraDesc,
+    /// Image and integration settings.
+    pub settings: Settings,
+}
+
+impl Scene {
+    /// Check every setting and reference; the renderer relies on this.
+    pub fn validate(&self) -> Result<(), SceneError> {
+        let s = &self.settings;
+        let bad = |name, value: String, why| Err(SceneError::Setting { name, value, why });
+        if s.width == 0 || s.height == 0 || s.width > 65536 || s.height > 65536 {
+            return bad("image", format!("{}×{}", s.width, s.height), "1 to 65536 pixels a side");
+        }
+        if !(s.step.is_finite() && s.step > 0.0) {
+            return bad("step", s.step.to_string(), "must be a positive number of voxels");
+        }
+        if !(0.0..1.0).contains(&s.min_transmittance) {
+            return bad("min_transmittance", s.min_transmittance.to_string(), "must be in [0, 1)");
+        }
+        if !s.background.is_finite() {
+            return bad("background", format!("{:?}", s.background), "must be finite");
+        }
+        let n = self.materials.len() as MaterialId;
+        for o in &self.objects {
+            if o.material >= n {
+                return Err(SceneError::UnknownMaterial(o.material));
+            }
+            if let Role::Cutting { allow, .. } = &o.role {
+                if let Some(&m) = allow.iter().find(|&&m| m >= n) {
+                    return Err(SceneError::UnknownMaterial(m));
+                }
+            }
+        }
+        if let Some(v) = &self.volume {
+            if let Some(m) = v.classification.materials().find(|&m| m >= n) {
+                return Err(SceneError::UnknownMaterial(m));
+            }
+            if let Some(l) = &v.labels {
+                if l.dims != v.grid.dims {
+                    return Err(SceneError::LabelDims { labels: l.dims, grid: v.grid.dims });
+                }
+            }
+        }
+        Ok(())
+    }
+}
