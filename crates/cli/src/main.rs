@@ -14,7 +14,11 @@ use std::process::ExitCode;
 use std::sync::Arc;
 
 #[derive(Parser)]
-#[command(name = "brewster", version, about = "Hybrid volume + geometry ray caster and render farm")]
+#[command(
+    name = "brewster",
+    version,
+    about = "Hybrid volume + geometry ray caster and render farm"
+)]
 struct Cli {
     #[command(subcommand)]
     command: Command,
@@ -79,7 +83,11 @@ struct RenderArgs {
 fn parse_vec3(s: &str) -> Result<Vec3, String> {
     let v: Vec<f32> = s
         .split(',')
-        .map(|t| t.trim().parse::<f32>().map_err(|_| format!("{t:?} is not a number")))
+        .map(|t| {
+            t.trim()
+                .parse::<f32>()
+                .map_err(|_| format!("{t:?} is not a number"))
+        })
         .collect::<Result<_, _>>()?;
     match v[..] {
         [x, y, z] => Ok(Vec3::new(x, y, z)),
@@ -90,7 +98,11 @@ fn parse_vec3(s: &str) -> Result<Vec3, String> {
 fn parse_dims(s: &str) -> Result<[usize; 3], String> {
     let v: Vec<usize> = s
         .split(',')
-        .map(|t| t.trim().parse::<usize>().map_err(|_| format!("{t:?} is not a whole number")))
+        .map(|t| {
+            t.trim()
+                .parse::<usize>()
+                .map_err(|_| format!("{t:?} is not a whole number"))
+        })
         .collect::<Result<_, _>>()?;
     match v[..] {
         [x, y, z] => Ok([x, y, z]),
@@ -125,20 +137,28 @@ fn load_scene(args: &RenderArgs) -> Result<Scene> {
         return Ok(brewster_scene::demo());
     };
     if input.extension().is_some_and(|e| e == "rhai") {
-        bail!("{}: scene scripts are not supported by this build yet", input.display());
+        bail!(
+            "{}: scene scripts are not supported by this build yet",
+            input.display()
+        );
     }
     let raw = match args.raw_dims {
         Some(dims) => Some(RawSpec {
             dims,
-            ty: FileType::parse(&args.raw_type)
-                .with_context(|| format!("--raw-type {:?} is not a known element type", args.raw_type))?,
+            ty: FileType::parse(&args.raw_type).with_context(|| {
+                format!("--raw-type {:?} is not a known element type", args.raw_type)
+            })?,
             big_endian: args.raw_big_endian,
             spacing: args.spacing.unwrap_or(Vec3::ONE),
             header_bytes: args.raw_header,
         }),
         None => None,
     };
-    let opts = LoadOptions { spacing: args.spacing, raw, slice_spacing: args.slice_spacing };
+    let opts = LoadOptions {
+        spacing: args.spacing,
+        raw,
+        slice_spacing: args.slice_spacing,
+    };
     let grid = load::load(input, &opts)?;
     tracing::info!(file = %input.display(), dims = ?grid.dims, spacing = ?grid.spacing, "volume loaded");
     Ok(brewster_scene::auto_scene(Arc::new(grid)))
@@ -165,7 +185,11 @@ fn render(args: RenderArgs) -> Result<()> {
         .unwrap_or_else(|| "frame".into());
     let mut renderer = Renderer::new(args.threads)?;
     let mut frame = renderer.render(&scene, &name)?;
-    let depth = if args.png16 { Depth::Sixteen } else { Depth::Eight };
+    let depth = if args.png16 {
+        Depth::Sixteen
+    } else {
+        Depth::Eight
+    };
     write_png(&args.output, &frame, scene.settings.encoding, depth)?;
     frame.stats.stage("write_image", StageState::Ran);
     tracing::info!(file = %args.output.display(), wall_s = frame.stats.wall_s, "image written");

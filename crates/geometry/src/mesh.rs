@@ -81,7 +81,10 @@ impl Mesh {
         for (t, tri) in triangles.iter().enumerate() {
             for &i in tri {
                 if i as usize >= positions.len() {
-                    return Err(MeshError::BadIndex { triangle: t, index: i });
+                    return Err(MeshError::BadIndex {
+                        triangle: t,
+                        index: i,
+                    });
                 }
             }
         }
@@ -135,12 +138,18 @@ impl Mesh {
 
     fn build(&mut self) {
         self.nodes.clear();
-        self.nodes.push(Node { aabb: Aabb::EMPTY, start: 0, count: self.order.len() as u32 });
+        self.nodes.push(Node {
+            aabb: Aabb::EMPTY,
+            start: 0,
+            count: self.order.len() as u32,
+        });
         let mut stack = vec![0usize];
         while let Some(ni) = stack.pop() {
             let (start, count) = (self.nodes[ni].start as usize, self.nodes[ni].count as usize);
             let ids = &self.order[start..start + count];
-            let aabb = ids.iter().fold(Aabb::EMPTY, |b, &t| b.union(&self.tri_bounds(t)));
+            let aabb = ids
+                .iter()
+                .fold(Aabb::EMPTY, |b, &t| b.union(&self.tri_bounds(t)));
             self.nodes[ni].aabb = aabb;
             if count <= LEAF {
                 continue;
@@ -149,7 +158,13 @@ impl Mesh {
                 .iter()
                 .fold(Aabb::EMPTY, |b, &t| b.grow(self.tri_bounds(t).center()));
             let ext = cb.size();
-            let axis = if ext.x >= ext.y && ext.x >= ext.z { 0 } else if ext.y >= ext.z { 1 } else { 2 };
+            let axis = if ext.x >= ext.y && ext.x >= ext.z {
+                0
+            } else if ext.y >= ext.z {
+                1
+            } else {
+                2
+            };
             if ext[axis] <= 0.0 {
                 continue;
             }
@@ -163,7 +178,11 @@ impl Mesh {
             self.order[start..start + count]
                 .select_nth_unstable_by(mid, |x, y| key(x).total_cmp(&key(y)));
             let left = self.nodes.len();
-            self.nodes.push(Node { aabb: Aabb::EMPTY, start: start as u32, count: mid as u32 });
+            self.nodes.push(Node {
+                aabb: Aabb::EMPTY,
+                start: start as u32,
+                count: mid as u32,
+            });
             self.nodes.push(Node {
                 aabb: Aabb::EMPTY,
                 start: (start + mid) as u32,
@@ -212,7 +231,8 @@ impl Object for Mesh {
             }
             if node.count > 0 {
                 for &tri in &self.order[node.start as usize..(node.start + node.count) as usize] {
-                    let [a, b, c] = self.triangles[tri as usize].map(|i| self.positions[i as usize]);
+                    let [a, b, c] =
+                        self.triangles[tri as usize].map(|i| self.positions[i as usize]);
                     if let Some((t, b1, b2)) = intersect_triangle(ray, a, b, c) {
                         if t > t_min && t < t_max {
                             out.push(self.hit(tri, t, b1, b2));
@@ -257,6 +277,12 @@ mod tests {
     #[test]
     fn bad_index_is_an_error() {
         let e = Mesh::new(vec![Vec3::ZERO; 3], vec![[0, 1, 3]], None, None).unwrap_err();
-        assert_eq!(e, MeshError::BadIndex { triangle: 0, index: 3 });
+        assert_eq!(
+            e,
+            MeshError::BadIndex {
+                triangle: 0,
+                index: 3
+            }
+        );
     }
 }

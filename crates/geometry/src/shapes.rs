@@ -47,7 +47,10 @@ impl Sphere {
 
 impl Object for Sphere {
     fn bounds(&self) -> Aabb {
-        Aabb::new(self.center - Vec3::splat(self.radius), self.center + Vec3::splat(self.radius))
+        Aabb::new(
+            self.center - Vec3::splat(self.radius),
+            self.center + Vec3::splat(self.radius),
+        )
     }
 
     fn intersect(&self, ray: &Ray, t_min: f32, t_max: f32, out: &mut Vec<SurfaceHit>) {
@@ -201,8 +204,14 @@ impl Object for Triangle {
     fn intersect(&self, ray: &Ray, t_min: f32, t_max: f32, out: &mut Vec<SurfaceHit>) {
         if let Some((t, b1, b2)) = intersect_triangle(ray, self.v[0], self.v[1], self.v[2]) {
             if t > t_min && t < t_max {
-                let n = (self.v[1] - self.v[0]).cross(self.v[2] - self.v[0]).normalize_or_zero();
-                out.push(SurfaceHit { t, normal: n, uv: Vec2::new(b1, b2) });
+                let n = (self.v[1] - self.v[0])
+                    .cross(self.v[2] - self.v[0])
+                    .normalize_or_zero();
+                out.push(SurfaceHit {
+                    t,
+                    normal: n,
+                    uv: Vec2::new(b1, b2),
+                });
             }
         }
     }
@@ -240,7 +249,9 @@ pub fn intersect_triangle(ray: &Ray, a: Vec3, b: Vec3, c: Vec3) -> Option<(f32, 
     let mut w = bx * ay - by * ax;
     if u == 0.0 || v == 0.0 || w == 0.0 {
         // Fall back to double precision on edges, as the paper recommends.
-        let (ax, ay, bx, by, cx, cy) = (ax as f64, ay as f64, bx as f64, by as f64, cx as f64, cy as f64);
+        let (ax, ay, bx, by, cx, cy) = (
+            ax as f64, ay as f64, bx as f64, by as f64, cx as f64, cy as f64,
+        );
         u = (cx * by - cy * bx) as f32;
         v = (ax * cy - ay * cx) as f32;
         w = (bx * ay - by * ax) as f32;
@@ -268,7 +279,10 @@ mod tests {
 
     #[test]
     fn sphere_centre_ray_hits_at_distance_minus_and_plus_radius() {
-        let s = Sphere { center: Vec3::new(0.0, 0.0, 10.0), radius: 2.0 };
+        let s = Sphere {
+            center: Vec3::new(0.0, 0.0, 10.0),
+            radius: 2.0,
+        };
         let r = Ray::new(Vec3::ZERO, Vec3::Z);
         let mut hits = Vec::new();
         s.intersect(&r, 0.0, f32::INFINITY, &mut hits);
@@ -282,7 +296,10 @@ mod tests {
 
     #[test]
     fn huge_far_sphere_is_hit_accurately() {
-        let s = Sphere { center: Vec3::new(0.0, 0.0, 1.0e6), radius: 1.0e5 };
+        let s = Sphere {
+            center: Vec3::new(0.0, 0.0, 1.0e6),
+            radius: 1.0e5,
+        };
         let r = Ray::new(Vec3::ZERO, Vec3::Z);
         let (t0, t1) = s.roots(&r).unwrap();
         assert!((t0 - 9.0e5).abs() < 1.0 && (t1 - 1.1e6).abs() < 1.0);
@@ -290,7 +307,9 @@ mod tests {
 
     #[test]
     fn ray_from_inside_a_box_has_interval_from_zero() {
-        let b = Cuboid { aabb: Aabb::new(Vec3::splat(-1.0), Vec3::splat(1.0)) };
+        let b = Cuboid {
+            aabb: Aabb::new(Vec3::splat(-1.0), Vec3::splat(1.0)),
+        };
         let mut iv = Vec::new();
         b.intervals(&Ray::new(Vec3::ZERO, Vec3::X), &mut iv);
         assert_eq!(iv, vec![(0.0, 1.0)]);
@@ -298,7 +317,10 @@ mod tests {
 
     #[test]
     fn half_space_plane_intervals() {
-        let p = Plane { point: Vec3::ZERO, normal: Vec3::Z };
+        let p = Plane {
+            point: Vec3::ZERO,
+            normal: Vec3::Z,
+        };
         let mut iv = Vec::new();
         p.intervals(&Ray::new(Vec3::new(0.0, 0.0, 5.0), -Vec3::Z), &mut iv);
         assert_eq!(iv, vec![(5.0, f32::INFINITY)]);
@@ -306,7 +328,9 @@ mod tests {
 
     #[test]
     fn triangle_hit_and_barycentrics() {
-        let tri = Triangle { v: [Vec3::ZERO, Vec3::X, Vec3::Y] };
+        let tri = Triangle {
+            v: [Vec3::ZERO, Vec3::X, Vec3::Y],
+        };
         let r = Ray::new(Vec3::new(0.25, 0.25, -1.0), Vec3::Z);
         let (t, b1, b2) = intersect_triangle(&r, tri.v[0], tri.v[1], tri.v[2]).unwrap();
         assert!((t - 1.0).abs() < 1e-6 && (b1 - 0.25).abs() < 1e-6 && (b2 - 0.25).abs() < 1e-6);

@@ -194,7 +194,9 @@ impl View {
     /// The primary ray through continuous pixel position `(px, py)`.
     #[inline]
     pub fn ray(&self, px: f32, py: f32) -> Ray {
-        let p = self.screen_to_world.transform_point3(self.screen_point(px, py));
+        let p = self
+            .screen_to_world
+            .transform_point3(self.screen_point(px, py));
         Ray::new(self.eye, p - self.eye)
     }
 
@@ -291,9 +293,13 @@ mod tests {
 
     #[test]
     fn ray_through_projected_point_hits_it() {
-        let v = cam(Vec3::new(30.0, -200.0, 40.0), Vec3::new(5.0, 5.0, 5.0), Vec3::Z)
-            .view(200, 150)
-            .unwrap();
+        let v = cam(
+            Vec3::new(30.0, -200.0, 40.0),
+            Vec3::new(5.0, 5.0, 5.0),
+            Vec3::Z,
+        )
+        .view(200, 150)
+        .unwrap();
         let p = Vec3::new(20.0, 10.0, -15.0);
         let (x, y, _) = v.project(p).unwrap();
         let r = v.ray(x, y);
@@ -310,7 +316,11 @@ mod tests {
         ] {
             let v = cam(from, at, Vec3::Z).view(32, 32).unwrap();
             let d = (at - from).normalize();
-            assert!((v.forward() - d).length() < 1e-5, "{:?} vs {d:?}", v.forward());
+            assert!(
+                (v.forward() - d).length() < 1e-5,
+                "{:?} vs {d:?}",
+                v.forward()
+            );
             assert!((v.ray(16.0, 16.0).dir - d).length() < 1e-5);
             let up = v.screen_to_world.transform_vector3(Vec3::Y);
             assert!(up.dot(Vec3::Z) >= -1e-6, "screen up must not point down");

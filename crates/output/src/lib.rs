@@ -43,7 +43,11 @@ pub enum Depth {
 /// The sRGB transfer curve for a linear value in `[0, 1]`.
 #[inline]
 pub fn srgb_encode(v: f32) -> f32 {
-    let v = if v.is_finite() { v.clamp(0.0, 1.0) } else { 0.0 };
+    let v = if v.is_finite() {
+        v.clamp(0.0, 1.0)
+    } else {
+        0.0
+    };
     if v <= 0.003_130_8 {
         12.92 * v
     } else {
@@ -57,7 +61,13 @@ pub fn encode(c: Vec3, enc: Encoding) -> Vec3 {
     match enc {
         Encoding::Srgb => Vec3::new(srgb_encode(c.x), srgb_encode(c.y), srgb_encode(c.z)),
         Encoding::Linear => {
-            let f = |v: f32| if v.is_finite() { v.clamp(0.0, 1.0) } else { 0.0 };
+            let f = |v: f32| {
+                if v.is_finite() {
+                    v.clamp(0.0, 1.0)
+                } else {
+                    0.0
+                }
+            };
             Vec3::new(f(c.x), f(c.y), f(c.z))
         }
     }
@@ -76,7 +86,12 @@ pub fn rgb8(frame: &Frame, enc: Encoding) -> Vec<u8> {
 }
 
 /// Write `frame` as an RGB PNG.
-pub fn write_png(path: &Path, frame: &Frame, enc: Encoding, depth: Depth) -> Result<(), OutputError> {
+pub fn write_png(
+    path: &Path,
+    frame: &Frame,
+    enc: Encoding,
+    depth: Depth,
+) -> Result<(), OutputError> {
     let (w, h) = (frame.width, frame.height);
     let bytes = match depth {
         Depth::Eight => {
@@ -92,7 +107,8 @@ pub fn write_png(path: &Path, frame: &Frame, enc: Encoding, depth: Depth) -> Res
                     [e.x as u16, e.y as u16, e.z as u16]
                 })
                 .collect();
-            let buf = image::ImageBuffer::<image::Rgb<u16>, _>::from_raw(w, h, data).expect("buffer size");
+            let buf = image::ImageBuffer::<image::Rgb<u16>, _>::from_raw(w, h, data)
+                .expect("buffer size");
             encode_png(path, image::DynamicImage::ImageRgb16(buf))?
         }
     };
@@ -101,21 +117,28 @@ pub fn write_png(path: &Path, frame: &Frame, enc: Encoding, depth: Depth) -> Res
 
 fn encode_png(path: &Path, img: image::DynamicImage) -> Result<Vec<u8>, OutputError> {
     let mut out = std::io::Cursor::new(Vec::new());
-    img.write_to(&mut out, image::ImageFormat::Png).map_err(|e| OutputError::Encode {
-        path: path.to_owned(),
-        message: e.to_string(),
-    })?;
+    img.write_to(&mut out, image::ImageFormat::Png)
+        .map_err(|e| OutputError::Encode {
+            path: path.to_owned(),
+            message: e.to_string(),
+        })?;
     Ok(out.into_inner())
 }
 
 /// Write `bytes` to `path` through a temporary file in the same directory and a rename.
 pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), OutputError> {
-    let io = |source| OutputError::Io { path: path.to_owned(), source };
+    let io = |source| OutputError::Io {
+        path: path.to_owned(),
+        source,
+    };
     let dir = match path.parent() {
         Some(d) if !d.as_os_str().is_empty() => d,
         _ => Path::new("."),
     };
-    let name = path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
+    let name = path
+        .file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_default();
     let mut tmp = tempfile::Builder::new()
         .prefix(&format!(".{name}."))
         .suffix(".tmp")

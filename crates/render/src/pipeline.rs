@@ -53,7 +53,9 @@ impl Renderer {
         let (view, mut zb) = global_startup(scene, &mut stats)?;
         z_buffer_irrelevant(&mut stats);
         shadow_calculation(scene, &mut stats);
-        let counters = self.pool.install(|| scan_data(&ps, vol.as_deref(), &view, &mut zb, &mut stats));
+        let counters = self
+            .pool
+            .install(|| scan_data(&ps, vol.as_deref(), &view, &mut zb, &mut stats));
         let frame = z_buffer_terminated(&ps, &zb, &mut stats);
         global_cleanup(zb, &mut stats);
 
@@ -119,7 +121,9 @@ fn z_buffer_irrelevant(stats: &mut FrameStats) {
 fn shadow_calculation(scene: &Scene, stats: &mut FrameStats) {
     let _s = info_span!("shadow_calculation").entered();
     if scene.lights.iter().any(|l| l.shadows) {
-        tracing::warn!("shadow-casting lights are lit without shadows: shadow maps are not built yet");
+        tracing::warn!(
+            "shadow-casting lights are lit without shadows: shadow maps are not built yet"
+        );
     }
     stats.stage("shadow_calculation", StageState::Skipped);
 }
@@ -208,7 +212,11 @@ fn z_buffer_terminated(ps: &PreparedScene, zb: &ZBuffer, stats: &mut FrameStats)
     Frame {
         width: zb.width,
         height: zb.height,
-        color: zb.entries.iter().map(|e| e.resolve(ps.background)).collect(),
+        color: zb
+            .entries
+            .iter()
+            .map(|e| e.resolve(ps.background))
+            .collect(),
         alpha: zb.entries.iter().map(|e| 1.0 - e.transmittance).collect(),
         depth: zb.entries.iter().map(|e| e.depth).collect(),
         stats: FrameStats::new("", 0, 0),

@@ -75,7 +75,12 @@ pub(crate) fn volume_key(scene: &Scene, step: f32) -> Option<VolumeKey> {
 }
 
 impl PreparedVolume {
-    pub fn new(scene: &Scene, materials: &[MaterialInfo], step: f32, key: VolumeKey) -> Option<Self> {
+    pub fn new(
+        scene: &Scene,
+        materials: &[MaterialInfo],
+        step: f32,
+        key: VolumeKey,
+    ) -> Option<Self> {
         let v = scene.volume.as_ref()?;
         let g = &v.grid;
         let class = v.classification.clone();
@@ -84,7 +89,11 @@ impl PreparedVolume {
             .map(|c| {
                 let m = class.cell_material(c);
                 let sigma = materials.get(m as usize).map_or(0.0, |i| i.sigma);
-                CellInfo { material: m, sigma, alpha_step: 1.0 - (-sigma * step).exp() }
+                CellInfo {
+                    material: m,
+                    sigma,
+                    alpha_step: 1.0 - (-sigma * step).exp(),
+                }
             })
             .collect();
         Some(PreparedVolume {
@@ -164,7 +173,10 @@ pub(crate) struct PreparedScene {
 
 /// World-unit sample distance of a scene.
 pub(crate) fn world_step(scene: &Scene) -> f32 {
-    let base = scene.volume.as_ref().map_or(1.0, |v| v.grid.spacing.min_element());
+    let base = scene
+        .volume
+        .as_ref()
+        .map_or(1.0, |v| v.grid.spacing.min_element());
     scene.settings.step * base
 }
 
@@ -222,7 +234,11 @@ impl PreparedScene {
                             *x = true;
                         }
                     }
-                    cuts.push(PreparedCut { object: o.object.clone(), bounds, allow: mask });
+                    cuts.push(PreparedCut {
+                        object: o.object.clone(),
+                        bounds,
+                        allow: mask,
+                    });
                     if *visible {
                         surfaces.push(PreparedObject {
                             object: o.object.clone(),

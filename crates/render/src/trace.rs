@@ -104,9 +104,17 @@ pub(crate) fn trace_ray(
     counters.rays += 1;
     collect_hits(ps, ray, scratch, counters);
     collect_cuts(ps, ray, scratch, counters);
-    let Scratch { hits, spans, crossings, .. } = scratch;
+    let Scratch {
+        hits,
+        spans,
+        crossings,
+        ..
+    } = scratch;
     let (q0, dq) = match vol {
-        Some(v) => ((ray.origin - v.origin) * v.inv_spacing, ray.dir * v.inv_spacing),
+        Some(v) => (
+            (ray.origin - v.origin) * v.inv_spacing,
+            ray.dir * v.inv_spacing,
+        ),
         None => (Vec3::ZERO, Vec3::ZERO),
     };
     let mut tr = Tracer {
@@ -224,7 +232,14 @@ impl Tracer<'_> {
         let q = self.q0 + self.dq * t;
         let (value, cell) = vol.value_and_cell(q);
         self.counters.volume_samples += 1;
-        Sample { t, q, value, cell, color: None, normal: None }
+        Sample {
+            t,
+            q,
+            value,
+            cell,
+            color: None,
+            normal: None,
+        }
     }
 
     /// Composite every surface crossing before `t_lim` (in order).
@@ -245,8 +260,19 @@ impl Tracer<'_> {
         if m.surface_alpha <= 0.0 {
             return;
         }
-        let n = if h.normal.dot(self.ray.dir) > 0.0 { -h.normal } else { h.normal };
-        let col = shade(m, Some(n), self.ray.dir, self.ray.at(h.t), &self.ps.lights, false);
+        let n = if h.normal.dot(self.ray.dir) > 0.0 {
+            -h.normal
+        } else {
+            h.normal
+        };
+        let col = shade(
+            m,
+            Some(n),
+            self.ray.dir,
+            self.ray.at(h.t),
+            &self.ps.lights,
+            false,
+        );
         self.entry.surface(col, m.surface_alpha, h.t);
     }
 
@@ -270,7 +296,11 @@ impl Tracer<'_> {
             }
         }
         let m = &self.ps.materials[vol.cell(cell).material as usize];
-        let n = if m.phong && !self.ps.lights.is_empty() { self.normal(s) } else { None };
+        let n = if m.phong && !self.ps.lights.is_empty() {
+            self.normal(s)
+        } else {
+            None
+        };
         let c = shade(m, n, self.ray.dir, self.ray.at(s.t), &self.ps.lights, true);
         if own {
             s.color = Some(c);
@@ -313,7 +343,10 @@ impl Tracer<'_> {
                 cell = xs[xi].1;
                 xi += 1;
             }
-            while self.hi < self.hits.len() && self.hits[self.hi].t <= t && self.hits[self.hi].t < tb {
+            while self.hi < self.hits.len()
+                && self.hits[self.hi].t <= t
+                && self.hits[self.hi].t < tb
+            {
                 self.surface(self.hi);
                 self.hi += 1;
                 if self.done() {
@@ -364,7 +397,10 @@ impl Tracer<'_> {
         }
         let len = t1 - t0;
         let (c, alpha) = if len == b.t - a.t {
-            ((self.color(a, cell) + self.color(b, cell)) * 0.5, ci.alpha_step)
+            (
+                (self.color(a, cell) + self.color(b, cell)) * 0.5,
+                ci.alpha_step,
+            )
         } else {
             let mid = 0.5 * (t0 + t1);
             let q = self.q0 + self.dq * mid;

@@ -75,7 +75,11 @@ pub struct ZBuffer {
 impl ZBuffer {
     /// A fresh buffer.
     pub fn new(width: u32, height: u32) -> ZBuffer {
-        ZBuffer { width, height, entries: vec![Entry::default(); width as usize * height as usize] }
+        ZBuffer {
+            width,
+            height,
+            entries: vec![Entry::default(); width as usize * height as usize],
+        }
     }
 }
 
@@ -96,7 +100,12 @@ mod tests {
             last = e.transmittance;
         }
         let expect = (-sigma * 1000.0).exp();
-        assert!((e.transmittance - expect).abs() < 1e-4, "{} vs {}", e.transmittance, expect);
+        assert!(
+            (e.transmittance - expect).abs() < 1e-4,
+            "{} vs {}",
+            e.transmittance,
+            expect
+        );
         assert!((e.color.x + e.transmittance - 1.0).abs() < 1e-3);
     }
 }

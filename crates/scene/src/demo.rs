@@ -44,28 +44,60 @@ pub fn demo_with(grid: Arc<Grid>) -> Scene {
         grid,
         labels: None,
         classification: Classification::ranges(&[
-            Range { from: e0, to: e1, material: skin },
-            Range { from: e1, to: e2, material: bone },
-            Range { from: e2, to: e3, material: brain },
+            Range {
+                from: e0,
+                to: e1,
+                material: skin,
+            },
+            Range {
+                from: e1,
+                to: e2,
+                material: bone,
+            },
+            Range {
+                from: e2,
+                to: e3,
+                material: brain,
+            },
         ]),
         interpolation: Interpolation::Trilinear,
     });
     // The cutting object: a sphere opening the skull over the left forehead.
     s.objects.push(SceneObject {
-        object: Arc::new(Sphere { center: Vec3::new(-48.0, -52.0, 62.0), radius: 55.0 }),
+        object: Arc::new(Sphere {
+            center: Vec3::new(-48.0, -52.0, 62.0),
+            radius: 55.0,
+        }),
         material: cut,
-        role: Role::Cutting { allow: vec![brain], visible: false },
+        role: Role::Cutting {
+            allow: vec![brain],
+            visible: false,
+        },
     });
     s.objects.push(SceneObject {
-        object: Arc::new(Sphere { center: Vec3::new(125.0, -40.0, -40.0), radius: 26.0 }),
+        object: Arc::new(Sphere {
+            center: Vec3::new(125.0, -40.0, -40.0),
+            radius: 26.0,
+        }),
         material: metal,
         role: Role::Visible,
     });
-    let probe = Mesh::tube(Vec3::new(-150.0, -150.0, 150.0), Vec3::new(-52.0, -58.0, 58.0), 3.5, 24)
-        .expect("a valid tube");
-    s.objects.push(SceneObject { object: Arc::new(probe), material: steel, role: Role::Visible });
+    let probe = Mesh::tube(
+        Vec3::new(-150.0, -150.0, 150.0),
+        Vec3::new(-52.0, -58.0, 58.0),
+        3.5,
+        24,
+    )
+    .expect("a valid tube");
+    s.objects.push(SceneObject {
+        object: Arc::new(probe),
+        material: steel,
+        role: Role::Visible,
+    });
     s.lights.push(Light {
-        kind: LightKind::Directional { dir: Vec3::new(0.5, 0.8, -0.6).normalize() },
+        kind: LightKind::Directional {
+            dir: Vec3::new(0.5, 0.8, -0.6).normalize(),
+        },
         color: Vec3::ONE,
         intensity: 1.0,
         shadows: false,
@@ -89,7 +121,11 @@ pub fn auto_scene(grid: Arc<Grid>) -> Scene {
     let (lo, hi) = grid.value_range();
     let bins = 256usize;
     let mut hist = vec![0u64; bins];
-    let scale = if hi > lo { bins as f32 / (hi - lo) } else { 0.0 };
+    let scale = if hi > lo {
+        bins as f32 / (hi - lo)
+    } else {
+        0.0
+    };
     for i in 0..grid.len() {
         let v = grid.data.get(i);
         if v.is_finite() {
@@ -110,8 +146,16 @@ pub fn auto_scene(grid: Arc<Grid>) -> Scene {
     s.volume = Some(VolumeLayer {
         labels: None,
         classification: Classification::ranges(&[
-            Range { from: t1, to: t2, material: tissue },
-            Range { from: t2, to: f32::INFINITY, material: dense },
+            Range {
+                from: t1,
+                to: t2,
+                material: tissue,
+            },
+            Range {
+                from: t2,
+                to: f32::INFINITY,
+                material: dense,
+            },
         ]),
         interpolation: Interpolation::Trilinear,
         grid,
@@ -128,6 +172,11 @@ pub fn auto_scene(grid: Arc<Grid>) -> Scene {
         fov_deg: fov,
         roll_deg: 0.0,
     };
-    s.lights.push(Light { kind: LightKind::Headlight, color: Vec3::ONE, intensity: 1.0, shadows: false });
+    s.lights.push(Light {
+        kind: LightKind::Headlight,
+        color: Vec3::ONE,
+        intensity: 1.0,
+        shadows: false,
+    });
     s
 }

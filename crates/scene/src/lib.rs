@@ -178,16 +178,32 @@ impl Scene {
         let s = &self.settings;
         let bad = |name, value: String, why| Err(SceneError::Setting { name, value, why });
         if s.width == 0 || s.height == 0 || s.width > 65536 || s.height > 65536 {
-            return bad("image", format!("{}×{}", s.width, s.height), "1 to 65536 pixels a side");
+            return bad(
+                "image",
+                format!("{}×{}", s.width, s.height),
+                "1 to 65536 pixels a side",
+            );
         }
         if !(s.step.is_finite() && s.step > 0.0) {
-            return bad("step", s.step.to_string(), "must be a positive number of voxels");
+            return bad(
+                "step",
+                s.step.to_string(),
+                "must be a positive number of voxels",
+            );
         }
         if !(0.0..1.0).contains(&s.min_transmittance) {
-            return bad("min_transmittance", s.min_transmittance.to_string(), "must be in [0, 1)");
+            return bad(
+                "min_transmittance",
+                s.min_transmittance.to_string(),
+                "must be in [0, 1)",
+            );
         }
         if !s.background.is_finite() {
-            return bad("background", format!("{:?}", s.background), "must be finite");
+            return bad(
+                "background",
+                format!("{:?}", s.background),
+                "must be finite",
+            );
         }
         let n = self.materials.len() as MaterialId;
         for o in &self.objects {
@@ -206,7 +222,10 @@ impl Scene {
             }
             if let Some(l) = &v.labels {
                 if l.dims != v.grid.dims {
-                    return Err(SceneError::LabelDims { labels: l.dims, grid: v.grid.dims });
+                    return Err(SceneError::LabelDims {
+                        labels: l.dims,
+                        grid: v.grid.dims,
+                    });
                 }
             }
         }

@@ -74,7 +74,9 @@ impl Default for MaterialDb {
     fn default() -> Self {
         let mut empty = Material::new("empty", Vec3::ZERO, 0.0);
         empty.shading = Shading::None;
-        MaterialDb { materials: vec![empty] }
+        MaterialDb {
+            materials: vec![empty],
+        }
     }
 }
 
@@ -100,7 +102,9 @@ impl MaterialDb {
 
     /// The material with id `id` (the empty material for unknown ids).
     pub fn get(&self, id: MaterialId) -> &Material {
-        self.materials.get(id as usize).unwrap_or(&self.materials[0])
+        self.materials
+            .get(id as usize)
+            .unwrap_or(&self.materials[0])
     }
 
     /// Number of materials including "empty".

@@ -180,9 +180,21 @@ mod tests {
 
     fn c() -> Classification {
         Classification::ranges(&[
-            Range { from: 40.0, to: 120.0, material: 1 },
-            Range { from: 120.0, to: 200.0, material: 2 },
-            Range { from: 200.0, to: 256.0, material: 3 },
+            Range {
+                from: 40.0,
+                to: 120.0,
+                material: 1,
+            },
+            Range {
+                from: 120.0,
+                to: 200.0,
+                material: 2,
+            },
+            Range {
+                from: 200.0,
+                to: 256.0,
+                material: 3,
+            },
         ])
     }
 
@@ -202,8 +214,16 @@ mod tests {
     #[test]
     fn first_listed_range_wins_on_overlap() {
         let c = Classification::ranges(&[
-            Range { from: 0.0, to: 10.0, material: 5 },
-            Range { from: 5.0, to: 20.0, material: 6 },
+            Range {
+                from: 0.0,
+                to: 10.0,
+                material: 5,
+            },
+            Range {
+                from: 5.0,
+                to: 20.0,
+                material: 6,
+            },
         ]);
         assert_eq!(c.material(7.0), 5);
         assert_eq!(c.material(12.0), 6);

@@ -111,7 +111,10 @@ impl Grid {
         path: &Path,
     ) -> Result<Grid, VolumeError> {
         if dims.contains(&0) {
-            return Err(VolumeError::format(path, format!("empty volume: dimensions {dims:?}")));
+            return Err(VolumeError::format(
+                path,
+                format!("empty volume: dimensions {dims:?}"),
+            ));
         }
         let n = dims[0]
             .checked_mul(dims[1])
@@ -120,7 +123,10 @@ impl Grid {
         if n != data.len() {
             return Err(VolumeError::format(
                 path,
-                format!("dimensions {dims:?} need {n} voxels, data has {}", data.len()),
+                format!(
+                    "dimensions {dims:?} need {n} voxels, data has {}",
+                    data.len()
+                ),
             ));
         }
         if !(spacing.is_finite() && spacing.min_element() > 0.0) {
@@ -130,7 +136,10 @@ impl Grid {
             ));
         }
         if !origin.is_finite() {
-            return Err(VolumeError::format(path, format!("origin {origin:?} is not finite")));
+            return Err(VolumeError::format(
+                path,
+                format!("origin {origin:?} is not finite"),
+            ));
         }
         Ok(Grid {
             dims,

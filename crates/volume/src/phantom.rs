@@ -112,7 +112,11 @@ pub fn value(p: Vec3) -> f32 {
 pub fn head(dims: [usize; 3], spacing: f32) -> Grid {
     use rayon::prelude::*;
     let sp = Vec3::splat(spacing);
-    let extent = Vec3::new((dims[0] - 1) as f32, (dims[1] - 1) as f32, (dims[2] - 1) as f32) * sp;
+    let extent = Vec3::new(
+        (dims[0] - 1) as f32,
+        (dims[1] - 1) as f32,
+        (dims[2] - 1) as f32,
+    ) * sp;
     let origin = -extent * 0.5 + Vec3::new(0.0, -4.0, -10.0);
     let slice = dims[0] * dims[1];
     let mut data = vec![0.0f32; slice * dims[2]];

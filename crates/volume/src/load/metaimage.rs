@@ -43,7 +43,10 @@ pub fn load_metaimage(path: &Path) -> Result<Grid, VolumeError> {
         let Some((k, v)) = text.split_once('=') else {
             return Err(VolumeError::format(
                 path,
-                format!("MetaImage header line {:?} is not 'Key = Value'", truncate(text)),
+                format!(
+                    "MetaImage header line {:?} is not 'Key = Value'",
+                    truncate(text)
+                ),
             ));
         };
         let k = k.trim().to_ascii_lowercase();
@@ -61,7 +64,10 @@ pub fn load_metaimage(path: &Path) -> Result<Grid, VolumeError> {
                 v.split_whitespace()
                     .map(|t| {
                         t.parse::<f64>().map_err(|_| {
-                            VolumeError::format(path, format!("MetaImage {k}: {t:?} is not a number"))
+                            VolumeError::format(
+                                path,
+                                format!("MetaImage {k}: {t:?} is not a number"),
+                            )
                         })
                     })
                     .collect()
@@ -80,8 +86,15 @@ pub fn load_metaimage(path: &Path) -> Result<Grid, VolumeError> {
     let nd = ndims as usize;
     let dim_size = nums("dimsize")?
         .ok_or_else(|| VolumeError::format(path, "MetaImage header has no DimSize"))?;
-    if dim_size.len() != nd || dim_size.iter().any(|&d| !(d >= 1.0 && d <= 1e9 && d.fract() == 0.0)) {
-        return Err(VolumeError::format(path, format!("MetaImage DimSize {dim_size:?} is invalid")));
+    if dim_size.len() != nd
+        || dim_size
+            .iter()
+            .any(|&d| !((1.0..=1e9).contains(&d) && d.fract() == 0.0))
+    {
+        return Err(VolumeError::format(
+            path,
+            format!("MetaImage DimSize {dim_size:?} is invalid"),
+        ));
     }
     let mut dims = [1usize; 3];
     for a in 0..nd {
@@ -131,30 +144,35 @@ pub fn load_metaimage(path: &Path) -> Result<Grid, VolumeError> {
     let size = data_size(dims, ty, path)?;
     let data_file = get("elementdatafile").unwrap_or("LOCAL");
 
-    let (mut source, source_path): (Box<dyn Read>, PathBuf) = if data_file.eq_ignore_ascii_case("LOCAL") {
-        (Box::new(reader), path.to_owned())
-    } else if data_file.eq_ignore_ascii_case("LIST") || data_file.contains('%') {
-        return Err(VolumeError::Unsupported {
-            path: path.to_owned(),
-            what: "MetaImage with a list or pattern of data files".into(),
-        });
-    } else {
-        let p = path.parent().unwrap_or(Path::new(".")).join(data_file);
-        let mut f = File::open(&p).map_err(|e| VolumeError::io(&p, e))?;
-        let header_size = nums("headersize")?.and_then(|v| v.first().copied()).unwrap_or(0.0);
-        if header_size == -1.0 && !compressed {
-            let len = f.metadata().map_err(|e| VolumeError::io(&p, e))?.len();
-            let skip = len.checked_sub(size as u64).ok_or(VolumeError::Truncated {
-                path: p.clone(),
-                expected: size as u64,
-                found: len,
-            })?;
-            f.seek(SeekFrom::Start(skip)).map_err(|e| VolumeError::io(&p, e))?;
-        } else if header_size > 0.0 {
-            f.seek(SeekFrom::Start(header_size as u64)).map_err(|e| VolumeError::io(&p, e))?;
-        }
-        (Box::new(BufReader::new(f)), p)
-    };
+    let (mut source, source_path): (Box<dyn Read>, PathBuf) =
+        if data_file.eq_ignore_ascii_case("LOCAL") {
+            (Box::new(reader), path.to_owned())
+        } else if data_file.eq_ignore_ascii_case("LIST") || data_file.contains('%') {
+            return Err(VolumeError::Unsupported {
+                path: path.to_owned(),
+                what: "MetaImage with a list or pattern of data files".into(),
+            });
+        } else {
+            let p = path.parent().unwrap_or(Path::new(".")).join(data_file);
+            let mut f = File::open(&p).map_err(|e| VolumeError::io(&p, e))?;
+            let header_size = nums("headersize")?
+                .and_then(|v| v.first().copied())
+                .unwrap_or(0.0);
+            if header_size == -1.0 && !compressed {
+                let len = f.metadata().map_err(|e| VolumeError::io(&p, e))?.len();
+                let skip = len.checked_sub(size as u64).ok_or(VolumeError::Truncated {
+                    path: p.clone(),
+                    expected: size as u64,
+                    found: len,
+                })?;
+                f.seek(SeekFrom::Start(skip))
+                    .map_err(|e| VolumeError::io(&p, e))?;
+            } else if header_size > 0.0 {
+                f.seek(SeekFrom::Start(header_size as u64))
+                    .map_err(|e| VolumeError::io(&p, e))?;
+            }
+            (Box::new(BufReader::new(f)), p)
+        };
     let bytes = if compressed {
         read_voxels(ZlibDecoder::new(&mut source), size, &source_path).map_err(|e| match e {
             VolumeError::Io { path, source } => VolumeError::format(

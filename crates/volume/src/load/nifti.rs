@@ -37,7 +37,10 @@ pub fn load_nifti(path: &Path) -> Result<Grid, VolumeError> {
     }
     let ndim = header.dim[0] as usize;
     if !(1..=7).contains(&ndim) {
-        return Err(VolumeError::format(path, format!("dim[0] = {ndim} is not in 1..7")));
+        return Err(VolumeError::format(
+            path,
+            format!("dim[0] = {ndim} is not in 1..7"),
+        ));
     }
     let mut dims = [1usize; 3];
     for (a, d) in dims.iter_mut().enumerate().take(ndim.min(3)) {
@@ -73,7 +76,10 @@ pub fn load_nifti(path: &Path) -> Result<Grid, VolumeError> {
     }
     let offset = header.vox_offset;
     if !(offset.is_finite() && offset >= 348.0) {
-        return Err(VolumeError::format(path, format!("vox_offset {offset} is before the data")));
+        return Err(VolumeError::format(
+            path,
+            format!("vox_offset {offset} is before the data"),
+        ));
     }
     // The header parser consumed 348 bytes; skip extensions up to the voxel data.
     let skip = offset as u64 - 348;

@@ -26,7 +26,8 @@ pub struct RawSpec {
 pub fn load_raw(path: &Path, spec: &RawSpec) -> Result<Grid, VolumeError> {
     let size = data_size(spec.dims, spec.ty, path)?;
     let mut f = File::open(path).map_err(|e| VolumeError::io(path, e))?;
-    f.seek(SeekFrom::Start(spec.header_bytes)).map_err(|e| VolumeError::io(path, e))?;
+    f.seek(SeekFrom::Start(spec.header_bytes))
+        .map_err(|e| VolumeError::io(path, e))?;
     let bytes = read_voxels(BufReader::new(f), size, path)?;
     let data = decode(&bytes, spec.ty, spec.big_endian, None);
     Grid::new(spec.dims, spec.spacing, Vec3::ZERO, data, path)

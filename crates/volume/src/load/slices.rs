@@ -20,13 +20,17 @@ pub fn load_slices(dir: &Path, dz: f32) -> Result<Grid, VolumeError> {
         .collect();
     files.sort();
     if files.is_empty() {
-        return Err(VolumeError::format(dir, "no .png/.tif slice images in the directory"));
+        return Err(VolumeError::format(
+            dir,
+            "no .png/.tif slice images in the directory",
+        ));
     }
     let mut dims = [0usize, 0, files.len()];
     let mut wide = false;
     let mut slices = Vec::with_capacity(files.len());
     for f in &files {
-        let img = image::open(f).map_err(|e| VolumeError::format(f, format!("cannot read slice: {e}")))?;
+        let img = image::open(f)
+            .map_err(|e| VolumeError::format(f, format!("cannot read slice: {e}")))?;
         let (w, h) = (img.width() as usize, img.height() as usize);
         if dims[0] == 0 {
             dims[0] = w;
@@ -34,12 +38,18 @@ pub fn load_slices(dir: &Path, dz: f32) -> Result<Grid, VolumeError> {
         } else if (w, h) != (dims[0], dims[1]) {
             return Err(VolumeError::format(
                 f,
-                format!("slice is {w}×{h}, the first slice is {}×{}", dims[0], dims[1]),
+                format!(
+                    "slice is {w}×{h}, the first slice is {}×{}",
+                    dims[0], dims[1]
+                ),
             ));
         }
         let is16 = matches!(
             img.color(),
-            image::ColorType::L16 | image::ColorType::La16 | image::ColorType::Rgb16 | image::ColorType::Rgba16
+            image::ColorType::L16
+                | image::ColorType::La16
+                | image::ColorType::Rgb16
+                | image::ColorType::Rgba16
         );
         wide |= is16;
         slices.push(img.into_luma16().into_raw());
@@ -47,7 +57,13 @@ pub fn load_slices(dir: &Path, dz: f32) -> Result<Grid, VolumeError> {
     let data = if wide {
         ScalarData::U16(slices.concat())
     } else {
-        ScalarData::U8(slices.concat().into_iter().map(|v| (v >> 8) as u8).collect())
+        ScalarData::U8(
+            slices
+                .concat()
+                .into_iter()
+                .map(|v| (v >> 8) as u8)
+                .collect(),
+        )
     };
     Grid::new(dims, Vec3::new(1.0, 1.0, dz), Vec3::ZERO, data, dir)
 }

@@ -1,0 +1,273 @@
+//! Loaders against the real files of DESIGN §7 (installed by scripts/fetch-sample-data.sh
+//! into data/), and against malformed files. Expected voxel values were read with an
+//! independent tool: Python's gzip/zlib + struct (see scripts/reference-voxels.py).
+
+use brewster_math::Vec3;
+use brewster_volume::load::{
+    load, load_metaimage, load_nifti, load_raw, FileType, LoadOptions, RawSpec,
+};
+use brewster_volume::{ScalarType, VolumeError};
+use std::io::Write;
+use std::path::{Path, PathBuf};
+
+fn data(rel: &str) -> PathBuf {
+    let p = Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../../data")
+        .join(rel);
+    assert!(
+        p.exists(),
+        "{} is missing: run scripts/fetch-sample-data.sh (CI does, in .ci/run)",
+        p.display()
+    );
+    p
+}
+
+#[test]
+fn kmeans_t1_nifti_has_itk_dims_spacing_and_values() {
+    let g = load_nifti(&data("itk/KmeansTest_T1UCharRaw.nii.gz")).unwrap();
+    assert_eq!(g.dims, [128, 128, 62]);
+    assert_eq!(g.spacing, Vec3::new(2.0, 2.0, 3.0));
+    assert_eq!(g.data.scalar_type(), ScalarType::I16);
+    for ((i, j, k), v) in [
+        ((0, 0, 0), 0.0),
+        ((64, 64, 31), 97.0),
+        ((42, 64, 31), 70.0),
+        ((127, 127, 61), 0.0),
+        ((40, 70, 30), 107.0),
+    ] {
+        assert_eq!(g.value(i, j, k), v, "voxel ({i},{j},{k})");
+    }
+}
+
+#[test]
+fn kmeans_label_volume_reads_as_u8_labels() {
+    let g = load_nifti(&data("itk/KmeansTest_T1KmeansPrelimSegmentation.nii.gz")).unwrap();
+    assert_eq!(g.dims, [128, 128, 62]);
+    assert_eq!(g.data.scalar_type(), ScalarType::U8);
+    for ((i, j, k), v) in [
+        ((0, 0, 0), 1.0),
+        ((64, 64, 31), 6.0),
+        ((42, 64, 31), 5.0),
+        ((40, 70, 30), 6.0),
+    ] {
+        assert_eq!(g.value(i, j, k), v);
+    }
+}
+
+#[test]
+fn colin27_nifti_matches_python_reference() {
+    let g = load(&data("mricron/ch2.nii.gz"), &LoadOptions::default()).unwrap();
+    assert_eq!(g.dims, [181, 217, 181]);
+    assert_eq!(g.spacing, Vec3::ONE);
+    for ((i, j, k), v) in [
+        ((90, 108, 90), 33.0),
+        ((60, 108, 90), 110.0),
+        ((40, 70, 30), 81.0),
+        ((180, 216, 180), 0.0),
+    ] {
+        assert_eq!(g.value(i, j, k), v);
+    }
+}
+
+#[test]
+fn metaimage_with_external_raw() {
+    let g = load_metaimage(&data("itk/BrainProtonDensity3Slices.mha")).unwrap();
+    assert_eq!(g.dims, [181, 217, 3]);
+    assert_eq!(g.value(90, 108, 1), 228.0);
+    assert_eq!(g.value(50, 60, 0), 173.0);
+    assert_eq!(g.value(120, 150, 2), 166.0);
+}
+
+#[test]
+fn metaimage_local_compressed_float() {
+    let g = load_metaimage(&data("itk/CorpusCallosumMeanShape.mha")).unwrap();
+    assert_eq!(g.dims, [58, 31, 1]);
+    assert_eq!(g.spacing, Vec3::new(2.0, 2.0, 1.0));
+    assert_eq!(g.origin, Vec3::new(-57.5, -30.5, 0.0));
+    assert!((g.value(0, 0, 0) - 38.650_21).abs() < 1e-4);
+    assert!((g.value(29, 15, 0) - 3.258_277).abs() < 1e-5);
+    assert!((g.value(10, 20, 0) - 0.908_683).abs() < 1e-5);
+}
+
+#[test]
+fn metaimage_header_with_zraw_data_file() {
+    let g = load_metaimage(&data(
+        "itk/BrainProtonDensitySliceBorder20DirectionPlus30.mhd",
+    ))
+    .unwrap();
+    assert_eq!(g.dims, [221, 257, 1]);
+    assert_eq!(g.value(110, 128, 0), 203.0);
+    assert_eq!(g.value(60, 90, 0), 163.0);
+}
+
+fn write(dir: &Path, name: &str, bytes: &[u8]) -> PathBuf {
+    let p = dir.join(name);
+    std::fs::File::create(&p).unwrap().write_all(bytes).unwrap();
+    p
+}
+
+fn assert_names_file(e: &VolumeError, p: &Path) {
+    let msg = e.to_string();
+    assert!(
+        msg.contains(&p.display().to_string()),
+        "error {msg:?} does not name {}",
+        p.display()
+    );
+}
+
+/// A minimal valid NIfTI-1 header for a `dims` volume of datatype `dt`.
+fn nifti_header(dims: [u16; 3], dt: i16, bitpix: i16) -> Vec<u8> {
+    let mut h = vec![0u8; 352];
+    h[0..4].copy_from_slice(&348i32.to_le_bytes());
+    let dim = [3u16, dims[0], dims[1], dims[2], 1, 1, 1, 1];
+    for (i, d) in dim.iter().enumerate() {
+        h[40 + 2 * i..42 + 2 * i].copy_from_slice(&d.to_le_bytes());
+    }
+    h[70..72].copy_from_slice(&dt.to_le_bytes());
+    h[72..74].copy_from_slice(&bitpix.to_le_bytes());
+    for (i, s) in [1.0f32, 1.0, 2.0, 3.0].iter().enumerate() {
+        h[76 + 4 * i..80 + 4 * i].copy_from_slice(&s.to_le_bytes());
+    }
+    h[108..112].copy_from_slice(&352f32.to_le_bytes());
+    h[112..116].copy_from_slice(&2f32.to_le_bytes()); // scl_slope
+    h[116..120].copy_from_slice(&10f32.to_le_bytes()); // scl_inter
+    h[344..348].copy_from_slice(b"n+1\0");
+    h
+}
+
+#[test]
+fn nifti_scaling_and_anisotropic_spacing_are_applied() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut b = nifti_header([2, 2, 2], 512, 16);
+    for v in 0u16..8 {
+        b.extend_from_slice(&v.to_le_bytes());
+    }
+    let p = write(dir.path(), "s.nii", &b);
+    let g = load_nifti(&p).unwrap();
+    assert_eq!(g.spacing, Vec3::new(1.0, 2.0, 3.0));
+    assert_eq!(g.value(1, 1, 1), 7.0 * 2.0 + 10.0);
+    assert_eq!(g.bounds().max, Vec3::new(1.0, 2.0, 3.0));
+}
+
+#[test]
+fn truncated_nifti_is_an_error_naming_the_file() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut b = nifti_header([4, 4, 4], 2, 8);
+    b.extend_from_slice(&[1u8; 10]);
+    let p = write(dir.path(), "t.nii", &b);
+    let e = load_nifti(&p).unwrap_err();
+    assert!(
+        matches!(
+            e,
+            VolumeError::Truncated {
+                expected: 64,
+                found: 10,
+                ..
+            }
+        ),
+        "{e}"
+    );
+    assert_names_file(&e, &p);
+    let p = write(dir.path(), "h.nii", &b[..100]);
+    assert_names_file(&load_nifti(&p).unwrap_err(), &p);
+}
+
+#[test]
+fn nifti_with_bad_datatype_or_garbage_is_an_error() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut b = nifti_header([2, 2, 2], 128, 24); // RGB24
+    b.extend_from_slice(&[0u8; 24]);
+    let p = write(dir.path(), "rgb.nii", &b);
+    assert!(matches!(
+        load_nifti(&p).unwrap_err(),
+        VolumeError::Unsupported { .. }
+    ));
+    let p = write(dir.path(), "junk.nii", &[0xAB; 600]);
+    assert_names_file(&load_nifti(&p).unwrap_err(), &p);
+    let p = write(dir.path(), "junk.nii.gz", &[0x1f, 0x8b, 8, 0, 1, 2, 3]);
+    assert_names_file(&load_nifti(&p).unwrap_err(), &p);
+    let huge = nifti_header([65535, 65535, 65535], 16, 32);
+    let p = write(dir.path(), "huge.nii", &huge);
+    assert!(matches!(
+        load_nifti(&p).unwrap_err(),
+        VolumeError::Truncated { .. }
+    ));
+}
+
+#[test]
+fn malformed_metaimage_headers_are_errors() {
+    let dir = tempfile::tempdir().unwrap();
+    let cases: &[(&str, &[u8])] = &[
+        ("nodata.mha", b"NDims = 3\nDimSize = 2 2 2\nElementType = MET_UCHAR\n"),
+        ("dims.mha", b"NDims = 3\nDimSize = 2 -2 2\nElementType = MET_UCHAR\nElementDataFile = LOCAL\n"),
+        ("type.mha", b"NDims = 3\nDimSize = 2 2 2\nElementType = MET_STRING\nElementDataFile = LOCAL\n"),
+        ("short.mha", b"NDims = 3\nDimSize = 2 2 2\nElementType = MET_SHORT\nElementDataFile = LOCAL\nabc"),
+        ("missing.mhd", b"NDims = 3\nDimSize = 2 2 2\nElementType = MET_UCHAR\nElementDataFile = nothere.raw\n"),
+        ("zlib.mha", b"NDims = 2\nDimSize = 4 4\nCompressedData = True\nElementType = MET_UCHAR\nElementDataFile = LOCAL\nnot zlib at all"),
+        ("noeq.mha", b"NDims 3\n"),
+        ("binary.mha", &[0xff, 0xfe, 0x00, 0x10, b'\n', 0x80]),
+    ];
+    for (name, bytes) in cases {
+        let p = write(dir.path(), name, bytes);
+        let e = load_metaimage(&p).unwrap_err();
+        let msg = e.to_string();
+        assert!(
+            msg.contains(name.trim_end_matches(".mhd")) || msg.contains("nothere.raw"),
+            "{name}: {msg}"
+        );
+    }
+}
+
+#[test]
+fn raw_volume_with_explicit_layout() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut b = vec![9u8; 4];
+    for v in 0i16..24 {
+        b.extend_from_slice(&(v - 5).to_be_bytes());
+    }
+    let p = write(dir.path(), "v.raw", &b);
+    let spec = RawSpec {
+        dims: [2, 3, 4],
+        ty: FileType::I16,
+        big_endian: true,
+        spacing: Vec3::new(0.5, 0.5, 2.0),
+        header_bytes: 4,
+    };
+    let g = load_raw(&p, &spec).unwrap();
+    assert_eq!(g.value(1, 2, 3), 23.0 - 5.0);
+    assert_eq!(g.value(0, 0, 0), -5.0);
+    let short = RawSpec {
+        dims: [4, 4, 4],
+        ..spec
+    };
+    assert!(matches!(
+        load_raw(&p, &short).unwrap_err(),
+        VolumeError::Truncated { .. }
+    ));
+}
+
+#[test]
+fn slice_stack_directory_becomes_z() {
+    let dir = tempfile::tempdir().unwrap();
+    for k in 0..3u8 {
+        let img = image::GrayImage::from_fn(5, 4, |x, y| image::Luma([k * 50 + (x + y) as u8]));
+        img.save(dir.path().join(format!("slice{k:03}.png")))
+            .unwrap();
+    }
+    let opts = LoadOptions {
+        slice_spacing: Some(2.5),
+        ..LoadOptions::default()
+    };
+    let g = load(dir.path(), &opts).unwrap();
+    assert_eq!(g.dims, [5, 4, 3]);
+    assert_eq!(g.spacing.z, 2.5);
+    assert_eq!(g.value(2, 1, 2), 103.0);
+    let empty = tempfile::tempdir().unwrap();
+    assert!(load(empty.path(), &opts).is_err());
+}
+
+#[test]
+fn unknown_extension_is_unsupported() {
+    let e = load(Path::new("/tmp/volume.xyz"), &LoadOptions::default()).unwrap_err();
+    assert!(e.to_string().contains("volume.xyz"));
+}

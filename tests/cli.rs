@@ -1,0 +1,188 @@
+//! End-to-end tests through the `brewster` binary: the demo, determinism across thread
+//! counts, real scans with the automatic transfer function, stats and user errors.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+fn brewster(dir: &Path, args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_brewster"))
+        .args(args)
+        .current_dir(dir)
+        .output()
+        .expect("run brewster")
+}
+
+fn data(rel: &str) -> PathBuf {
+    let p = Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../../data")
+        .join(rel);
+    assert!(
+        p.exists(),
+        "{} missing: run scripts/fetch-sample-data.sh",
+        p.display()
+    );
+    p
+}
+
+fn ok(o: &Output) {
+    assert!(
+        o.status.success(),
+        "brewster failed: {}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+}
+
+#[test]
+fn render_without_arguments_writes_the_demo() {
+    let dir = tempfile::tempdir().unwrap();
+    let o = brewster(dir.path(), &["render", "--width", "160", "--height", "120"]);
+    ok(&o);
+    let img = image::open(dir.path().join("brewster.png"))
+        .unwrap()
+        .to_rgb8();
+    assert_eq!(img.dimensions(), (160, 120));
+    // The head covers a good part of the picture and the background stays dark.
+    let lit = img
+        .pixels()
+        .filter(|p| p.0.iter().map(|&c| c as u32).sum::<u32>() > 200)
+        .count();
+    assert!(lit > 160 * 120 / 10, "only {lit} bright pixels");
+    assert!(img.get_pixel(0, 0).0.iter().all(|&c| c < 60));
+}
+
+#[test]
+fn threads_one_and_two_write_identical_files() {
+    let dir = tempfile::tempdir().unwrap();
+    for t in ["1", "2"] {
+        let out = format!("t{t}.png");
+        ok(&brewster(
+            dir.path(),
+            &[
+                "render",
+                "--threads",
+                t,
+                "--width",
+                "128",
+                "--height",
+                "96",
+                "-o",
+                &out,
+                "--png16",
+            ],
+        ));
+    }
+    let a = std::fs::read(dir.path().join("t1.png")).unwrap();
+    let b = std::fs::read(dir.path().join("t2.png")).unwrap();
+    assert!(a == b, "--threads 1 and --threads 2 differ");
+}
+
+#[test]
+fn stats_json_lists_every_stage_and_counters() {
+    let dir = tempfile::tempdir().unwrap();
+    ok(&brewster(
+        dir.path(),
+        &[
+            "render",
+            "--width",
+            "64",
+            "--height",
+            "64",
+            "--stats-json",
+            "s.json",
+        ],
+    ));
+    let v: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(dir.path().join("s.json")).unwrap()).unwrap();
+    let f = &v["frames"][0];
+    assert_eq!(f["width"], 64);
+    assert_eq!(f["name"], "brewster");
+    assert!(f["rays"].as_u64().unwrap() > 0);
+    assert!(f["volume_samples"].as_u64().unwrap() > 0);
+    assert!(f["geometry_tests"].as_u64().unwrap() > 0);
+    assert!(f["wall_s"].as_f64().unwrap() > 0.0);
+    for stage in [
+        "global_update",
+        "scan_data",
+        "hybrid_scanning",
+        "z_buffer_terminated",
+        "write_image",
+        "global_cleanup",
+    ] {
+        assert_eq!(f["stages"][stage], "ran", "{stage}");
+    }
+    assert_eq!(f["stages"]["shadow_calculation"], "skipped");
+    assert_eq!(f["stages"]["global_relocate"], "skipped");
+}
+
+#[test]
+fn a_real_scan_renders_with_the_automatic_transfer_function() {
+    let dir = tempfile::tempdir().unwrap();
+    let scan = data("itk/KmeansTest_T1UCharRaw.nii.gz");
+    let o = brewster(
+        dir.path(),
+        &[
+            "render",
+            scan.to_str().unwrap(),
+            "-o",
+            "scan.png",
+            "--width",
+            "96",
+            "--height",
+            "96",
+            "--stats-json",
+            "s.json",
+        ],
+    );
+    ok(&o);
+    let img = image::open(dir.path().join("scan.png")).unwrap().to_rgb8();
+    let lit = img.pixels().filter(|p| p.0[0] > 40).count();
+    assert!(
+        lit > 96 * 96 / 8,
+        "the scan is barely visible: {lit} lit pixels"
+    );
+    let v: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(dir.path().join("s.json")).unwrap()).unwrap();
+    assert_eq!(
+        v["frames"][0]["geometry_tests"], 0,
+        "a volume-only render tests no geometry"
+    );
+}
+
+#[test]
+fn user_errors_exit_non_zero_with_one_line_naming_the_cause() {
+    let dir = tempfile::tempdir().unwrap();
+    std::fs::write(dir.path().join("broken.nii"), [0u8; 100]).unwrap();
+    for (args, needle) in [
+        (vec!["render", "missing.nii.gz"], "missing.nii.gz"),
+        (vec!["render", "broken.nii"], "broken.nii"),
+        (
+            vec!["render", "--step", "0", "--width", "8", "--height", "8"],
+            "step",
+        ),
+        (vec!["render", "--width", "0"], "image"),
+        (
+            vec![
+                "render",
+                "-o",
+                "no/such/dir/x.png",
+                "--width",
+                "8",
+                "--height",
+                "8",
+            ],
+            "no/such/dir/x.png",
+        ),
+    ] {
+        let o = brewster(dir.path(), &args);
+        assert!(!o.status.success(), "{args:?} should fail");
+        let err = String::from_utf8_lossy(&o.stderr);
+        let lines: Vec<&str> = err.lines().filter(|l| l.contains("error")).collect();
+        assert_eq!(lines.len(), 1, "{args:?}: {err}");
+        assert!(lines[0].contains(needle), "{args:?}: {err}");
+        assert!(!err.contains("panicked"), "{args:?}: {err}");
+    }
+    assert!(
+        !dir.path().join("brewster.png").exists(),
+        "a failed render leaves no image"
+    );
+}
