@@ -44,14 +44,13 @@ pub(crate) struct Scratch {
 #[derive(Clone, Copy, Debug)]
 struct Sample {
     t: f32,
-    /// Index-space position.
-    q: Vec3,
     value: f32,
     cell: u32,
     /// Shaded colour for the sample's own cell, once computed.
     color: Option<Vec3>,
-    /// Unit normal (`Some(None)`: computed, flat field).
-    normal: Option<Option<Vec3>>,
+    /// Unit normal from the gradient (only for visible, lit materials; `None` where the
+    /// field is flat).
+    normal: Option<Vec3>,
 }
 
 /// The cutting-object state along the ray: spans of constant active-cut mask.
@@ -226,19 +225,31 @@ impl Tracer<'_> {
         self.hits_before(f32::INFINITY);
     }
 
+    /// Take the volume sample at `t`. Its normal is computed here, while the data around
+    /// it is resident, whenever its material is visible and lit; everything later (the
+    /// interval to the next sample) uses only sample quantities, so a ray can be split
+    /// between blocks at any sample without changing a bit.
     #[inline]
     fn sample(&mut self, t: f32) -> Sample {
         let vol = self.vol.expect("sampling needs a volume");
         let q = self.q0 + self.dq * t;
         let (value, cell) = vol.value_and_cell(q);
         self.counters.volume_samples += 1;
+        let ci = vol.cell(cell);
+        let lit = ci.sigma > 0.0
+            && self.ps.materials[ci.material as usize].phong
+            && !self.ps.lights.is_empty();
+        let normal = if lit {
+            normal_from_gradient(vol.gradient(q))
+        } else {
+            None
+        };
         Sample {
             t,
-            q,
             value,
             cell,
             color: None,
-            normal: None,
+            normal,
         }
     }
 
@@ -276,16 +287,6 @@ impl Tracer<'_> {
         self.entry.surface(col, m.surface_alpha, h.t);
     }
 
-    fn normal(&self, s: &mut Sample) -> Option<Vec3> {
-        if let Some(n) = s.normal {
-            return n;
-        }
-        let vol = self.vol.expect("volume");
-        let n = normal_from_gradient(vol.gradient(s.q));
-        s.normal = Some(n);
-        n
-    }
-
     /// The colour of material `cell` shaded with sample `s`'s normal.
     fn color(&self, s: &mut Sample, cell: u32) -> Vec3 {
         let vol = self.vol.expect("volume");
@@ -296,12 +297,14 @@ impl Tracer<'_> {
             }
         }
         let m = &self.ps.materials[vol.cell(cell).material as usize];
-        let n = if m.phong && !self.ps.lights.is_empty() {
-            self.normal(s)
-        } else {
-            None
-        };
-        let c = shade(m, n, self.ray.dir, self.ray.at(s.t), &self.ps.lights, true);
+        let c = shade(
+            m,
+            s.normal,
+            self.ray.dir,
+            self.ray.at(s.t),
+            &self.ps.lights,
+            true,
+        );
         if own {
             s.color = Some(c);
         }
@@ -387,8 +390,9 @@ impl Tracer<'_> {
     }
 
     /// Composite the volume between `t0` and `t1`, all of material cell `cell`: a piece
-    /// of an interval split by a boundary, shaded at its own midpoint so the result does
-    /// not depend on where the samples happened to fall (no "wood grain").
+    /// of an interval split by a boundary, shaded at its own midpoint with the normal
+    /// interpolated between the two samples' normals, so the result does not depend on
+    /// where the samples happened to fall (no "wood grain") and needs no voxel access.
     fn segment(&mut self, t0: f32, t1: f32, cell: u32, a: &mut Sample, b: &mut Sample) {
         let vol = self.vol.expect("volume");
         let ci = vol.cell(cell);
@@ -403,13 +407,12 @@ impl Tracer<'_> {
             )
         } else {
             let mid = 0.5 * (t0 + t1);
-            let q = self.q0 + self.dq * mid;
-            let m = &self.ps.materials[ci.material as usize];
-            let n = if m.phong && !self.ps.lights.is_empty() {
-                normal_from_gradient(vol.gradient(q))
-            } else {
-                None
+            let u = (mid - a.t) / (b.t - a.t);
+            let n = match (a.normal, b.normal) {
+                (Some(na), Some(nb)) => (na + (nb - na) * u).try_normalize().or(Some(nb)),
+                (na, nb) => na.or(nb),
             };
+            let m = &self.ps.materials[ci.material as usize];
             let c = shade(m, n, self.ray.dir, self.ray.at(mid), &self.ps.lights, true);
             (c, 1.0 - (-ci.sigma * len).exp())
         };

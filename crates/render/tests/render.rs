@@ -285,3 +285,55 @@ fn second_frame_of_unchanged_volume_reuses_global_update() {
     assert_eq!(b.stats.stages["global_update"], StageState::Reused);
     assert_eq!(a.color, b.color);
 }
+
+#[test]
+fn label_volume_decides_material_with_nearest_labels() {
+    // Labels: 2 in voxels x = 10..=29 of a 40³ grid, else 0; the scalar grid is flat.
+    let n = 40usize;
+    let mut labels = vec![0.0f32; n * n * n];
+    for k in 0..n {
+        for j in 0..n {
+            for i in 10..30 {
+                labels[i + n * (j + n * k)] = 2.0;
+            }
+        }
+    }
+    let grid = |d: Vec<f32>| {
+        Arc::new(Grid {
+            dims: [n; 3],
+            spacing: Vec3::ONE,
+            origin: Vec3::ZERO,
+            data: ScalarData::F32(d),
+        })
+    };
+    let mut s = Scene::default();
+    let sigma = 0.04;
+    let m = homogeneous(&mut s, sigma);
+    s.volume = Some(VolumeLayer {
+        grid: grid(vec![0.0; n * n * n]),
+        labels: Some(grid(labels)),
+        classification: Classification::labels(vec![0, 0, m]),
+        interpolation: Interpolation::Trilinear,
+    });
+    // Look along +x through the middle of the slab of label 2.
+    s.camera = CameraDesc {
+        from: Vec3::new(-100.0, 19.5, 19.5),
+        at: Vec3::new(19.5, 19.5, 19.5),
+        ..CameraDesc::default()
+    };
+    s.settings.width = 9;
+    s.settings.height = 9;
+    s.settings.step = 0.25;
+    s.settings.min_transmittance = 0.0;
+    let f = Renderer::new(1).unwrap().render(&s, "labels").unwrap();
+    let t = 1.0 - f.alpha[centre(&f)];
+    // Nearest-label boundaries at x = 9.5 and 29.5: 20 voxels, each boundary within a step.
+    let (lo, hi) = (
+        (-sigma * (20.0 + 0.25)).exp(),
+        (-sigma * (20.0 - 0.25)).exp(),
+    );
+    assert!(
+        t >= lo - 1e-6 && t <= hi + 1e-6,
+        "T = {t}, expected in [{lo}, {hi}]"
+    );
+}
