@@ -6,7 +6,7 @@ use anyhow::{bail, Context, Result};
 use brewster_math::Vec3;
 use brewster_output::{write_atomic, write_png, Depth};
 use brewster_render::{FrameStats, Renderer, StageState};
-use brewster_scene::{Encoding, Scene};
+use brewster_scene::{Encoding, Interpolation, Scene};
 use brewster_volume::load::{self, FileType, LoadOptions, RawSpec};
 use clap::{Args, Parser, Subcommand};
 use std::path::{Path, PathBuf};
@@ -54,6 +54,9 @@ struct RenderArgs {
     /// Volume sample distance in voxels (overrides the scene).
     #[arg(long)]
     step: Option<f32>,
+    /// Reconstruction between voxels: "trilinear" (scalar, then classify) or "nearest".
+    #[arg(long, value_parser = ["trilinear", "nearest"])]
+    interpolation: Option<String>,
     /// Write 16-bit PNG channels.
     #[arg(long)]
     png16: bool,
@@ -177,6 +180,9 @@ fn render(args: RenderArgs) -> Result<()> {
     }
     if args.linear {
         scene.settings.encoding = Encoding::Linear;
+    }
+    if let (Some(i), Some(v)) = (&args.interpolation, scene.volume.as_mut()) {
+        v.interpolation = if i == "nearest" { Interpolation::Nearest } else { Interpolation::Trilinear };
     }
     let name = args
         .output
