@@ -186,3 +186,66 @@ fn user_errors_exit_non_zero_with_one_line_naming_the_cause() {
         "a failed render leaves no image"
     );
 }
+
+#[test]
+fn stereo_separate_writes_both_fields_and_unfusable_settings_are_refused() {
+    let dir = tempfile::tempdir().unwrap();
+    ok(&brewster(
+        dir.path(),
+        &[
+            "render",
+            "--stereo",
+            "separate",
+            "--width",
+            "64",
+            "--height",
+            "48",
+            "-o",
+            "head.png",
+            "--stats-json",
+            "s.json",
+        ],
+    ));
+    let l = image::open(dir.path().join("head_left.png"))
+        .unwrap()
+        .to_rgb8();
+    let r = image::open(dir.path().join("head_right.png"))
+        .unwrap()
+        .to_rgb8();
+    assert_eq!(l.dimensions(), (64, 48));
+    assert!(l != r, "the two fields must differ");
+    let v: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(dir.path().join("s.json")).unwrap()).unwrap();
+    assert_eq!(v["frames"].as_array().unwrap().len(), 2);
+    assert_eq!(v["frames"][0]["name"], "head_left");
+    ok(&brewster(
+        dir.path(),
+        &[
+            "render",
+            "--stereo",
+            "anaglyph-dubois",
+            "--width",
+            "32",
+            "--height",
+            "32",
+            "-o",
+            "a.png",
+        ],
+    ));
+    assert_eq!(image::open(dir.path().join("a.png")).unwrap().width(), 32);
+    let o = brewster(
+        dir.path(),
+        &[
+            "render",
+            "--stereo",
+            "wide-eyed",
+            "--object-distance",
+            "-80",
+            "-o",
+            "w.png",
+        ],
+    );
+    assert!(!o.status.success());
+    assert!(String::from_utf8_lossy(&o.stderr).contains("diverge"));
+    assert!(!dir.path().join("w.png").exists());
+}

@@ -4,9 +4,11 @@
 
 use anyhow::{bail, Context, Result};
 use brewster_math::Vec3;
-use brewster_output::{write_atomic, write_png, Depth};
+use brewster_output::{write_atomic, write_png, write_png_rgb, Depth};
 use brewster_render::{FrameStats, Renderer, StageState};
 use brewster_scene::{Encoding, Interpolation, Scene};
+use brewster_stereo::display::{self, Glasses, Picture};
+use brewster_stereo::{Field, Limit, StereoSystem};
 use brewster_volume::load::{self, FileType, LoadOptions, RawSpec};
 use clap::{Args, Parser, Subcommand};
 use std::path::{Path, PathBuf};
@@ -57,6 +59,25 @@ struct RenderArgs {
     /// Reconstruction between voxels: "trilinear" (scalar, then classify) or "nearest".
     #[arg(long, value_parser = ["trilinear", "nearest"])]
     interpolation: Option<String>,
+    /// Stereo output: separate, anaglyph-gray (red/cyan), anaglyph-gray-rg, anaglyph-color,
+    /// anaglyph-dubois, wide-eyed, cross-eyed, side-by-side, top-bottom.
+    #[arg(long, value_parser = STEREO_MODES)]
+    stereo: Option<String>,
+    /// Stereo: distance between the eyes (any unit, the same for all stereo lengths).
+    #[arg(long, default_value_t = 6.4)]
+    eye_distance: f32,
+    /// Stereo: distance from the eyes to the screen.
+    #[arg(long, default_value_t = 76.0)]
+    viewing_distance: f32,
+    /// Stereo: width of the picture on the screen.
+    #[arg(long, default_value_t = 40.0)]
+    screen_width: f32,
+    /// Stereo: where the look-at point sits (> 0 behind the screen, < 0 in front).
+    #[arg(long, default_value_t = 0.0, allow_hyphen_values = true)]
+    object_distance: f32,
+    /// Stereo pairs: pixels between the two halves.
+    #[arg(long, default_value_t = 16)]
+    gap: u32,
     /// Write 16-bit PNG channels.
     #[arg(long)]
     png16: bool,
@@ -82,6 +103,18 @@ struct RenderArgs {
     #[arg(long)]
     slice_spacing: Option<f32>,
 }
+
+const STEREO_MODES: [&str; 9] = [
+    "separate",
+    "anaglyph-gray",
+    "anaglyph-gray-rg",
+    "anaglyph-color",
+    "anaglyph-dubois",
+    "wide-eyed",
+    "cross-eyed",
+    "side-by-side",
+    "top-bottom",
+];
 
 fn parse_vec3(s: &str) -> Result<Vec3, String> {
     let v: Vec<f32> = s
@@ -182,7 +215,11 @@ fn render(args: RenderArgs) -> Result<()> {
         scene.settings.encoding = Encoding::Linear;
     }
     if let (Some(i), Some(v)) = (&args.interpolation, scene.volume.as_mut()) {
-        v.interpolation = if i == "nearest" { Interpolation::Nearest } else { Interpolation::Trilinear };
+        v.interpolation = if i == "nearest" {
+            Interpolation::Nearest
+        } else {
+            Interpolation::Trilinear
+        };
     }
     let name = args
         .output
@@ -190,19 +227,89 @@ fn render(args: RenderArgs) -> Result<()> {
         .map(|s| s.to_string_lossy().into_owned())
         .unwrap_or_else(|| "frame".into());
     let mut renderer = Renderer::new(args.threads)?;
-    let mut frame = renderer.render(&scene, &name)?;
     let depth = if args.png16 {
         Depth::Sixteen
     } else {
         Depth::Eight
     };
-    write_png(&args.output, &frame, scene.settings.encoding, depth)?;
-    frame.stats.stage("write_image", StageState::Ran);
-    tracing::info!(file = %args.output.display(), wall_s = frame.stats.wall_s, "image written");
+    let stats = match &args.stereo {
+        None => {
+            let mut frame = renderer.render(&scene, &name)?;
+            write_png(&args.output, &frame, scene.settings.encoding, depth)?;
+            frame.stats.stage("write_image", StageState::Ran);
+            vec![frame.stats]
+        }
+        Some(mode) => render_stereo(&args, mode, &scene, &name, &mut renderer, depth)?,
+    };
+    tracing::info!(file = %args.output.display(), "image written");
     if let Some(p) = &args.stats_json {
-        write_stats(p, &[frame.stats])?;
+        write_stats(p, &stats)?;
     }
     Ok(())
+}
+
+/// Render both fields through the stereo system and combine them as `mode` says.
+fn render_stereo(
+    args: &RenderArgs,
+    mode: &str,
+    scene: &Scene,
+    name: &str,
+    renderer: &mut Renderer,
+    depth: Depth,
+) -> Result<Vec<FrameStats>> {
+    let system = StereoSystem {
+        eye_distance: args.eye_distance,
+        viewing_distance: args.viewing_distance,
+        screen_width: args.screen_width,
+        object_distance: args.object_distance,
+    };
+    if system.check()? == Limit::BeyondFusion {
+        tracing::warn!(
+            object_distance = system.object_distance,
+            limit = system.viewing_distance / 3.0,
+            "|object distance| exceeds viewing distance / 3 (eq. 10): the fields may not fuse"
+        );
+    }
+    let s = &scene.settings;
+    let mono = scene.camera.view(s.width, s.height)?;
+    let mut stats = Vec::new();
+    let mut fields = Vec::new();
+    for (field, suffix) in [(Field::Left, "left"), (Field::Right, "right")] {
+        let view = system.field_view(&mono, field);
+        let frame = renderer.render_view(scene, &view, &format!("{name}_{suffix}"))?;
+        fields.push(Picture {
+            width: frame.width,
+            height: frame.height,
+            color: frame.color,
+        });
+        stats.push(frame.stats);
+    }
+    let (l, r) = (&fields[0], &fields[1]);
+    let enc = s.encoding;
+    if mode == "separate" {
+        let dir = args.output.parent().unwrap_or(Path::new(""));
+        for (pic, suffix) in [(l, "left"), (r, "right")] {
+            let p = dir.join(format!("{name}_{suffix}.png"));
+            write_png_rgb(&p, pic.width, pic.height, &pic.color, enc, depth)?;
+        }
+    } else {
+        let out = match mode {
+            "anaglyph-gray" => display::anaglyph_gray(l, r, Glasses::RedCyan),
+            "anaglyph-gray-rg" => display::anaglyph_gray(l, r, Glasses::RedGreen),
+            "anaglyph-color" => display::anaglyph_color(l, r),
+            "anaglyph-dubois" => display::anaglyph_dubois(l, r),
+            "wide-eyed" => display::wide_eyed(l, r, args.gap),
+            "cross-eyed" => display::cross_eyed(l, r, args.gap),
+            "side-by-side" => display::side_by_side(l, r),
+            "top-bottom" => display::top_bottom(l, r),
+            other => bail!("unknown stereo mode {other:?}"),
+        };
+        write_png_rgb(&args.output, out.width, out.height, &out.color, enc, depth)?;
+    }
+    for st in &mut stats {
+        st.stage("write_image", StageState::Ran);
+    }
+    Ok(stats)
 }
 
 /// Write the `--stats-json` document: `{"frames": [...]}`.

@@ -73,10 +73,9 @@ pub fn encode(c: Vec3, enc: Encoding) -> Vec3 {
     }
 }
 
-/// 8-bit RGB bytes of a frame.
-pub fn rgb8(frame: &Frame, enc: Encoding) -> Vec<u8> {
-    frame
-        .color
+/// 8-bit RGB bytes of linear colours.
+pub fn rgb8(color: &[Vec3], enc: Encoding) -> Vec<u8> {
+    color
         .iter()
         .flat_map(|&c| {
             let e = encode(c, enc) * 255.0 + Vec3::splat(0.5);
@@ -92,15 +91,26 @@ pub fn write_png(
     enc: Encoding,
     depth: Depth,
 ) -> Result<(), OutputError> {
-    let (w, h) = (frame.width, frame.height);
+    write_png_rgb(path, frame.width, frame.height, &frame.color, enc, depth)
+}
+
+/// Write `w × h` linear colours (row by row) as an RGB PNG.
+pub fn write_png_rgb(
+    path: &Path,
+    w: u32,
+    h: u32,
+    color: &[Vec3],
+    enc: Encoding,
+    depth: Depth,
+) -> Result<(), OutputError> {
+    assert_eq!(color.len(), w as usize * h as usize, "picture size");
     let bytes = match depth {
         Depth::Eight => {
-            let buf = image::RgbImage::from_raw(w, h, rgb8(frame, enc)).expect("buffer size");
+            let buf = image::RgbImage::from_raw(w, h, rgb8(color, enc)).expect("buffer size");
             encode_png(path, image::DynamicImage::ImageRgb8(buf))?
         }
         Depth::Sixteen => {
-            let data: Vec<u16> = frame
-                .color
+            let data: Vec<u16> = color
                 .iter()
                 .flat_map(|&c| {
                     let e = encode(c, enc) * 65535.0 + Vec3::splat(0.5);

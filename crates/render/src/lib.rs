@@ -29,6 +29,14 @@ pub enum RenderError {
     /// The camera is degenerate.
     #[error("camera: {0}")]
     Camera(#[from] CameraError),
+    /// A view was given for an image of another size.
+    #[error("view is {view:?} pixels but the image is {image:?}")]
+    ViewSize {
+        /// The view's size.
+        view: (u32, u32),
+        /// The scene's image size.
+        image: (u32, u32),
+    },
     /// The worker pool could not start.
     #[error("cannot start render threads: {0}")]
     Threads(String),

@@ -40,22 +40,41 @@ impl Renderer {
         self.pool.current_num_threads()
     }
 
-    /// Render one frame of `scene`, named `name`, stand-alone.
+    /// Render one frame of `scene`, named `name`, stand-alone, through the scene's camera.
     pub fn render(&mut self, scene: &Scene, name: &str) -> Result<Frame, RenderError> {
+        let s = &scene.settings;
+        let view = scene.camera.view(s.width, s.height)?;
+        self.render_view(scene, &view, name)
+    }
+
+    /// Render one frame through a given view (a stereo field's camera, say); the view's
+    /// size must be the scene's image size.
+    pub fn render_view(
+        &mut self,
+        scene: &Scene,
+        view: &View,
+        name: &str,
+    ) -> Result<Frame, RenderError> {
         let start = Instant::now();
         let _frame = info_span!("visualization", frame = name).entered();
         scene.validate()?;
         let (w, h) = (scene.settings.width, scene.settings.height);
+        if (view.width, view.height) != (w, h) {
+            return Err(RenderError::ViewSize {
+                view: (view.width, view.height),
+                image: (w, h),
+            });
+        }
         let mut stats = FrameStats::new(name, w, h);
 
         let (ps, vol) = self.global_update(scene, &mut stats);
         global_relocate(&mut stats);
-        let (view, mut zb) = global_startup(scene, &mut stats)?;
+        let mut zb = global_startup(scene, &mut stats);
         z_buffer_irrelevant(&mut stats);
         shadow_calculation(scene, &mut stats);
         let counters = self
             .pool
-            .install(|| scan_data(&ps, vol.as_deref(), &view, &mut zb, &mut stats));
+            .install(|| scan_data(&ps, vol.as_deref(), view, &mut zb, &mut stats));
         let frame = z_buffer_terminated(&ps, &zb, &mut stats);
         global_cleanup(zb, &mut stats);
 
@@ -100,13 +119,12 @@ fn global_relocate(stats: &mut FrameStats) {
     stats.stage("global_relocate", StageState::Skipped);
 }
 
-/// Global_Startup: per-frame initialisation — the camera and a fresh z-buffer.
-fn global_startup(scene: &Scene, stats: &mut FrameStats) -> Result<(View, ZBuffer), RenderError> {
+/// Global_Startup: per-frame initialisation — a fresh z-buffer.
+fn global_startup(scene: &Scene, stats: &mut FrameStats) -> ZBuffer {
     let _s = info_span!("global_startup").entered();
     let s = &scene.settings;
-    let view = scene.camera.view(s.width, s.height)?;
     stats.stage("global_startup", StageState::Ran);
-    Ok((view, ZBuffer::new(s.width, s.height)))
+    ZBuffer::new(s.width, s.height)
 }
 
 /// Z_Buffer_Irrelevant: mark pixels that need no ray (interleaved scanning, logo
