@@ -116,34 +116,28 @@ const STEREO_MODES: [&str; 9] = [
     "top-bottom",
 ];
 
-fn parse_vec3(s: &str) -> Result<Vec3, String> {
-    let v: Vec<f32> = s
+/// Parse "X,Y,Z" into three values of `T`.
+fn parse_triple<T: std::str::FromStr + Copy>(s: &str, what: &str) -> Result<[T; 3], String> {
+    let v: Vec<T> = s
         .split(',')
         .map(|t| {
             t.trim()
-                .parse::<f32>()
-                .map_err(|_| format!("{t:?} is not a number"))
-        })
-        .collect::<Result<_, _>>()?;
-    match v[..] {
-        [x, y, z] => Ok(Vec3::new(x, y, z)),
-        _ => Err(format!("expected three comma-separated numbers, got {s:?}")),
-    }
-}
-
-fn parse_dims(s: &str) -> Result<[usize; 3], String> {
-    let v: Vec<usize> = s
-        .split(',')
-        .map(|t| {
-            t.trim()
-                .parse::<usize>()
-                .map_err(|_| format!("{t:?} is not a whole number"))
+                .parse::<T>()
+                .map_err(|_| format!("{t:?} is not {what}"))
         })
         .collect::<Result<_, _>>()?;
     match v[..] {
         [x, y, z] => Ok([x, y, z]),
         _ => Err(format!("expected X,Y,Z, got {s:?}")),
     }
+}
+
+fn parse_vec3(s: &str) -> Result<Vec3, String> {
+    parse_triple::<f32>(s, "a number").map(Vec3::from_array)
+}
+
+fn parse_dims(s: &str) -> Result<[usize; 3], String> {
+    parse_triple(s, "a whole number")
 }
 
 fn main() -> ExitCode {
