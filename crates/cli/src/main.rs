@@ -191,7 +191,7 @@ fn load_scene(args: &RenderArgs) -> Result<Scene> {
     };
     let grid = load::load(input, &opts)?;
     tracing::info!(file = %input.display(), dims = ?grid.dims, spacing = ?grid.spacing, "volume loaded");
-    Ok(brewster_scene::auto_scene(Arc::new(grid)))
+    Ok(brewster_scene::auto_scene(Arc::new(grid))?)
 }
 
 fn render(args: RenderArgs) -> Result<()> {

@@ -6,6 +6,7 @@
 //! resumable per-pixel ray state in `zbuffer.rs`. What Global_Update prepares lives in
 //! `prepare.rs`. A new effect goes in its stage; the trace only composites.
 
+mod blocks;
 mod pipeline;
 mod prepare;
 mod sample;
@@ -14,7 +15,7 @@ pub mod stats;
 mod trace;
 pub mod zbuffer;
 
-pub use pipeline::Renderer;
+pub use pipeline::{Renderer, ScanOptions};
 pub use stats::{FrameStats, StageState, STAGES};
 
 use brewster_math::{camera::CameraError, Vec3};
@@ -37,6 +38,17 @@ pub enum RenderError {
         /// The scene's image size.
         image: (u32, u32),
     },
+    /// The memory budget cannot hold even the smallest block and one image row.
+    #[error("memory budget of {budget} bytes is too small: at least {needed} bytes are needed")]
+    Memory {
+        /// The budget.
+        budget: u64,
+        /// The smallest workable amount.
+        needed: u64,
+    },
+    /// Voxels could not be read while streaming.
+    #[error(transparent)]
+    Volume(#[from] brewster_volume::VolumeError),
     /// The worker pool could not start.
     #[error("cannot start render threads: {0}")]
     Threads(String),

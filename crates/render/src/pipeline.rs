@@ -3,25 +3,50 @@
 //!
 //! Global_Update → Global_Relocate → Global_Startup → Z_Buffer_Irrelevant →
 //! Shadow_Calculation → Scan_Data (Hybrid_Box, Loading_Direction,
-//! Block_and_Bucket_Management, Hybrid_Scanning) → Z_Buffer_Terminated → (Write_Image /
-//! Send_Image, by the caller) → Global_Cleanup.
+//! Block_and_Bucket_Management → Hybrid_Scanning per block, Z_Buffer_Terminated) →
+//! (Write_Image / Send_Image, by the caller) → Global_Cleanup.
 
+use crate::blocks::{loading_order, padded, BlockPlan, Buckets, Footprint, Resident, Window};
 use crate::prepare::{volume_key, world_step, PreparedScene, PreparedVolume};
 use crate::stats::{Counters, FrameStats, StageState};
-use crate::trace::{trace_ray, Scratch};
-use crate::zbuffer::ZBuffer;
+use crate::trace::{advance, BlockCtx, Cursor, Scratch};
 use crate::{Frame, RenderError};
-use brewster_math::{Aabb, View};
+use brewster_math::{Aabb, Vec3, View};
 use brewster_scene::Scene;
 use rayon::prelude::*;
 use std::sync::Arc;
 use std::time::Instant;
 use tracing::info_span;
 
+/// How Scan_Data may use memory; every choice gives the same image.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct ScanOptions {
+    /// Bound on resident volume data plus z-buffer, bytes (`--memory-mb`). `None`: keep
+    /// the whole volume resident and do the image in one pass.
+    pub memory_budget: Option<u64>,
+    /// Force the block thickness (slices per block, at least 2), for tests and benchmarks.
+    pub block_slices: Option<usize>,
+    /// Force the number of image rows per z-buffer pass.
+    pub pass_rows: Option<u32>,
+}
+
 /// Renders frames; keeps what Global_Update built so later frames can reuse it.
 pub struct Renderer {
     pool: rayon::ThreadPool,
+    options: ScanOptions,
     volume: Option<Arc<PreparedVolume>>,
+    /// The whole volume, resident, when the budget allows it (reused across frames).
+    full: Option<Arc<Window>>,
+}
+
+/// Bytes one pixel's z-buffer entry costs, with room for a few surface crossings.
+const CURSOR_BYTES: u64 = std::mem::size_of::<Cursor>() as u64 + 64;
+
+/// How a frame is cut into blocks and passes.
+struct ScanPlan {
+    plan: BlockPlan,
+    in_core: bool,
+    rows_per_pass: u32,
 }
 
 impl Renderer {
@@ -32,7 +57,18 @@ impl Renderer {
             .thread_name(|i| format!("brewster-render-{i}"))
             .build()
             .map_err(|e| RenderError::Threads(e.to_string()))?;
-        Ok(Renderer { pool, volume: None })
+        Ok(Renderer {
+            pool,
+            options: ScanOptions::default(),
+            volume: None,
+            full: None,
+        })
+    }
+
+    /// Set the memory and blocking options for later frames.
+    pub fn with_options(mut self, options: ScanOptions) -> Renderer {
+        self.options = options;
+        self
     }
 
     /// Worker threads in use.
@@ -68,25 +104,35 @@ impl Renderer {
         let mut stats = FrameStats::new(name, w, h);
 
         let (ps, vol) = self.global_update(scene, &mut stats);
+        let sp = self.scan_plan(scene, vol.as_deref(), w, h)?;
+        if sp.in_core {
+            self.make_full_resident(scene, vol.as_deref())?;
+        } else {
+            self.full = None;
+        }
         global_relocate(&mut stats);
-        let mut zb = global_startup(scene, &mut stats);
+        global_startup(&mut stats);
         z_buffer_irrelevant(&mut stats);
         shadow_calculation(scene, &mut stats);
-        let counters = self
-            .pool
-            .install(|| scan_data(&ps, vol.as_deref(), view, &mut zb, &mut stats));
-        let frame = z_buffer_terminated(&ps, &zb, &mut stats);
-        global_cleanup(zb, &mut stats);
-
-        stats.rays = counters.rays;
-        stats.volume_samples = counters.volume_samples;
-        stats.geometry_tests = counters.geometry_tests;
+        let full = self.full.clone();
+        let frame = self.pool.install(|| {
+            scan_data(
+                scene,
+                &ps,
+                vol.as_deref(),
+                full.as_deref(),
+                &sp,
+                view,
+                &mut stats,
+            )
+        })?;
+        global_cleanup(&mut stats);
         stats.wall_s = start.elapsed().as_secs_f64();
         Ok(Frame { stats, ..frame })
     }
 
     /// Global_Update: compare the frame's parameters with what was prepared before and
-    /// rebuild only what changed (here: the float volume and its cell tables).
+    /// rebuild only what changed (the volume's tables and, in core, its resident slices).
     fn global_update(
         &mut self,
         scene: &Scene,
@@ -102,6 +148,7 @@ impl Renderer {
         let state = if reuse {
             StageState::Reused
         } else {
+            self.full = None;
             self.volume = key
                 .and_then(|k| PreparedVolume::new(scene, &ps.materials, ps.step, k))
                 .map(Arc::new);
@@ -109,6 +156,86 @@ impl Renderer {
         };
         stats.stage("global_update", state);
         (ps, self.volume.clone())
+    }
+
+    /// Choose block thickness and pass rows from the memory budget.
+    fn scan_plan(
+        &self,
+        scene: &Scene,
+        vol: Option<&PreparedVolume>,
+        w: u32,
+        h: u32,
+    ) -> Result<ScanPlan, RenderError> {
+        let o = &self.options;
+        let Some(v) = vol else {
+            return Ok(ScanPlan {
+                plan: BlockPlan::single(1),
+                in_core: false,
+                rows_per_pass: o.pass_rows.unwrap_or(h).clamp(1, h),
+            });
+        };
+        let nz = v.info.dims[2];
+        let layers = if scene.volume.as_ref().is_some_and(|l| l.labels.is_some()) {
+            2
+        } else {
+            1
+        };
+        let slice_bytes = (v.info.slice_len() * 4 * layers) as u64;
+        let zbuffer = w as u64 * h as u64 * CURSOR_BYTES;
+        let (gaps, in_core, rows) = match (o.block_slices, o.memory_budget) {
+            (Some(n), _) => {
+                let g = n.max(2) - 1;
+                (g, g + 1 >= nz, o.pass_rows.unwrap_or(h))
+            }
+            (None, None) => (nz, true, o.pass_rows.unwrap_or(h)),
+            (None, Some(budget)) if nz as u64 * slice_bytes + zbuffer <= budget => {
+                (nz, true, o.pass_rows.unwrap_or(h))
+            }
+            (None, Some(budget)) => {
+                let slices = (budget / 2 / slice_bytes.max(1)) as usize;
+                if slices < 4 {
+                    return Err(RenderError::Memory {
+                        budget,
+                        needed: 4 * slice_bytes + w as u64 * CURSOR_BYTES,
+                    });
+                }
+                let gaps = (slices - 3).min(nz);
+                let left = budget.saturating_sub((gaps as u64 + 3) * slice_bytes);
+                let rows = (left / (w as u64 * CURSOR_BYTES)).max(1) as u32;
+                (gaps, gaps + 1 >= nz, o.pass_rows.unwrap_or(rows))
+            }
+        };
+        let plan = if in_core {
+            BlockPlan::single(nz)
+        } else {
+            BlockPlan::new(nz, gaps)
+        };
+        Ok(ScanPlan {
+            plan,
+            in_core,
+            rows_per_pass: rows.clamp(1, h),
+        })
+    }
+
+    fn make_full_resident(
+        &mut self,
+        scene: &Scene,
+        vol: Option<&PreparedVolume>,
+    ) -> Result<(), RenderError> {
+        let (Some(layer), Some(v)) = (scene.volume.as_ref(), vol) else {
+            return Ok(());
+        };
+        if self.full.is_none() {
+            let mut r = Resident::default();
+            r.load(
+                layer.source.as_ref(),
+                layer.labels.as_deref(),
+                0,
+                v.info.dims[2] - 1,
+            )?;
+            self.full = Some(Arc::new(r.window));
+        }
+        Ok(())
     }
 }
 
@@ -119,12 +246,11 @@ fn global_relocate(stats: &mut FrameStats) {
     stats.stage("global_relocate", StageState::Skipped);
 }
 
-/// Global_Startup: per-frame initialisation — a fresh z-buffer.
-fn global_startup(scene: &Scene, stats: &mut FrameStats) -> ZBuffer {
+/// Global_Startup: per-frame initialisation of the modules (the z-buffer is allocated
+/// per pass in Scan_Data).
+fn global_startup(stats: &mut FrameStats) {
     let _s = info_span!("global_startup").entered();
-    let s = &scene.settings;
     stats.stage("global_startup", StageState::Ran);
-    ZBuffer::new(s.width, s.height)
 }
 
 /// Z_Buffer_Irrelevant: mark pixels that need no ray (interleaved scanning, logo
@@ -146,19 +272,109 @@ fn shadow_calculation(scene: &Scene, stats: &mut FrameStats) {
     stats.stage("shadow_calculation", StageState::Skipped);
 }
 
-/// Scan_Data: Hybrid_Box, Loading_Direction, then scan the data.
+/// Scan_Data (figure 9): Hybrid_Box, Loading_Direction, then for each z-buffer pass the
+/// block-and-bucket loop in loading order, stopping when every pixel has ended.
 fn scan_data(
+    scene: &Scene,
     ps: &PreparedScene,
     vol: Option<&PreparedVolume>,
+    full: Option<&Window>,
+    sp: &ScanPlan,
     view: &View,
-    zb: &mut ZBuffer,
     stats: &mut FrameStats,
-) -> Counters {
+) -> Result<Frame, RenderError> {
     let _s = info_span!("scan_data").entered();
     stats.stage("scan_data", StageState::Ran);
-    let hybrid = hybrid_box(ps, vol, stats);
-    loading_direction(vol, view, stats);
-    hybrid_scanning(ps, vol, view, hybrid, zb, stats)
+    hybrid_box(ps, vol, stats);
+    let plan = &sp.plan;
+    let nz = vol.map_or(1, |v| v.info.dims[2]);
+    let eye_qz = vol.map_or(0.0, |v| (view.eye.z - v.info.origin.z) / v.info.spacing.z);
+    let order = {
+        let _s = info_span!("loading_direction").entered();
+        let (order, dir) = loading_order(plan, eye_qz, nz);
+        stats.stage("loading_direction", StageState::Ran);
+        stats.loading_direction = dir.to_owned();
+        order
+    };
+    let (buckets, footprints) = {
+        let _s = info_span!("block_and_bucket_management").entered();
+        let b = Buckets::new(ps, plan, vol, view.eye);
+        let f: Vec<Footprint> = (0..plan.len())
+            .map(|j| footprint(ps, vol, plan, &b, j, view))
+            .collect();
+        (b, f)
+    };
+    stats.stage("block_and_bucket_management", StageState::Ran);
+    stats.block_slices = if vol.is_some() {
+        plan.planes[1] - plan.planes[0] + 1
+    } else {
+        0
+    };
+
+    let (w, h) = (view.width, view.height);
+    let mut frame = Frame {
+        width: w,
+        height: h,
+        color: vec![Vec3::ZERO; (w * h) as usize],
+        alpha: vec![0.0; (w * h) as usize],
+        depth: vec![f32::INFINITY; (w * h) as usize],
+        stats: FrameStats::new("", 0, 0),
+    };
+    let mut counters = Counters::default();
+    let mut resident = Resident::default();
+    let layer = scene.volume.as_ref();
+    let mut row0 = 0u32;
+    while row0 < h {
+        let rows = sp.rows_per_pass.min(h - row0);
+        let mut zb = vec![Cursor::default(); (rows * w) as usize];
+        stats.passes += 1;
+        let mut left = zb.len();
+        for &j in &order {
+            if left == 0 {
+                break;
+            }
+            let window = match (vol, full, layer) {
+                (Some(_), Some(f), _) => Some(f),
+                (Some(v), None, Some(l)) => {
+                    let (z0, z1) = plan.window(j, v.info.dims[2]);
+                    resident.load(l.source.as_ref(), l.labels.as_deref(), z0, z1)?;
+                    Some(&resident.window)
+                }
+                _ => None,
+            };
+            stats.blocks_loaded += 1;
+            let fp = &footprints[j];
+            stats.footprint_pixels += fp.spans[row0 as usize..(row0 + rows) as usize]
+                .iter()
+                .map(|&(a, b)| b.saturating_sub(a) as u64)
+                .sum::<u64>();
+            let blk = BlockCtx {
+                j,
+                plan,
+                window,
+                surfaces: &buckets.surfaces[j],
+                cuts: &buckets.cuts[j],
+            };
+            counters =
+                counters + hybrid_scanning(ps, vol, &blk, &footprints[j], view, row0, &mut zb);
+            left = z_buffer_terminated(&zb);
+        }
+        for (i, c) in zb.iter().enumerate() {
+            let p = row0 as usize * w as usize + i;
+            frame.color[p] = c.entry.resolve(ps.background);
+            frame.alpha[p] = 1.0 - c.entry.transmittance;
+            frame.depth[p] = c.entry.depth;
+        }
+        row0 += rows;
+    }
+    stats.stage("hybrid_scanning", StageState::Ran);
+    stats.stage("z_buffer_terminated", StageState::Ran);
+    stats.peak_resident_slices = full.map_or(resident.peak_slices, |f| f.slices());
+    stats.slices_read = resident.slices_read;
+    stats.rays = counters.rays;
+    stats.volume_samples = counters.volume_samples;
+    stats.geometry_tests = counters.geometry_tests;
+    Ok(frame)
 }
 
 /// Hybrid_Box: the bounds of all data (volume and finite objects).
@@ -172,78 +388,77 @@ fn hybrid_box(ps: &PreparedScene, vol: Option<&PreparedVolume>, stats: &mut Fram
     b
 }
 
-/// Loading_Direction: which end of the slice stack is nearest the camera.
-fn loading_direction(vol: Option<&PreparedVolume>, view: &View, stats: &mut FrameStats) {
-    let _s = info_span!("loading_direction").entered();
-    if let Some(v) = vol {
-        let z = v.bounds;
-        let order = if view.eye.z < z.min.z {
-            "low-to-high"
-        } else if view.eye.z > z.max.z {
-            "high-to-low"
-        } else {
-            "centre-outwards"
-        };
-        tracing::debug!(order, "loading direction along z");
-        stats.stage("loading_direction", StageState::Ran);
+/// The screen footprint of block `j`: its volume slab (region V) and its bucket's
+/// objects (region G), overlapping in region H; everything else is E and never scanned.
+fn footprint(
+    ps: &PreparedScene,
+    vol: Option<&PreparedVolume>,
+    plan: &BlockPlan,
+    b: &Buckets,
+    j: usize,
+    view: &View,
+) -> Footprint {
+    let (zlo, zhi) = plan.world_slab(j, vol);
+    let clip = |bx: Aabb| {
+        let mut c = bx;
+        c.min.z = c.min.z.max(zlo);
+        c.max.z = c.max.z.min(zhi);
+        c
+    };
+    let mut f = match vol {
+        Some(v) => Footprint::of_box(view, &padded(&clip(v.bounds))),
+        None => Footprint::empty(view.height),
+    };
+    let geo = b.surfaces[j]
+        .iter()
+        .map(|&i| ps.surfaces[i as usize].bounds)
+        .chain(b.cuts[j].iter().map(|&i| ps.cuts[i as usize].bounds))
+        .fold(Aabb::EMPTY, |acc, x| acc.union(&padded(&x)));
+    if !geo.is_empty() {
+        f.union(&Footprint::of_box(view, &clip(geo)));
     }
+    f
 }
 
-/// Hybrid_Scanning: cast a ray through every relevant pixel, in parallel by rows; the
-/// result of a pixel does not depend on which thread traced it.
+/// Hybrid_Scanning: advance every live pixel in the block's footprint, rows in parallel;
+/// a pixel's result does not depend on which thread traced it.
 fn hybrid_scanning(
     ps: &PreparedScene,
     vol: Option<&PreparedVolume>,
+    blk: &BlockCtx,
+    fp: &Footprint,
     view: &View,
-    hybrid: Aabb,
-    zb: &mut ZBuffer,
-    stats: &mut FrameStats,
+    row0: u32,
+    zb: &mut [Cursor],
 ) -> Counters {
-    let _s = info_span!("hybrid_scanning").entered();
-    stats.stage("hybrid_scanning", StageState::Ran);
-    let width = zb.width as usize;
-    zb.entries
-        .par_chunks_mut(width)
+    let _s = info_span!("hybrid_scanning", block = blk.j).entered();
+    let width = view.width as usize;
+    zb.par_chunks_mut(width)
         .enumerate()
-        .map_init(Scratch::default, |scratch, (y, row)| {
+        .map_init(Scratch::default, |scratch, (r, row)| {
             let mut c = Counters::default();
-            for (x, entry) in row.iter_mut().enumerate() {
-                if entry.done {
+            let y = row0 + r as u32;
+            let (x0, x1) = fp.spans[y as usize];
+            for x in x0..x1 {
+                let cur = &mut row[x as usize];
+                if cur.entry.done {
                     continue;
                 }
                 let ray = view.ray(x as f32 + 0.5, y as f32 + 0.5);
-                if hybrid.is_empty() || hybrid.clip(&ray).is_none_or(|(_, t1)| t1 < 0.0) {
-                    entry.done = true;
-                    continue;
-                }
-                trace_ray(ps, vol, &ray, entry, scratch, &mut c);
+                advance(ps, vol, blk, &ray, cur, scratch, &mut c);
             }
             c
         })
         .reduce(Counters::default, |a, b| a + b)
 }
 
-/// Z_Buffer_Terminated: every pixel has ended; reduce z-buffer entries to colours.
-fn z_buffer_terminated(ps: &PreparedScene, zb: &ZBuffer, stats: &mut FrameStats) -> Frame {
-    let _s = info_span!("z_buffer_terminated").entered();
-    stats.stage("z_buffer_terminated", StageState::Ran);
-    Frame {
-        width: zb.width,
-        height: zb.height,
-        color: zb
-            .entries
-            .iter()
-            .map(|e| e.resolve(ps.background))
-            .collect(),
-        alpha: zb.entries.iter().map(|e| 1.0 - e.transmittance).collect(),
-        depth: zb.entries.iter().map(|e| e.depth).collect(),
-        stats: FrameStats::new("", 0, 0),
-    }
+/// Z_Buffer_Terminated: how many pixels of the pass are still live.
+fn z_buffer_terminated(zb: &[Cursor]) -> usize {
+    zb.iter().filter(|c| !c.entry.done).count()
 }
 
 /// Global_Cleanup: free per-frame resources.
-fn global_cleanup(zb: ZBuffer, stats: &mut FrameStats) {
+fn global_cleanup(stats: &mut FrameStats) {
     let _s = info_span!("global_cleanup").entered();
-    drop(zb);
     stats.stage("global_cleanup", StageState::Ran);
 }

@@ -3,7 +3,9 @@
 
 use brewster_geometry::Object;
 use brewster_math::{Aabb, Vec3};
-use brewster_scene::{Classification, Interpolation, LightKind, MaterialId, Role, Scene, Shading};
+use brewster_scene::{
+    Classification, Interpolation, LightKind, MaterialId, Role, Scene, Shading, VolumeInfo,
+};
 use std::sync::Arc;
 
 /// A material as the trace needs it.
@@ -31,26 +33,26 @@ pub(crate) struct CellInfo {
     pub alpha_step: f32,
 }
 
-/// The classified volume, ready for sampling (index space: voxel centres at integers).
+/// The classified volume's geometry and tables (index space: voxel centres at
+/// integers). The voxels themselves live in a [`crate::blocks::Window`] of resident
+/// slices.
 #[derive(Debug)]
 pub(crate) struct PreparedVolume {
-    pub data: Vec<f32>,
-    pub labels: Option<Vec<f32>>,
-    pub dims: [usize; 3],
+    pub info: VolumeInfo,
     pub inv_spacing: Vec3,
-    pub origin: Vec3,
     pub bounds: Aabb,
     pub class: Classification,
     pub interp: Interpolation,
     pub cells: Vec<CellInfo>,
+    pub has_labels: bool,
     /// Where the prepared data came from, to decide reuse across frames.
     pub key: VolumeKey,
 }
 
-/// Identity of a volume layer's inputs: same grids (by pointer), same classification.
+/// Identity of a volume layer's inputs: same sources (by pointer), same classification.
 #[derive(Clone, Debug, PartialEq)]
 pub(crate) struct VolumeKey {
-    grid: usize,
+    source: usize,
     labels: usize,
     class: Classification,
     interp: Interpolation,
@@ -61,8 +63,11 @@ pub(crate) struct VolumeKey {
 pub(crate) fn volume_key(scene: &Scene, step: f32) -> Option<VolumeKey> {
     let v = scene.volume.as_ref()?;
     Some(VolumeKey {
-        grid: Arc::as_ptr(&v.grid) as usize,
-        labels: v.labels.as_ref().map_or(0, |l| Arc::as_ptr(l) as usize),
+        source: Arc::as_ptr(&v.source) as *const () as usize,
+        labels: v
+            .labels
+            .as_ref()
+            .map_or(0, |l| Arc::as_ptr(l) as *const () as usize),
         class: v.classification.clone(),
         interp: v.interpolation,
         step,
@@ -82,10 +87,9 @@ impl PreparedVolume {
         key: VolumeKey,
     ) -> Option<Self> {
         let v = scene.volume.as_ref()?;
-        let g = &v.grid;
+        let info = v.source.info();
         let class = v.classification.clone();
-        let cell_count = class.cell_count();
-        let cells = (0..cell_count as u32)
+        let cells = (0..class.cell_count() as u32)
             .map(|c| {
                 let m = class.cell_material(c);
                 let sigma = materials.get(m as usize).map_or(0.0, |i| i.sigma);
@@ -97,15 +101,13 @@ impl PreparedVolume {
             })
             .collect();
         Some(PreparedVolume {
-            data: g.to_f32(),
-            labels: v.labels.as_ref().map(|l| l.to_f32()),
-            dims: g.dims,
-            inv_spacing: Vec3::ONE / g.spacing,
-            origin: g.origin,
-            bounds: g.bounds(),
+            info,
+            inv_spacing: Vec3::ONE / info.spacing,
+            bounds: info.bounds(),
             class,
             interp: v.interpolation,
             cells,
+            has_labels: v.labels.is_some(),
             key,
         })
     }
@@ -176,7 +178,7 @@ pub(crate) fn world_step(scene: &Scene) -> f32 {
     let base = scene
         .volume
         .as_ref()
-        .map_or(1.0, |v| v.grid.spacing.min_element());
+        .map_or(1.0, |v| v.source.info().spacing.min_element());
     scene.settings.step * base
 }
 

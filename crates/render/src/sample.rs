@@ -1,6 +1,9 @@
-//! Point queries on the prepared volume: reconstruction (nearest, trilinear), the cell
-//! of a position, and gradients by central differences.
+//! Point queries on the resident window of the volume: reconstruction (nearest,
+//! trilinear), the cell of a position, and gradients by central differences. Index-space
+//! z is absolute; the window holds slices `z0 ..= z1`, and a query must stay within it
+//! (a block's samples with their gradients need one slice beyond each end).
 
+use crate::blocks::Window;
 use crate::prepare::PreparedVolume;
 use brewster_math::Vec3;
 use brewster_scene::Interpolation;
@@ -17,15 +20,16 @@ fn axis(x: f32, n: usize) -> (usize, usize, f32) {
 }
 
 impl PreparedVolume {
-    /// Trilinear reconstruction of `data` at index-space point `q`.
+    /// Trilinear reconstruction of `data` (a window's slices from `z0`) at `q`.
     #[inline]
-    pub fn trilinear(&self, data: &[f32], q: Vec3) -> f32 {
-        let [nx, ny, nz] = self.dims;
+    pub fn trilinear(&self, data: &[f32], z0: usize, q: Vec3) -> f32 {
+        let [nx, ny, nz] = self.info.dims;
         let (x0, x1, fx) = axis(q.x, nx);
         let (y0, y1, fy) = axis(q.y, ny);
-        let (z0, z1, fz) = axis(q.z, nz);
-        let row = |y: usize, z: usize| (y + ny * z) * nx;
-        let (r00, r10, r01, r11) = (row(y0, z0), row(y1, z0), row(y0, z1), row(y1, z1));
+        let (z0a, z1a, fz) = axis(q.z, nz);
+        debug_assert!(z0a >= z0, "sample below the resident window");
+        let row = |y: usize, z: usize| (y + ny * (z - z0)) * nx;
+        let (r00, r10, r01, r11) = (row(y0, z0a), row(y1, z0a), row(y0, z1a), row(y1, z1a));
         let l = |r: usize| {
             let a = data[r + x0];
             a + (data[r + x1] - a) * fx
@@ -39,42 +43,42 @@ impl PreparedVolume {
         c0 + (c1 - c0) * fz
     }
 
-    /// The nearest voxel's value of `data` at index-space point `q`.
+    /// The nearest voxel's value of `data` at `q`.
     #[inline]
-    pub fn nearest(&self, data: &[f32], q: Vec3) -> f32 {
-        let [nx, ny, nz] = self.dims;
+    pub fn nearest(&self, data: &[f32], z0: usize, q: Vec3) -> f32 {
+        let [nx, ny, nz] = self.info.dims;
         let c = |x: f32, n: usize| (x + 0.5).floor().clamp(0.0, (n - 1) as f32) as usize;
-        data[c(q.x, nx) + nx * (c(q.y, ny) + ny * c(q.z, nz))]
+        data[c(q.x, nx) + nx * (c(q.y, ny) + ny * (c(q.z, nz) - z0))]
     }
 
     /// The reconstructed scalar value at `q`.
     #[inline]
-    pub fn value(&self, q: Vec3) -> f32 {
+    pub fn value(&self, w: &Window, q: Vec3) -> f32 {
         match self.interp {
-            Interpolation::Nearest => self.nearest(&self.data, q),
-            Interpolation::Trilinear => self.trilinear(&self.data, q),
+            Interpolation::Nearest => self.nearest(&w.data, w.z0, q),
+            Interpolation::Trilinear => self.trilinear(&w.data, w.z0, q),
         }
     }
 
     /// The scalar value and classification cell at `q`.
     #[inline]
-    pub fn value_and_cell(&self, q: Vec3) -> (f32, u32) {
-        let v = self.value(q);
-        let c = match &self.labels {
-            Some(l) => self.class.cell(self.nearest(l, q)),
+    pub fn value_and_cell(&self, w: &Window, q: Vec3) -> (f32, u32) {
+        let v = self.value(w, q);
+        let c = match &w.labels {
+            Some(l) => self.class.cell(self.nearest(l, w.z0, q)),
             None => self.class.cell(v),
         };
         (v, c)
     }
 
-    /// World-space gradient of the scalar field at index-space point `q` (central
-    /// differences of the trilinear reconstruction, one voxel either side).
+    /// World-space gradient of the scalar field at `q` (central differences of the
+    /// trilinear reconstruction, one voxel either side).
     #[inline]
-    pub fn gradient(&self, q: Vec3) -> Vec3 {
-        let d = &self.data;
-        let gx = self.trilinear(d, q + Vec3::X) - self.trilinear(d, q - Vec3::X);
-        let gy = self.trilinear(d, q + Vec3::Y) - self.trilinear(d, q - Vec3::Y);
-        let gz = self.trilinear(d, q + Vec3::Z) - self.trilinear(d, q - Vec3::Z);
+    pub fn gradient(&self, w: &Window, q: Vec3) -> Vec3 {
+        let (d, z0) = (&w.data[..], w.z0);
+        let gx = self.trilinear(d, z0, q + Vec3::X) - self.trilinear(d, z0, q - Vec3::X);
+        let gy = self.trilinear(d, z0, q + Vec3::Y) - self.trilinear(d, z0, q - Vec3::Y);
+        let gz = self.trilinear(d, z0, q + Vec3::Z) - self.trilinear(d, z0, q - Vec3::Z);
         Vec3::new(gx, gy, gz) * self.inv_spacing * 0.5
     }
 
@@ -82,6 +86,6 @@ impl PreparedVolume {
     /// between samples then sit at the midpoint).
     #[inline]
     pub fn midpoint_boundaries(&self) -> bool {
-        self.labels.is_some() || self.interp == Interpolation::Nearest || self.class.is_labels()
+        self.has_labels || self.interp == Interpolation::Nearest || self.class.is_labels()
     }
 }

@@ -51,6 +51,20 @@ pub struct FrameStats {
     pub geometry_tests: u64,
     /// Each stage of DESIGN §2 → ran / reused / skipped.
     pub stages: BTreeMap<&'static str, StageState>,
+    /// Block visits (a block scanned in one pass counts once).
+    pub blocks_loaded: u64,
+    /// Slices per block (0 without a volume).
+    pub block_slices: usize,
+    /// Z-buffer passes over the image.
+    pub passes: u32,
+    /// Most slices of voxel data resident at once.
+    pub peak_resident_slices: usize,
+    /// Slices read from the volume source while streaming.
+    pub slices_read: u64,
+    /// Pixels inside the footprints of the blocks scanned (summed over blocks and passes).
+    pub footprint_pixels: u64,
+    /// Loading_Direction's choice: ascending, descending or centre-outwards.
+    pub loading_direction: String,
 }
 
 impl FrameStats {
@@ -65,6 +79,13 @@ impl FrameStats {
             volume_samples: 0,
             geometry_tests: 0,
             stages: STAGES.iter().map(|&s| (s, StageState::Skipped)).collect(),
+            blocks_loaded: 0,
+            block_slices: 0,
+            passes: 0,
+            peak_resident_slices: 0,
+            slices_read: 0,
+            footprint_pixels: 0,
+            loading_direction: String::new(),
         }
     }
 

@@ -3,12 +3,18 @@
 //! events; read the material between consecutive events; shade; composite front to back
 //! into the pixel's z-buffer entry.
 //!
-//! Samples sit at `t = k · step` along the ray (global indices, so any block or tile
-//! split reproduces the same samples). Between two samples the classification is
-//! piecewise constant: where the two samples fall into different cells the boundary is
-//! placed by linear interpolation of the value (trilinear) or at the midpoint (nearest,
-//! labels), so a material boundary is located to well below one step.
+//! Samples sit at `t = k · step` along the ray (global indices). A block owns the
+//! samples whose index-space height falls in its slab, so [`advance`] can be called
+//! block after block and the pixel's [`Cursor`] resumes exactly where it stopped: the
+//! same operations in the same order as a single pass over a resident volume, hence
+//! bit-identical images for any block thickness, loading order or pass count.
+//!
+//! Between two samples the classification is piecewise constant: where the samples fall
+//! into different cells the boundary is placed by linear interpolation of the value
+//! (trilinear) or at the midpoint (nearest, labels). Everything an interval needs is a
+//! sample quantity, so an interval may straddle two blocks.
 
+use crate::blocks::{BlockPlan, Window};
 use crate::prepare::{PreparedScene, PreparedVolume};
 use crate::shade::{normal_from_gradient, shade};
 use crate::stats::Counters;
@@ -27,17 +33,18 @@ struct Hit {
     material: MaterialId,
     /// The cut bit of the object, if it is a visible cutting object.
     own: u64,
+    /// Object index and crossing index: the tie-break that makes the order of equal-`t`
+    /// hits independent of when they were found.
+    obj: u32,
+    sub: u32,
 }
 
-/// Per-thread buffers reused from ray to ray (no allocation per ray or sample).
-#[derive(Default)]
-pub(crate) struct Scratch {
-    hits: Vec<Hit>,
-    tmp: Vec<SurfaceHit>,
-    intervals: Vec<(f32, f32)>,
-    events: Vec<(f32, u64, bool)>,
-    spans: Vec<(f32, u64)>,
-    crossings: Vec<(f32, u32)>,
+/// A cutting object's boundary along the ray.
+#[derive(Clone, Copy, Debug)]
+struct CutEvent {
+    t: f32,
+    bit: u64,
+    enter: bool,
 }
 
 /// One volume sample.
@@ -53,194 +60,288 @@ struct Sample {
     normal: Option<Vec3>,
 }
 
-/// The cutting-object state along the ray: spans of constant active-cut mask.
-struct CutCursor<'a> {
-    spans: &'a [(f32, u64)],
-    i: usize,
+/// A pixel's resumable ray state: its z-buffer entry and where its trace stands.
+#[derive(Clone, Debug, Default)]
+pub(crate) struct Cursor {
+    /// Colour, transmittance, depth, done.
+    pub entry: Entry,
+    started: bool,
+    prev: Option<Sample>,
+    /// Next sample index and the last one inside the volume box.
+    k_next: f32,
+    k_end: f32,
+    hits: Vec<Hit>,
+    hi: usize,
+    cuts: Vec<CutEvent>,
+    ci: usize,
+    mask: u64,
 }
 
-impl CutCursor<'_> {
-    #[inline]
-    fn mask(&self) -> u64 {
-        self.spans[self.i].1
-    }
-    #[inline]
-    fn next_change(&self) -> f32 {
-        self.spans.get(self.i + 1).map_or(f32::INFINITY, |s| s.0)
-    }
-    #[inline]
-    fn advance_to(&mut self, t: f32) {
-        while self.next_change() <= t {
-            self.i += 1;
+/// The block being scanned: its index, the plan, the resident window, its buckets.
+pub(crate) struct BlockCtx<'a> {
+    pub j: usize,
+    pub plan: &'a BlockPlan,
+    pub window: Option<&'a Window>,
+    pub surfaces: &'a [u32],
+    pub cuts: &'a [u32],
+}
+
+/// Per-thread buffers reused from ray to ray.
+#[derive(Default)]
+pub(crate) struct Scratch {
+    tmp: Vec<SurfaceHit>,
+    intervals: Vec<(f32, f32)>,
+    crossings: Vec<(f32, u32)>,
+}
+
+/// Advance the pixel's ray through block `blk.j`.
+pub(crate) fn advance(
+    ps: &PreparedScene,
+    vol: Option<&PreparedVolume>,
+    blk: &BlockCtx,
+    ray: &Ray,
+    cur: &mut Cursor,
+    scratch: &mut Scratch,
+    counters: &mut Counters,
+) {
+    let (q0, dq) = match vol {
+        Some(v) => (
+            (ray.origin - v.info.origin) * v.inv_spacing,
+            ray.dir * v.inv_spacing,
+        ),
+        None => (Vec3::ZERO, Vec3::ZERO),
+    };
+    if !cur.started {
+        cur.started = true;
+        counters.rays += 1;
+        cur.k_next = 1.0;
+        cur.k_end = 0.0;
+        if let Some(v) = vol {
+            if let Some((ta, tb)) = v.bounds.clip(ray) {
+                let k0 = (ta.max(0.0) / ps.step).ceil();
+                let k1 = (tb / ps.step).floor();
+                if tb >= 0.0 && k1 >= k0 {
+                    (cur.k_next, cur.k_end) = (k0, k1);
+                }
+            }
         }
     }
+    let mut tr = Tracer {
+        ps,
+        vol,
+        blk,
+        ray,
+        cur,
+        counters,
+        q0,
+        dq,
+    };
+    tr.discover(scratch);
+    tr.run(&mut scratch.crossings);
 }
 
-/// Everything one ray's trace reads and writes.
+/// Everything one ray's trace reads and writes in one block.
 struct Tracer<'a> {
     ps: &'a PreparedScene,
     vol: Option<&'a PreparedVolume>,
+    blk: &'a BlockCtx<'a>,
     ray: &'a Ray,
-    hits: &'a [Hit],
-    hi: usize,
-    cut: CutCursor<'a>,
-    entry: &'a mut Entry,
+    cur: &'a mut Cursor,
     counters: &'a mut Counters,
     /// Index-space ray origin and direction.
     q0: Vec3,
     dq: Vec3,
 }
 
-/// Trace `ray` to the end and leave its state in `entry`.
-pub(crate) fn trace_ray(
-    ps: &PreparedScene,
-    vol: Option<&PreparedVolume>,
-    ray: &Ray,
-    entry: &mut Entry,
-    scratch: &mut Scratch,
-    counters: &mut Counters,
-) {
-    counters.rays += 1;
-    collect_hits(ps, ray, scratch, counters);
-    collect_cuts(ps, ray, scratch, counters);
-    let Scratch {
-        hits,
-        spans,
-        crossings,
-        ..
-    } = scratch;
-    let (q0, dq) = match vol {
-        Some(v) => (
-            (ray.origin - v.origin) * v.inv_spacing,
-            ray.dir * v.inv_spacing,
-        ),
-        None => (Vec3::ZERO, Vec3::ZERO),
-    };
-    let mut tr = Tracer {
-        ps,
-        vol,
-        ray,
-        hits,
-        hi: 0,
-        cut: CutCursor { spans, i: 0 },
-        entry,
-        counters,
-        q0,
-        dq,
-    };
-    tr.run(crossings);
-    tr.entry.done = true;
-}
-
-/// Every drawn surface crossing along the ray, sorted by distance.
-fn collect_hits(ps: &PreparedScene, ray: &Ray, s: &mut Scratch, c: &mut Counters) {
-    s.hits.clear();
-    for o in &ps.surfaces {
-        match o.bounds.clip(ray) {
-            Some((_, t1)) if t1 >= 0.0 => {}
-            _ => continue,
-        }
-        c.geometry_tests += 1;
-        s.tmp.clear();
-        o.object.intersect(ray, 0.0, f32::INFINITY, &mut s.tmp);
-        s.hits.extend(s.tmp.iter().map(|h| Hit {
-            t: h.t,
-            normal: h.normal,
-            uv: h.uv,
-            material: o.material,
-            own: o.cut_bit,
-        }));
-    }
-    s.hits.sort_by(|a, b| a.t.total_cmp(&b.t));
-}
-
-/// The spans of constant active-cut mask along the ray.
-fn collect_cuts(ps: &PreparedScene, ray: &Ray, s: &mut Scratch, c: &mut Counters) {
-    s.spans.clear();
-    s.spans.push((f32::NEG_INFINITY, 0));
-    if ps.cuts.is_empty() {
-        return;
-    }
-    s.events.clear();
-    for (i, cut) in ps.cuts.iter().enumerate() {
-        match cut.bounds.clip(ray) {
-            Some((_, t1)) if t1 >= 0.0 => {}
-            _ => continue,
-        }
-        c.geometry_tests += 1;
-        s.intervals.clear();
-        cut.object.intervals(ray, &mut s.intervals);
-        let bit = 1u64 << i;
-        for &(a, b) in &s.intervals {
-            if a < b {
-                s.events.push((a, bit, true));
-                s.events.push((b, bit, false));
-            }
-        }
-    }
-    s.events.sort_by(|a, b| a.0.total_cmp(&b.0));
-    let mut mask = 0u64;
-    let mut k = 0;
-    while k < s.events.len() {
-        let t = s.events[k].0;
-        while k < s.events.len() && s.events[k].0 == t {
-            let (_, bit, enter) = s.events[k];
-            if enter {
-                mask |= bit;
-            } else {
-                mask &= !bit;
-            }
-            k += 1;
-        }
-        s.spans.push((t, mask));
-    }
-}
-
 impl Tracer<'_> {
+    /// The block owning ray parameter `t` (the same arithmetic as sample placement, so
+    /// it is monotone along the ray).
     #[inline]
-    fn done(&self) -> bool {
-        self.entry.transmittance < self.ps.min_transmittance
+    fn owner(&self, t: f32) -> usize {
+        self.blk.plan.owner(self.q0.z + self.dq.z * t)
     }
 
-    fn run(&mut self, crossings: &mut Vec<(f32, u32)>) {
-        if let Some(vol) = self.vol {
-            if let Some((ta, tb)) = vol.bounds.clip(self.ray) {
-                let step = self.ps.step;
-                let k0 = (ta.max(0.0) / step).ceil();
-                let k1 = (tb / step).floor();
-                if tb >= 0.0 && k1 >= k0 {
-                    let t_first = k0 * step;
-                    self.hits_before(t_first);
-                    let mut prev = self.sample(t_first);
-                    let mut k = k0 + 1.0;
-                    while k <= k1 && !self.done() {
-                        let mut cur = self.sample(k * step);
-                        self.integrate(&mut prev, &mut cur, crossings);
-                        prev = cur;
-                        k += 1.0;
-                    }
+    /// True when block `b` comes no later than the current one along this ray.
+    #[inline]
+    fn reached(&self, b: usize) -> bool {
+        if self.dq.z >= 0.0 {
+            b <= self.blk.j
+        } else {
+            b >= self.blk.j
+        }
+    }
+
+    /// Test the bucket's objects that this ray enters in this block (each object is
+    /// tested once per ray: in the block where the ray first enters its bounds).
+    fn discover(&mut self, s: &mut Scratch) {
+        let mut found = false;
+        for &i in self.blk.surfaces {
+            let o = &self.ps.surfaces[i as usize];
+            match o.bounds.clip(self.ray) {
+                Some((t0, t1)) if t1 >= 0.0 && self.owner(t0.max(0.0)) == self.blk.j => {}
+                _ => continue,
+            }
+            self.counters.geometry_tests += 1;
+            s.tmp.clear();
+            o.object.intersect(self.ray, 0.0, f32::INFINITY, &mut s.tmp);
+            for (sub, h) in s.tmp.iter().enumerate() {
+                self.cur.hits.push(Hit {
+                    t: h.t,
+                    normal: h.normal,
+                    uv: h.uv,
+                    material: o.material,
+                    own: o.cut_bit,
+                    obj: i,
+                    sub: sub as u32,
+                });
+                found = true;
+            }
+        }
+        if found {
+            let hi = self.cur.hi;
+            self.cur.hits[hi..].sort_by(|a, b| {
+                a.t.total_cmp(&b.t)
+                    .then(a.obj.cmp(&b.obj))
+                    .then(a.sub.cmp(&b.sub))
+            });
+        }
+        let mut found = false;
+        for &i in self.blk.cuts {
+            let c = &self.ps.cuts[i as usize];
+            match c.bounds.clip(self.ray) {
+                Some((t0, t1)) if t1 >= 0.0 && self.owner(t0.max(0.0)) == self.blk.j => {}
+                _ => continue,
+            }
+            self.counters.geometry_tests += 1;
+            s.intervals.clear();
+            c.object.intervals(self.ray, &mut s.intervals);
+            let bit = 1u64 << i;
+            for &(a, b) in &s.intervals {
+                if a < b {
+                    self.cur.cuts.push(CutEvent {
+                        t: a,
+                        bit,
+                        enter: true,
+                    });
+                    self.cur.cuts.push(CutEvent {
+                        t: b,
+                        bit,
+                        enter: false,
+                    });
+                    found = true;
                 }
             }
         }
-        self.hits_before(f32::INFINITY);
+        if found {
+            let ci = self.cur.ci;
+            self.cur.cuts[ci..].sort_by(|a, b| {
+                a.t.total_cmp(&b.t)
+                    .then(a.enter.cmp(&b.enter))
+                    .then(a.bit.cmp(&b.bit))
+            });
+        }
+    }
+
+    #[inline]
+    fn done(&self) -> bool {
+        self.cur.entry.transmittance < self.ps.min_transmittance
+    }
+
+    /// Cut mask in force at the current position.
+    #[inline]
+    fn mask(&self) -> u64 {
+        self.cur.mask
+    }
+
+    #[inline]
+    fn next_cut_change(&self) -> f32 {
+        self.cur
+            .cuts
+            .get(self.cur.ci)
+            .map_or(f32::INFINITY, |e| e.t)
+    }
+
+    /// Apply every cut boundary at or before `t`.
+    #[inline]
+    fn cuts_to(&mut self, t: f32) {
+        while let Some(e) = self.cur.cuts.get(self.cur.ci) {
+            if e.t > t {
+                break;
+            }
+            if e.enter {
+                self.cur.mask |= e.bit;
+            } else {
+                self.cur.mask &= !e.bit;
+            }
+            self.cur.ci += 1;
+        }
+    }
+
+    fn run(&mut self, crossings: &mut Vec<(f32, u32)>) {
+        let step = self.ps.step;
+        while !self.done() && self.cur.k_next <= self.cur.k_end {
+            let t = self.cur.k_next * step;
+            let q = self.q0 + self.dq * t;
+            let owner = self.blk.plan.owner(q.z);
+            if owner != self.blk.j {
+                debug_assert!(
+                    !self.reached(owner),
+                    "sample k={} at qz={} belongs to block {owner}, already passed (now {})",
+                    self.cur.k_next,
+                    q.z,
+                    self.blk.j
+                );
+                break;
+            }
+            let s = match self.cur.prev.take() {
+                None => {
+                    // Surfaces in front of the first sample come first; an opaque one
+                    // ends the ray before any voxel is read.
+                    self.hits_before(t, true);
+                    if self.done() {
+                        break;
+                    }
+                    self.sample(t, q)
+                }
+                Some(mut a) => {
+                    let mut s = self.sample(t, q);
+                    self.integrate(&mut a, &mut s, crossings);
+                    s
+                }
+            };
+            self.cur.prev = Some(s);
+            self.cur.k_next += 1.0;
+        }
+        if self.done() {
+            self.cur.entry.done = true;
+            return;
+        }
+        if self.cur.k_next > self.cur.k_end {
+            // No samples ahead: surfaces up to the end of this block.
+            self.hits_before(f32::INFINITY, false);
+        } else if self.cur.prev.is_none() {
+            // Samples ahead in a later block: surfaces before the first of them.
+            self.hits_before(self.cur.k_next * step, false);
+        }
+        if self.done() {
+            self.cur.entry.done = true;
+        }
     }
 
     /// Take the volume sample at `t`. Its normal is computed here, while the data around
-    /// it is resident, whenever its material is visible and lit; everything later (the
-    /// interval to the next sample) uses only sample quantities, so a ray can be split
-    /// between blocks at any sample without changing a bit.
+    /// it is resident, whenever its material is visible and lit.
     #[inline]
-    fn sample(&mut self, t: f32) -> Sample {
+    fn sample(&mut self, t: f32, q: Vec3) -> Sample {
         let vol = self.vol.expect("sampling needs a volume");
-        let q = self.q0 + self.dq * t;
-        let (value, cell) = vol.value_and_cell(q);
+        let w = self.blk.window.expect("sampling needs resident slices");
+        let (value, cell) = vol.value_and_cell(w, q);
         self.counters.volume_samples += 1;
         let ci = vol.cell(cell);
         let lit = ci.sigma > 0.0
             && self.ps.materials[ci.material as usize].phong
             && !self.ps.lights.is_empty();
         let normal = if lit {
-            normal_from_gradient(vol.gradient(q))
+            normal_from_gradient(vol.gradient(w, q))
         } else {
             None
         };
@@ -253,18 +354,21 @@ impl Tracer<'_> {
         }
     }
 
-    /// Composite every surface crossing before `t_lim` (in order).
-    fn hits_before(&mut self, t_lim: f32) {
-        while self.hi < self.hits.len() && self.hits[self.hi].t < t_lim && !self.done() {
-            self.surface(self.hi);
-            self.hi += 1;
+    /// Composite the surface crossings before `t_lim` (in order). `all_known` says the
+    /// limit lies in this block; otherwise only crossings this block owns are taken.
+    fn hits_before(&mut self, t_lim: f32, all_known: bool) {
+        while let Some(h) = self.cur.hits.get(self.cur.hi).copied() {
+            if h.t >= t_lim || self.done() || (!all_known && !self.reached(self.owner(h.t))) {
+                break;
+            }
+            self.surface(h);
+            self.cur.hi += 1;
         }
     }
 
-    fn surface(&mut self, i: usize) {
-        let h = self.hits[i];
-        self.cut.advance_to(h.t);
-        if !self.ps.allowed(h.material, self.cut.mask(), h.own) {
+    fn surface(&mut self, h: Hit) {
+        self.cuts_to(h.t);
+        if !self.ps.allowed(h.material, self.mask(), h.own) {
             return;
         }
         let m = &self.ps.materials[h.material as usize];
@@ -284,7 +388,7 @@ impl Tracer<'_> {
             &self.ps.lights,
             false,
         );
-        self.entry.surface(col, m.surface_alpha, h.t);
+        self.cur.entry.surface(col, m.surface_alpha, h.t);
     }
 
     /// The colour of material `cell` shaded with sample `s`'s normal.
@@ -315,14 +419,18 @@ impl Tracer<'_> {
     fn integrate(&mut self, a: &mut Sample, b: &mut Sample, xs: &mut Vec<(f32, u32)>) {
         let vol = self.vol.expect("volume");
         let (ta, tb) = (a.t, b.t);
-        self.cut.advance_to(ta);
-        let next_hit = self.hits.get(self.hi).map_or(f32::INFINITY, |h| h.t);
-        if a.cell == b.cell && next_hit >= tb && self.cut.next_change() >= tb {
+        self.cuts_to(ta);
+        let next_hit = self
+            .cur
+            .hits
+            .get(self.cur.hi)
+            .map_or(f32::INFINITY, |h| h.t);
+        if a.cell == b.cell && next_hit >= tb && self.next_cut_change() >= tb {
             // The common case: one material, nothing in between.
             let ci = vol.cell(a.cell);
-            if ci.sigma > 0.0 && self.ps.allowed(ci.material, self.cut.mask(), 0) {
+            if ci.sigma > 0.0 && self.ps.allowed(ci.material, self.mask(), 0) {
                 let c = (self.color(a, a.cell) + self.color(b, b.cell)) * 0.5;
-                self.entry.absorb(c, ci.sigma, ci.alpha_step, ta, tb);
+                self.cur.entry.absorb(c, ci.sigma, ci.alpha_step, ta, tb);
             }
             return;
         }
@@ -332,8 +440,12 @@ impl Tracer<'_> {
         let mut xi = 0;
         loop {
             let t_mat = xs.get(xi).map_or(f32::INFINITY, |x| x.0);
-            let t_hit = self.hits.get(self.hi).map_or(f32::INFINITY, |h| h.t);
-            let t_next = t_mat.min(t_hit).min(self.cut.next_change()).min(tb).max(t);
+            let t_hit = self
+                .cur
+                .hits
+                .get(self.cur.hi)
+                .map_or(f32::INFINITY, |h| h.t);
+            let t_next = t_mat.min(t_hit).min(self.next_cut_change()).min(tb).max(t);
             if t_next > t {
                 self.segment(t, t_next, cell, a, b);
                 if self.done() {
@@ -341,17 +453,17 @@ impl Tracer<'_> {
                 }
             }
             t = t_next;
-            self.cut.advance_to(t);
+            self.cuts_to(t);
             while xi < xs.len() && xs[xi].0 <= t {
                 cell = xs[xi].1;
                 xi += 1;
             }
-            while self.hi < self.hits.len()
-                && self.hits[self.hi].t <= t
-                && self.hits[self.hi].t < tb
-            {
-                self.surface(self.hi);
-                self.hi += 1;
+            while let Some(h) = self.cur.hits.get(self.cur.hi).copied() {
+                if h.t > t || h.t >= tb {
+                    break;
+                }
+                self.surface(h);
+                self.cur.hi += 1;
                 if self.done() {
                     return;
                 }
@@ -396,7 +508,7 @@ impl Tracer<'_> {
     fn segment(&mut self, t0: f32, t1: f32, cell: u32, a: &mut Sample, b: &mut Sample) {
         let vol = self.vol.expect("volume");
         let ci = vol.cell(cell);
-        if ci.sigma <= 0.0 || !self.ps.allowed(ci.material, self.cut.mask(), 0) {
+        if ci.sigma <= 0.0 || !self.ps.allowed(ci.material, self.mask(), 0) {
             return;
         }
         let len = t1 - t0;
@@ -416,6 +528,6 @@ impl Tracer<'_> {
             let c = shade(m, n, self.ray.dir, self.ray.at(mid), &self.ps.lights, true);
             (c, 1.0 - (-ci.sigma * len).exp())
         };
-        self.entry.absorb(c, ci.sigma, alpha, t0, t1);
+        self.cur.entry.absorb(c, ci.sigma, alpha, t0, t1);
     }
 }

@@ -42,7 +42,7 @@ fn sphere_scene(sigma: f32, r: f32, step: f32, from: Vec3) -> Scene {
     let mut s = Scene::default();
     let m = homogeneous(&mut s, sigma);
     s.volume = Some(VolumeLayer {
-        grid: Arc::new(sphere_volume(64, r)),
+        source: Arc::new(sphere_volume(64, r)),
         labels: None,
         classification: Classification::ranges(&[Range {
             from: 0.0,
@@ -310,7 +310,7 @@ fn label_volume_decides_material_with_nearest_labels() {
     let sigma = 0.04;
     let m = homogeneous(&mut s, sigma);
     s.volume = Some(VolumeLayer {
-        grid: grid(vec![0.0; n * n * n]),
+        source: grid(vec![0.0; n * n * n]),
         labels: Some(grid(labels)),
         classification: Classification::labels(vec![0, 0, m]),
         interpolation: Interpolation::Trilinear,

@@ -4,7 +4,9 @@
 use crate::{Light, LightKind, Material, Role, Scene, SceneObject, VolumeLayer};
 use brewster_geometry::{Mesh, Sphere};
 use brewster_math::{CameraDesc, Vec3};
-use brewster_volume::{classify, phantom, Classification, Grid, Interpolation, Range};
+use brewster_volume::{
+    classify, phantom, Classification, Grid, Interpolation, Range, SliceSource, VolumeError,
+};
 use std::sync::Arc;
 
 /// The embedded demo (DESIGN §1.1): the procedural head phantom with skin, skull and
@@ -41,7 +43,7 @@ pub fn demo_with(grid: Arc<Grid>) -> Scene {
 
     let [e0, e1, e2, e3] = phantom::EDGES;
     s.volume = Some(VolumeLayer {
-        grid,
+        source: grid,
         labels: None,
         classification: Classification::ranges(&[
             Range {
@@ -117,8 +119,21 @@ pub fn demo_with(grid: Arc<Grid>) -> Scene {
 /// A scene for a bare volume file: three-class Otsu thresholds on the histogram give a
 /// semi-transparent "tissue" and a denser "dense" material; a three-quarter view that
 /// frames the whole volume; a headlight.
-pub fn auto_scene(grid: Arc<Grid>) -> Scene {
-    let (lo, hi) = grid.value_range();
+pub fn auto_scene(source: Arc<dyn SliceSource>) -> Result<Scene, VolumeError> {
+    let info = source.info();
+    let mut slice = Vec::with_capacity(info.slice_len());
+    let (mut lo, mut hi) = (f32::INFINITY, f32::NEG_INFINITY);
+    for k in 0..info.dims[2] {
+        slice.clear();
+        source.read_slice(k, &mut slice)?;
+        for &v in &slice {
+            lo = lo.min(v);
+            hi = hi.max(v);
+        }
+    }
+    if lo > hi {
+        (lo, hi) = (0.0, 0.0);
+    }
     let bins = 256usize;
     let mut hist = vec![0u64; bins];
     let scale = if hi > lo {
@@ -126,15 +141,16 @@ pub fn auto_scene(grid: Arc<Grid>) -> Scene {
     } else {
         0.0
     };
-    for i in 0..grid.len() {
-        let v = grid.data.get(i);
-        if v.is_finite() {
+    for k in 0..info.dims[2] {
+        slice.clear();
+        source.read_slice(k, &mut slice)?;
+        for &v in &slice {
             hist[(((v - lo) * scale) as usize).min(bins - 1)] += 1;
         }
     }
     let (t1, t2) = classify::otsu3(&hist, lo, hi + (hi - lo) / bins as f32);
     let mut s = Scene::default();
-    let spacing = grid.spacing.min_element();
+    let spacing = info.spacing.min_element();
     let mut tissue = Material::new("tissue", Vec3::new(0.9, 0.72, 0.6), 0.08);
     tissue.unit_distance = spacing;
     let tissue = s.materials.add(tissue);
@@ -142,7 +158,7 @@ pub fn auto_scene(grid: Arc<Grid>) -> Scene {
     dense.unit_distance = spacing;
     dense.specular = 0.3;
     let dense = s.materials.add(dense);
-    let b = grid.bounds();
+    let b = info.bounds();
     s.volume = Some(VolumeLayer {
         labels: None,
         classification: Classification::ranges(&[
@@ -158,7 +174,7 @@ pub fn auto_scene(grid: Arc<Grid>) -> Scene {
             },
         ]),
         interpolation: Interpolation::Trilinear,
-        grid,
+        source,
     });
     let fov = 30.0f32;
     let radius = b.size().length() * 0.5;
@@ -178,5 +194,5 @@ pub fn auto_scene(grid: Arc<Grid>) -> Scene {
         intensity: 1.0,
         shadows: false,
     });
-    s
+    Ok(s)
 }

@@ -11,7 +11,9 @@ pub use demo::{auto_scene, demo, demo_with};
 pub use material::{Material, MaterialDb, Shading};
 
 pub use brewster_math::CameraDesc;
-pub use brewster_volume::{Classification, Grid, Interpolation, MaterialId, EMPTY};
+pub use brewster_volume::{
+    Classification, Grid, Interpolation, MaterialId, SliceSource, VolumeInfo, EMPTY,
+};
 
 use brewster_geometry::Object;
 use brewster_math::Vec3;
@@ -22,11 +24,11 @@ use std::sync::Arc;
 /// label volume that decides the material.
 #[derive(Clone, Debug)]
 pub struct VolumeLayer {
-    /// The scalar voxels.
-    pub grid: Arc<Grid>,
+    /// The scalar voxels (in memory or streamed from a file, slice by slice).
+    pub source: Arc<dyn SliceSource>,
     /// A label volume of the same dimensions; when present it is classified instead of
-    /// `grid` (nearest label), and `grid` still supplies the shading gradients.
-    pub labels: Option<Arc<Grid>>,
+    /// `source` (nearest label), and `source` still supplies the shading gradients.
+    pub labels: Option<Arc<dyn SliceSource>>,
     /// Values (or labels) → materials.
     pub classification: Classification,
     /// Reconstruction between voxels.
@@ -221,10 +223,11 @@ impl Scene {
                 return Err(SceneError::UnknownMaterial(m));
             }
             if let Some(l) = &v.labels {
-                if l.dims != v.grid.dims {
+                let (ld, gd) = (l.info().dims, v.source.info().dims);
+                if ld != gd {
                     return Err(SceneError::LabelDims {
-                        labels: l.dims,
-                        grid: v.grid.dims,
+                        labels: ld,
+                        grid: gd,
                     });
                 }
             }

@@ -171,20 +171,9 @@ impl Grid {
         self.data.get(self.index(i, j, k))
     }
 
-    /// The box from the first voxel centre to the last; an axis with a single voxel gets
-    /// the thickness of one voxel around it so the data is never a zero-width slab.
+    /// The box from the first voxel centre to the last (see [`VolumeInfo::bounds`]).
     pub fn bounds(&self) -> Aabb {
-        let mut lo = self.origin;
-        let mut hi = self.origin;
-        for a in 0..3 {
-            if self.dims[a] > 1 {
-                hi[a] += (self.dims[a] - 1) as f32 * self.spacing[a];
-            } else {
-                lo[a] -= 0.5 * self.spacing[a];
-                hi[a] += 0.5 * self.spacing[a];
-            }
-        }
-        Aabb::new(lo, hi)
+        crate::SliceSource::info(self).bounds()
     }
 
     /// World point → continuous voxel index.

@@ -12,7 +12,9 @@ mod error;
 mod grid;
 pub mod load;
 pub mod phantom;
+mod source;
 
 pub use classify::{Classification, Interpolation, MaterialId, Range, EMPTY};
 pub use error::VolumeError;
 pub use grid::{Grid, ScalarData, ScalarType};
+pub use source::{SliceSource, VolumeInfo};
