@@ -5,8 +5,8 @@
 use anyhow::{bail, Context, Result};
 use brewster_math::Vec3;
 use brewster_output::{write_atomic, write_png, write_png_rgb, Depth};
-use brewster_render::{FrameStats, Renderer, StageState};
-use brewster_scene::{Encoding, Interpolation, Scene};
+use brewster_render::{FrameStats, Renderer, ScanOptions, StageState};
+use brewster_scene::{Encoding, Interpolation, Scene, SliceSource};
 use brewster_stereo::display::{self, Glasses, Picture};
 use brewster_stereo::{Field, Limit, StereoSystem};
 use brewster_volume::load::{self, FileType, LoadOptions, RawSpec};
@@ -78,6 +78,13 @@ struct RenderArgs {
     /// Stereo pairs: pixels between the two halves.
     #[arg(long, default_value_t = 16)]
     gap: u32,
+    /// Memory budget for resident voxels and the z-buffer, MiB: the volume is streamed
+    /// from its file in blocks of slices and the image done in passes as needed.
+    #[arg(long, value_name = "MIB")]
+    memory_mb: Option<u64>,
+    /// Slices per block (at least 2), overriding the choice from the memory budget.
+    #[arg(long, value_name = "N")]
+    block_slices: Option<usize>,
     /// Write 16-bit PNG channels.
     #[arg(long)]
     png16: bool,
@@ -184,14 +191,20 @@ fn load_scene(args: &RenderArgs) -> Result<Scene> {
         }),
         None => None,
     };
-    let opts = LoadOptions {
+    let load_opts = LoadOptions {
         spacing: args.spacing,
         raw,
         slice_spacing: args.slice_spacing,
     };
-    let grid = load::load(input, &opts)?;
-    tracing::info!(file = %input.display(), dims = ?grid.dims, spacing = ?grid.spacing, "volume loaded");
-    Ok(brewster_scene::auto_scene(Arc::new(grid))?)
+    // With a memory budget the voxels stay in their file and are streamed slice by slice.
+    let source: Arc<dyn SliceSource> = if args.memory_mb.is_some() {
+        load::open(input, &load_opts, &load::cache_dir())?
+    } else {
+        Arc::new(load::load(input, &load_opts)?)
+    };
+    let info = source.info();
+    tracing::info!(file = %input.display(), dims = ?info.dims, spacing = ?info.spacing, "volume opened");
+    Ok(brewster_scene::auto_scene(source)?)
 }
 
 fn render(args: RenderArgs) -> Result<()> {
@@ -220,7 +233,15 @@ fn render(args: RenderArgs) -> Result<()> {
         .file_stem()
         .map(|s| s.to_string_lossy().into_owned())
         .unwrap_or_else(|| "frame".into());
-    let mut renderer = Renderer::new(args.threads)?;
+    let options = ScanOptions {
+        memory_budget: args.memory_mb.map(|m| m.saturating_mul(1 << 20)),
+        block_slices: args.block_slices,
+        pass_rows: None,
+    };
+    if args.block_slices.is_some_and(|n| n < 2) {
+        bail!("--block-slices must be at least 2 (a block is two neighbouring slices or more)");
+    }
+    let mut renderer = Renderer::new(args.threads)?.with_options(options);
     let depth = if args.png16 {
         Depth::Sixteen
     } else {

@@ -37,6 +37,8 @@ pub struct Renderer {
     volume: Option<Arc<PreparedVolume>>,
     /// The whole volume, resident, when the budget allows it (reused across frames).
     full: Option<Arc<Window>>,
+    /// Slices read to make `full` resident, reported by the frame that read them.
+    full_read: u64,
 }
 
 /// Bytes one pixel's z-buffer entry costs, with room for a few surface crossings.
@@ -126,6 +128,7 @@ impl Renderer {
                 &mut stats,
             )
         })?;
+        stats.slices_read += std::mem::take(&mut self.full_read);
         global_cleanup(&mut stats);
         stats.wall_s = start.elapsed().as_secs_f64();
         Ok(Frame { stats, ..frame })

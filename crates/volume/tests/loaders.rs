@@ -271,3 +271,72 @@ fn unknown_extension_is_unsupported() {
     let e = load(Path::new("/tmp/volume.xyz"), &LoadOptions::default()).unwrap_err();
     assert!(e.to_string().contains("volume.xyz"));
 }
+
+fn slices_of(src: &dyn brewster_volume::SliceSource) -> Vec<f32> {
+    let mut out = Vec::new();
+    for k in 0..src.info().dims[2] {
+        src.read_slice(k, &mut out).unwrap();
+    }
+    out
+}
+
+#[test]
+fn streamed_sources_read_the_same_voxels_as_whole_loads() {
+    use brewster_volume::load::open;
+    let cache = tempfile::tempdir().unwrap();
+    for rel in [
+        "itk/KmeansTest_T1UCharRaw.nii.gz",
+        "itk/BrainProtonDensity3Slices.mha",
+        "itk/CorpusCallosumMeanShape.mha",
+        "itk/BrainProtonDensitySliceBorder20DirectionPlus30.mhd",
+    ] {
+        let p = data(rel);
+        let whole = load(&p, &LoadOptions::default()).unwrap();
+        let streamed = open(&p, &LoadOptions::default(), cache.path()).unwrap();
+        assert!(!streamed.in_memory(), "{rel} is streamed from a file");
+        assert_eq!(streamed.info().dims, whole.dims);
+        assert_eq!(streamed.info().spacing, whole.spacing);
+        assert_eq!(slices_of(streamed.as_ref()), whole.to_f32(), "{rel}");
+    }
+    // Three compressed inputs (gzip, zlib inline, .zraw), each inflated once; opening
+    // again reuses the cache file.
+    let n = std::fs::read_dir(cache.path()).unwrap().count();
+    assert_eq!(n, 3);
+    let again = open(
+        &data("itk/KmeansTest_T1UCharRaw.nii.gz"),
+        &LoadOptions::default(),
+        cache.path(),
+    )
+    .unwrap();
+    assert_eq!(again.info().dims, [128, 128, 62]);
+    assert_eq!(std::fs::read_dir(cache.path()).unwrap().count(), n);
+}
+
+#[test]
+fn uncompressed_nifti_and_raw_stream_in_place_and_truncation_is_caught_at_open() {
+    use brewster_volume::load::open;
+    let dir = tempfile::tempdir().unwrap();
+    let mut b = nifti_header([3, 2, 4], 4, 16);
+    for v in 0i16..24 {
+        b.extend_from_slice(&(v * 3).to_le_bytes());
+    }
+    let p = write(dir.path(), "s.nii", &b);
+    let s = open(&p, &LoadOptions::default(), dir.path()).unwrap();
+    let mut slice = Vec::new();
+    s.read_slice(2, &mut slice).unwrap();
+    assert_eq!(
+        slice,
+        (12..18)
+            .map(|v| (v * 3) as f32 * 2.0 + 10.0)
+            .collect::<Vec<_>>()
+    );
+    let t = write(dir.path(), "t.nii", &b[..b.len() - 5]);
+    let e = open(&t, &LoadOptions::default(), dir.path()).unwrap_err();
+    assert!(matches!(e, VolumeError::Truncated { .. }), "{e}");
+    assert_names_file(&e, &t);
+    assert_eq!(
+        std::fs::read_dir(dir.path()).unwrap().count(),
+        2,
+        "plain files are not copied to the cache"
+    );
+}

@@ -3,20 +3,24 @@
 //! Written by hand: no maintained Rust crate reads MetaImage, and the format is a short
 //! list of `Key = Value` lines ending with `ElementDataFile`.
 
-use super::{data_size, decode, read_voxels, FileType};
-use crate::{Grid, VolumeError};
+use super::{read_layout, FileType, Layout, Packing};
+use crate::{Grid, VolumeError, VolumeInfo};
 use brewster_math::Vec3;
-use flate2::read::ZlibDecoder;
 use std::collections::HashMap;
 use std::fs::File;
-use std::io::{BufRead, BufReader, Read, Seek, SeekFrom};
-use std::path::{Path, PathBuf};
+use std::io::{BufRead, BufReader, Read};
+use std::path::Path;
 
 /// Longest header accepted; a real one is a few hundred bytes.
 const MAX_HEADER: u64 = 64 * 1024;
 
 /// Load a MetaImage file (2-D or 3-D, one channel, optionally zlib-compressed).
 pub fn load_metaimage(path: &Path) -> Result<Grid, VolumeError> {
+    read_layout(&metaimage_layout(path)?)
+}
+
+/// Parse a MetaImage header into the layout of its voxel data.
+pub fn metaimage_layout(path: &Path) -> Result<Layout, VolumeError> {
     let file = File::open(path).map_err(|e| VolumeError::io(path, e))?;
     let mut reader = BufReader::new(file);
     let mut keys: HashMap<String, String> = HashMap::new();
@@ -141,51 +145,45 @@ pub fn load_metaimage(path: &Path) -> Result<Grid, VolumeError> {
     let is_true = |k: &str| get(k).is_some_and(|v| v.eq_ignore_ascii_case("true"));
     let big = is_true("binarydatabyteordermsb") || is_true("elementbyteordermsb");
     let compressed = is_true("compresseddata");
-    let size = data_size(dims, ty, path)?;
     let data_file = get("elementdatafile").unwrap_or("LOCAL");
 
-    let (mut source, source_path): (Box<dyn Read>, PathBuf) =
-        if data_file.eq_ignore_ascii_case("LOCAL") {
-            (Box::new(reader), path.to_owned())
-        } else if data_file.eq_ignore_ascii_case("LIST") || data_file.contains('%') {
-            return Err(VolumeError::Unsupported {
-                path: path.to_owned(),
-                what: "MetaImage with a list or pattern of data files".into(),
-            });
-        } else {
-            let p = path.parent().unwrap_or(Path::new(".")).join(data_file);
-            let mut f = File::open(&p).map_err(|e| VolumeError::io(&p, e))?;
-            let header_size = nums("headersize")?
-                .and_then(|v| v.first().copied())
-                .unwrap_or(0.0);
-            if header_size == -1.0 && !compressed {
-                let len = f.metadata().map_err(|e| VolumeError::io(&p, e))?.len();
-                let skip = len.checked_sub(size as u64).ok_or(VolumeError::Truncated {
-                    path: p.clone(),
-                    expected: size as u64,
-                    found: len,
-                })?;
-                f.seek(SeekFrom::Start(skip))
-                    .map_err(|e| VolumeError::io(&p, e))?;
-            } else if header_size > 0.0 {
-                f.seek(SeekFrom::Start(header_size as u64))
-                    .map_err(|e| VolumeError::io(&p, e))?;
-            }
-            (Box::new(BufReader::new(f)), p)
-        };
-    let bytes = if compressed {
-        read_voxels(ZlibDecoder::new(&mut source), size, &source_path).map_err(|e| match e {
-            VolumeError::Io { path, source } => VolumeError::format(
-                path,
-                format!("compressed MetaImage data cannot be inflated: {source}"),
-            ),
-            other => other,
+    let info = VolumeInfo {
+        dims,
+        spacing,
+        origin,
+    };
+    let packing = if compressed {
+        Packing::Zlib
+    } else {
+        Packing::Plain
+    };
+    if data_file.eq_ignore_ascii_case("LOCAL") {
+        return Layout::new(path, path, info, consumed, ty, big, None, packing);
+    }
+    if data_file.eq_ignore_ascii_case("LIST") || data_file.contains('%') {
+        return Err(VolumeError::Unsupported {
+            path: path.to_owned(),
+            what: "MetaImage with a list or pattern of data files".into(),
+        });
+    }
+    let p = path.parent().unwrap_or(Path::new(".")).join(data_file);
+    let header_size = nums("headersize")?
+        .and_then(|v| v.first().copied())
+        .unwrap_or(0.0);
+    let offset = if header_size == -1.0 && !compressed {
+        let len = std::fs::metadata(&p)
+            .map_err(|e| VolumeError::io(&p, e))?
+            .len();
+        let size = super::data_size(dims, ty, path)? as u64;
+        len.checked_sub(size).ok_or(VolumeError::Truncated {
+            path: p.clone(),
+            expected: size,
+            found: len,
         })?
     } else {
-        read_voxels(&mut source, size, &source_path)?
+        header_size.max(0.0) as u64
     };
-    let data = decode(&bytes, ty, big, None);
-    Grid::new(dims, spacing, origin, data, path)
+    Layout::new(path, &p, info, offset, ty, big, None, packing)
 }
 
 fn truncate(s: &str) -> String {

@@ -4,16 +4,159 @@ mod metaimage;
 mod nifti;
 mod raw;
 mod slices;
+mod stream;
 
-pub use self::metaimage::load_metaimage;
-pub use self::nifti::load_nifti;
-pub use self::raw::{load_raw, RawSpec};
+pub use self::metaimage::{load_metaimage, metaimage_layout};
+pub use self::nifti::{load_nifti, nifti_layout};
+pub use self::raw::{load_raw, raw_layout, RawSpec};
 pub use self::slices::load_slices;
+pub use self::stream::{cache_dir, open, FileSlices};
 
-use crate::{Grid, ScalarData, VolumeError};
+use crate::{Grid, ScalarData, VolumeError, VolumeInfo};
 use brewster_math::Vec3;
-use std::io::Read;
-use std::path::Path;
+use flate2::read::{MultiGzDecoder, ZlibDecoder};
+use std::fs::File;
+use std::io::{BufReader, Read, Seek, SeekFrom};
+use std::path::{Path, PathBuf};
+
+/// How the voxel bytes are stored in their file.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Packing {
+    /// As they are: slices can be read in place.
+    Plain,
+    /// The whole file is gzip (`.nii.gz`); the offset is in the inflated stream.
+    Gzip,
+    /// The data from the offset on is one zlib stream (MetaImage `CompressedData`).
+    Zlib,
+}
+
+/// Where a volume's voxels are and how to decode them: what a header says.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Layout {
+    /// Dimensions, spacing, origin.
+    pub info: VolumeInfo,
+    /// The header file (named in errors about the header).
+    pub header: PathBuf,
+    /// The file holding the voxels.
+    pub file: PathBuf,
+    /// Bytes before the first voxel (in the inflated stream for `Gzip`).
+    pub offset: u64,
+    /// Element type.
+    pub ty: FileType,
+    /// Byte order of multi-byte elements.
+    pub big_endian: bool,
+    /// `value · slope + intercept`, when not the identity.
+    pub scale: Option<(f32, f32)>,
+    /// Compression.
+    pub packing: Packing,
+}
+
+impl Layout {
+    /// A layout, checked: dimensions and spacing usable, size representable.
+    #[allow(clippy::too_many_arguments)]
+    pub fn new(
+        header: &Path,
+        file: &Path,
+        info: VolumeInfo,
+        offset: u64,
+        ty: FileType,
+        big_endian: bool,
+        scale: Option<(f32, f32)>,
+        packing: Packing,
+    ) -> Result<Layout, VolumeError> {
+        if info.dims.contains(&0) {
+            return Err(VolumeError::format(
+                header,
+                format!("empty volume: dimensions {:?}", info.dims),
+            ));
+        }
+        if !(info.spacing.is_finite() && info.spacing.min_element() > 0.0) {
+            return Err(VolumeError::format(
+                header,
+                format!(
+                    "voxel spacing must be positive and finite, got {:?}",
+                    info.spacing
+                ),
+            ));
+        }
+        if !info.origin.is_finite() {
+            return Err(VolumeError::format(
+                header,
+                format!("origin {:?} is not finite", info.origin),
+            ));
+        }
+        data_size(info.dims, ty, header)?;
+        Ok(Layout {
+            info,
+            header: header.to_owned(),
+            file: file.to_owned(),
+            offset,
+            ty,
+            big_endian,
+            scale: scale.filter(|&s| s != (1.0, 0.0)),
+            packing,
+        })
+    }
+
+    /// Bytes of voxel data.
+    pub fn data_bytes(&self) -> usize {
+        self.info.dims.iter().product::<usize>() * self.ty.size()
+    }
+
+    /// Bytes of one z-slice.
+    pub fn slice_bytes(&self) -> usize {
+        self.info.slice_len() * self.ty.size()
+    }
+
+    /// A reader positioned at the first voxel byte (inflating when packed).
+    pub(crate) fn reader(&self) -> Result<Box<dyn Read>, VolumeError> {
+        let p = &self.file;
+        let mut f = File::open(p).map_err(|e| VolumeError::io(p, e))?;
+        Ok(match self.packing {
+            Packing::Plain => {
+                f.seek(SeekFrom::Start(self.offset))
+                    .map_err(|e| VolumeError::io(p, e))?;
+                Box::new(BufReader::new(f))
+            }
+            Packing::Zlib => {
+                f.seek(SeekFrom::Start(self.offset))
+                    .map_err(|e| VolumeError::io(p, e))?;
+                Box::new(ZlibDecoder::new(BufReader::new(f)))
+            }
+            Packing::Gzip => {
+                let mut r: Box<dyn Read> =
+                    Box::new(BufReader::new(MultiGzDecoder::new(BufReader::new(f))));
+                let skipped =
+                    std::io::copy(&mut r.by_ref().take(self.offset), &mut std::io::sink())
+                        .map_err(|e| VolumeError::io(p, e))?;
+                if skipped < self.offset {
+                    return Err(VolumeError::Truncated {
+                        path: p.clone(),
+                        expected: self.offset,
+                        found: skipped,
+                    });
+                }
+                r
+            }
+        })
+    }
+}
+
+/// Read a whole volume into memory.
+pub fn read_layout(l: &Layout) -> Result<Grid, VolumeError> {
+    let bytes =
+        read_voxels(l.reader()?, l.data_bytes(), &l.file).map_err(|e| match (e, l.packing) {
+            (VolumeError::Io { path, source }, Packing::Zlib | Packing::Gzip) => {
+                VolumeError::format(
+                    path,
+                    format!("compressed voxel data cannot be inflated: {source}"),
+                )
+            }
+            (e, _) => e,
+        })?;
+    let data = decode(&bytes, l.ty, l.big_endian, l.scale);
+    Grid::new(l.info.dims, l.info.spacing, l.info.origin, data, &l.header)
+}
 
 /// Element types found in files; the ones a [`Grid`] does not store are converted to f32.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]

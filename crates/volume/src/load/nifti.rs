@@ -2,8 +2,8 @@
 //! order and validation); voxel data is read here so that the read is bounded by the file
 //! and, later, can be streamed slice by slice.
 
-use super::{data_size, decode, read_voxels, FileType};
-use crate::{Grid, VolumeError};
+use super::{read_layout, FileType, Layout, Packing};
+use crate::{Grid, VolumeError, VolumeInfo};
 use brewster_math::Vec3;
 use flate2::read::MultiGzDecoder;
 use std::fs::File;
@@ -14,15 +14,20 @@ use std::path::Path;
 /// 4-D series. Spacing from `pixdim`, `scl_slope`/`scl_inter` applied; the
 /// orientation matrices are ignored (world = index × spacing).
 pub fn load_nifti(path: &Path) -> Result<Grid, VolumeError> {
+    read_layout(&nifti_layout(path)?)
+}
+
+/// Parse a NIfTI-1 header into the layout of its voxel data.
+pub fn nifti_layout(path: &Path) -> Result<Layout, VolumeError> {
     let file = File::open(path).map_err(|e| VolumeError::io(path, e))?;
     let mut reader = BufReader::new(file);
     let mut magic = [0u8; 2];
     let n = reader
         .read(&mut magic)
         .map_err(|e| VolumeError::io(path, e))?;
-    // Re-open so the header parser sees the stream from its start.
+    let gzip = n == 2 && magic == [0x1f, 0x8b];
     let file = File::open(path).map_err(|e| VolumeError::io(path, e))?;
-    let mut stream: Box<dyn Read> = if n == 2 && magic == [0x1f, 0x8b] {
+    let mut stream: Box<dyn Read> = if gzip {
         Box::new(BufReader::new(MultiGzDecoder::new(BufReader::new(file))))
     } else {
         Box::new(BufReader::new(file))
@@ -81,22 +86,20 @@ pub fn load_nifti(path: &Path) -> Result<Grid, VolumeError> {
             format!("vox_offset {offset} is before the data"),
         ));
     }
-    // The header parser consumed 348 bytes; skip extensions up to the voxel data.
-    let skip = offset as u64 - 348;
-    let skipped = std::io::copy(&mut stream.by_ref().take(skip), &mut std::io::sink())
-        .map_err(|e| VolumeError::io(path, e))?;
-    if skipped < skip {
-        return Err(VolumeError::Truncated {
-            path: path.to_owned(),
-            expected: skip,
-            found: skipped,
-        });
-    }
-    let size = data_size(dims, ty, path)?;
-    let bytes = read_voxels(stream, size, path)?;
-    let big = header.endianness == ::nifti::Endianness::Big;
     let (slope, inter) = (header.scl_slope, header.scl_inter);
     let scale = (slope != 0.0 && slope.is_finite() && inter.is_finite()).then_some((slope, inter));
-    let data = decode(&bytes, ty, big, scale);
-    Grid::new(dims, spacing, Vec3::ZERO, data, path)
+    Layout::new(
+        path,
+        path,
+        VolumeInfo {
+            dims,
+            spacing,
+            origin: Vec3::ZERO,
+        },
+        offset as u64,
+        ty,
+        header.endianness == ::nifti::Endianness::Big,
+        scale,
+        if gzip { Packing::Gzip } else { Packing::Plain },
+    )
 }

@@ -1,10 +1,8 @@
 //! Headerless raw volumes with an explicit layout.
 
-use super::{data_size, decode, read_voxels, FileType};
-use crate::{Grid, VolumeError};
+use super::{read_layout, FileType, Layout, Packing};
+use crate::{Grid, VolumeError, VolumeInfo};
 use brewster_math::Vec3;
-use std::fs::File;
-use std::io::{BufReader, Seek, SeekFrom};
 use std::path::Path;
 
 /// The layout of a raw file: what a header would have said.
@@ -24,11 +22,24 @@ pub struct RawSpec {
 
 /// Load a raw file laid out as `spec` says (x fastest).
 pub fn load_raw(path: &Path, spec: &RawSpec) -> Result<Grid, VolumeError> {
-    let size = data_size(spec.dims, spec.ty, path)?;
-    let mut f = File::open(path).map_err(|e| VolumeError::io(path, e))?;
-    f.seek(SeekFrom::Start(spec.header_bytes))
-        .map_err(|e| VolumeError::io(path, e))?;
-    let bytes = read_voxels(BufReader::new(f), size, path)?;
-    let data = decode(&bytes, spec.ty, spec.big_endian, None);
-    Grid::new(spec.dims, spec.spacing, Vec3::ZERO, data, path)
+    read_layout(&raw_layout(path, spec)?)
+}
+
+/// The layout a raw spec describes.
+pub fn raw_layout(path: &Path, spec: &RawSpec) -> Result<Layout, VolumeError> {
+    let info = VolumeInfo {
+        dims: spec.dims,
+        spacing: spec.spacing,
+        origin: Vec3::ZERO,
+    };
+    Layout::new(
+        path,
+        path,
+        info,
+        spec.header_bytes,
+        spec.ty,
+        spec.big_endian,
+        None,
+        Packing::Plain,
+    )
 }

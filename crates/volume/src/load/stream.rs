@@ -1,0 +1,212 @@
+//! Volumes read from disk slice by slice ([`FileSlices`]), so a renderer with a small
+//! memory budget keeps only a few slices resident. Compressed files cannot be read in
+//! place; they are inflated once into a cache file and read from there.
+
+use super::{
+    decode, metaimage_layout, nifti_layout, raw_layout, FileType, Layout, LoadOptions, Packing,
+};
+use crate::{SliceSource, VolumeError, VolumeInfo};
+use std::fs::File;
+use std::io::{Read, Write};
+use std::os::unix::fs::FileExt;
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+
+/// A volume whose voxels stay in their (uncompressed) file until a slice is asked for.
+#[derive(Debug)]
+pub struct FileSlices {
+    layout: Layout,
+    file: File,
+}
+
+impl FileSlices {
+    /// Open a plain layout, checking that the file holds all the voxels it promises.
+    pub fn new(layout: Layout) -> Result<FileSlices, VolumeError> {
+        assert_eq!(
+            layout.packing,
+            Packing::Plain,
+            "FileSlices reads uncompressed data"
+        );
+        let p = &layout.file;
+        let file = File::open(p).map_err(|e| VolumeError::io(p, e))?;
+        let len = file.metadata().map_err(|e| VolumeError::io(p, e))?.len();
+        let need = layout.offset + layout.data_bytes() as u64;
+        if len < need {
+            return Err(VolumeError::Truncated {
+                path: p.clone(),
+                expected: layout.data_bytes() as u64,
+                found: len.saturating_sub(layout.offset),
+            });
+        }
+        Ok(FileSlices { layout, file })
+    }
+}
+
+impl SliceSource for FileSlices {
+    fn info(&self) -> VolumeInfo {
+        self.layout.info
+    }
+
+    fn read_slice(&self, k: usize, out: &mut Vec<f32>) -> Result<(), VolumeError> {
+        let l = &self.layout;
+        let n = l.slice_bytes();
+        let mut buf = vec![0u8; n];
+        let at = l.offset + (k * n) as u64;
+        self.file
+            .read_exact_at(&mut buf, at)
+            .map_err(|e| VolumeError::io(&l.file, e))?;
+        let data = decode(&buf, l.ty, l.big_endian, l.scale);
+        let start = out.len();
+        data.extend_f32(0..data.len(), out);
+        for v in &mut out[start..] {
+            if !v.is_finite() {
+                *v = 0.0;
+            }
+        }
+        Ok(())
+    }
+
+    fn in_memory(&self) -> bool {
+        false
+    }
+}
+
+/// Where inflated copies of compressed volumes are kept: `$BREWSTER_CACHE`, else
+/// `$XDG_CACHE_HOME/brewster`, else `~/.cache/brewster`, else the temporary directory.
+pub fn cache_dir() -> PathBuf {
+    if let Some(d) = std::env::var_os("BREWSTER_CACHE") {
+        return PathBuf::from(d);
+    }
+    if let Some(d) = std::env::var_os("XDG_CACHE_HOME") {
+        return PathBuf::from(d).join("brewster");
+    }
+    if let Some(h) = std::env::var_os("HOME") {
+        return PathBuf::from(h).join(".cache/brewster");
+    }
+    std::env::temp_dir().join("brewster-cache")
+}
+
+/// Open a volume for streaming: plain files are read in place; compressed ones are
+/// inflated once into `cache` (keyed by path, size and modification time) and read from
+/// there. Directories of slice images are loaded into memory.
+pub fn open(
+    path: &Path,
+    opts: &LoadOptions,
+    cache: &Path,
+) -> Result<Arc<dyn SliceSource>, VolumeError> {
+    let name = path
+        .file_name()
+        .map(|n| n.to_string_lossy().to_ascii_lowercase())
+        .unwrap_or_default();
+    let layout = if let Some(spec) = &opts.raw {
+        raw_layout(path, spec)?
+    } else if path.is_dir() {
+        return Ok(Arc::new(super::load(path, opts)?) as Arc<dyn SliceSource>);
+    } else if name.ends_with(".nii") || name.ends_with(".nii.gz") {
+        nifti_layout(path)?
+    } else if name.ends_with(".mha") || name.ends_with(".mhd") {
+        metaimage_layout(path)?
+    } else {
+        // Let `load` produce the unsupported-format error.
+        return Ok(Arc::new(super::load(path, opts)?) as Arc<dyn SliceSource>);
+    };
+    let mut layout = layout;
+    if let Some(s) = opts.spacing {
+        layout = Layout::new(
+            &layout.header.clone(),
+            &layout.file.clone(),
+            VolumeInfo {
+                spacing: s,
+                ..layout.info
+            },
+            layout.offset,
+            layout.ty,
+            layout.big_endian,
+            layout.scale,
+            layout.packing,
+        )?;
+    }
+    if layout.packing != Packing::Plain {
+        layout = inflate_into_cache(&layout, cache)?;
+    }
+    Ok(Arc::new(FileSlices::new(layout)?))
+}
+
+/// Inflate a compressed layout's voxel bytes into a cache file (once) and return the
+/// plain layout that reads it.
+fn inflate_into_cache(l: &Layout, cache: &Path) -> Result<Layout, VolumeError> {
+    let meta = std::fs::metadata(&l.file).map_err(|e| VolumeError::io(&l.file, e))?;
+    let mtime = meta
+        .modified()
+        .ok()
+        .and_then(|t| t.duration_since(std::time::UNIX_EPOCH).ok())
+        .map_or(0, |d| d.as_nanos());
+    let canon = std::fs::canonicalize(&l.file).unwrap_or_else(|_| l.file.clone());
+    let key = brewster_math::hash::hash([
+        fnv(canon.to_string_lossy().as_bytes()),
+        meta.len(),
+        mtime as u64,
+        l.offset,
+        l.data_bytes() as u64,
+    ]);
+    let target = cache.join(format!("{key:016x}.raw"));
+    let ok = std::fs::metadata(&target).is_ok_and(|m| m.len() == l.data_bytes() as u64);
+    if !ok {
+        std::fs::create_dir_all(cache).map_err(|e| VolumeError::io(cache, e))?;
+        let mut tmp =
+            tempfile::NamedTempFile::new_in(cache).map_err(|e| VolumeError::io(cache, e))?;
+        let mut r = l.reader()?;
+        let copied = std::io::copy(
+            &mut r.by_ref().take(l.data_bytes() as u64),
+            tmp.as_file_mut(),
+        )
+        .map_err(|e| {
+            VolumeError::format(
+                &l.file,
+                format!("compressed voxel data cannot be inflated: {e}"),
+            )
+        })?;
+        if copied < l.data_bytes() as u64 {
+            return Err(VolumeError::Truncated {
+                path: l.file.clone(),
+                expected: l.data_bytes() as u64,
+                found: copied,
+            });
+        }
+        tmp.as_file_mut()
+            .flush()
+            .map_err(|e| VolumeError::io(&target, e))?;
+        tmp.persist(&target)
+            .map_err(|e| VolumeError::io(&target, e.error))?;
+        tracing::info!(file = %l.file.display(), cache = %target.display(), "inflated into the cache");
+    }
+    Ok(Layout {
+        file: target,
+        offset: 0,
+        packing: Packing::Plain,
+        ..l.clone()
+    })
+}
+
+/// FNV-1a of a byte string (a stable key for a path).
+fn fnv(b: &[u8]) -> u64 {
+    b.iter().fold(0xcbf2_9ce4_8422_2325u64, |h, &x| {
+        (h ^ x as u64).wrapping_mul(0x0100_0000_01b3)
+    })
+}
+
+impl FileType {
+    /// The element type a grid would store (for reporting).
+    pub fn name(self) -> &'static str {
+        match self {
+            FileType::U8 => "u8",
+            FileType::I8 => "i8",
+            FileType::I16 => "i16",
+            FileType::U16 => "u16",
+            FileType::I32 => "i32",
+            FileType::U32 => "u32",
+            FileType::F32 => "f32",
+            FileType::F64 => "f64",
+        }
+    }
+}
