@@ -64,6 +64,7 @@ impl Renderer {
             options: ScanOptions::default(),
             volume: None,
             full: None,
+            full_read: 0,
         })
     }
 
