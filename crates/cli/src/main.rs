@@ -85,6 +85,9 @@ struct RenderArgs {
     /// Slices per block (at least 2), overriding the choice from the memory budget.
     #[arg(long, value_name = "N")]
     block_slices: Option<usize>,
+    /// Turn off the blocks' BSP trees (empty-space skipping); the image is the same.
+    #[arg(long)]
+    no_bsp: bool,
     /// Write 16-bit PNG channels.
     #[arg(long)]
     png16: bool,
@@ -237,6 +240,7 @@ fn render(args: RenderArgs) -> Result<()> {
         memory_budget: args.memory_mb.map(|m| m.saturating_mul(1 << 20)),
         block_slices: args.block_slices,
         pass_rows: None,
+        no_bsp: args.no_bsp,
     };
     if args.block_slices.is_some_and(|n| n < 2) {
         bail!("--block-slices must be at least 2 (a block is two neighbouring slices or more)");

@@ -7,6 +7,7 @@
 //! `prepare.rs`. A new effect goes in its stage; the trace only composites.
 
 mod blocks;
+mod bsp;
 mod pipeline;
 mod prepare;
 mod sample;

@@ -7,6 +7,7 @@
 //! (Write_Image / Send_Image, by the caller) → Global_Cleanup.
 
 use crate::blocks::{loading_order, padded, BlockPlan, Buckets, Footprint, Resident, Window};
+use crate::bsp::Bsp;
 use crate::prepare::{volume_key, world_step, PreparedScene, PreparedVolume};
 use crate::stats::{Counters, FrameStats, StageState};
 use crate::trace::{advance, BlockCtx, Cursor, Scratch};
@@ -28,7 +29,13 @@ pub struct ScanOptions {
     pub block_slices: Option<usize>,
     /// Force the number of image rows per z-buffer pass.
     pub pass_rows: Option<u32>,
+    /// Turn the blocks' BSP trees (empty-space skipping) off; the image is the same.
+    pub no_bsp: bool,
 }
+
+/// Slices per block when the whole volume is resident: thin enough for the BSP trees to
+/// find empty space, thick enough that the per-block overhead stays small.
+const IN_CORE_BLOCK_SLICES: usize = 16;
 
 /// Renders frames; keeps what Global_Update built so later frames can reuse it.
 pub struct Renderer {
@@ -39,6 +46,17 @@ pub struct Renderer {
     full: Option<Arc<Window>>,
     /// Slices read to make `full` resident, reported by the frame that read them.
     full_read: u64,
+    /// The blocks' BSP trees, built when a block is first resident, for this volume and
+    /// block plan.
+    bsps: BspCache,
+}
+
+/// BSP trees per block, valid for one prepared volume and one block plan.
+#[derive(Default)]
+struct BspCache {
+    volume: usize,
+    planes: Vec<usize>,
+    trees: Vec<Option<Arc<Bsp>>>,
 }
 
 /// Bytes one pixel's z-buffer entry costs, with room for a few surface crossings.
@@ -49,6 +67,7 @@ struct ScanPlan {
     plan: BlockPlan,
     in_core: bool,
     rows_per_pass: u32,
+    bsp: bool,
 }
 
 impl Renderer {
@@ -65,6 +84,7 @@ impl Renderer {
             volume: None,
             full: None,
             full_read: 0,
+            bsps: BspCache::default(),
         })
     }
 
@@ -118,17 +138,31 @@ impl Renderer {
         z_buffer_irrelevant(&mut stats);
         shadow_calculation(scene, &mut stats);
         let full = self.full.clone();
+        let mut bsps = std::mem::take(&mut self.bsps);
+        let vol_id = vol.as_ref().map_or(0, |v| Arc::as_ptr(v) as usize);
+        if bsps.volume != vol_id || bsps.planes != sp.plan.planes {
+            bsps = BspCache {
+                volume: vol_id,
+                planes: sp.plan.planes.clone(),
+                trees: vec![None; sp.plan.len()],
+            };
+        }
         let frame = self.pool.install(|| {
             scan_data(
                 scene,
                 &ps,
                 vol.as_deref(),
-                full.as_deref(),
                 &sp,
                 view,
+                Cached {
+                    full: full.as_deref(),
+                    bsps: &mut bsps,
+                },
                 &mut stats,
             )
-        })?;
+        });
+        self.bsps = bsps;
+        let frame = frame?;
         stats.slices_read += std::mem::take(&mut self.full_read);
         global_cleanup(&mut stats);
         stats.wall_s = start.elapsed().as_secs_f64();
@@ -176,6 +210,7 @@ impl Renderer {
                 plan: BlockPlan::single(1),
                 in_core: false,
                 rows_per_pass: o.pass_rows.unwrap_or(h).clamp(1, h),
+                bsp: false,
             });
         };
         let nz = v.info.dims[2];
@@ -209,15 +244,16 @@ impl Renderer {
                 (gaps, gaps + 1 >= nz, o.pass_rows.unwrap_or(rows))
             }
         };
-        let plan = if in_core {
-            BlockPlan::single(nz)
-        } else {
-            BlockPlan::new(nz, gaps)
+        let plan = match (in_core, o.block_slices, o.no_bsp) {
+            (true, None, false) => BlockPlan::new(nz, IN_CORE_BLOCK_SLICES - 1),
+            (true, _, _) => BlockPlan::single(nz),
+            (false, _, _) => BlockPlan::new(nz, gaps),
         };
         Ok(ScanPlan {
             plan,
             in_core,
             rows_per_pass: rows.clamp(1, h),
+            bsp: !o.no_bsp,
         })
     }
 
@@ -276,20 +312,27 @@ fn shadow_calculation(scene: &Scene, stats: &mut FrameStats) {
     stats.stage("shadow_calculation", StageState::Skipped);
 }
 
+/// What earlier frames left resident: the whole volume (in core) and the BSP trees.
+struct Cached<'a> {
+    full: Option<&'a Window>,
+    bsps: &'a mut BspCache,
+}
+
 /// Scan_Data (figure 9): Hybrid_Box, Loading_Direction, then for each z-buffer pass the
 /// block-and-bucket loop in loading order, stopping when every pixel has ended.
 fn scan_data(
     scene: &Scene,
     ps: &PreparedScene,
     vol: Option<&PreparedVolume>,
-    full: Option<&Window>,
     sp: &ScanPlan,
     view: &View,
+    cache: Cached,
     stats: &mut FrameStats,
 ) -> Result<Frame, RenderError> {
     let _s = info_span!("scan_data").entered();
+    let Cached { full, bsps } = cache;
     stats.stage("scan_data", StageState::Ran);
-    hybrid_box(ps, vol, stats);
+    let hybrid = hybrid_box(ps, vol, stats);
     let plan = &sp.plan;
     let nz = vol.map_or(1, |v| v.info.dims[2]);
     let eye_qz = vol.map_or(0.0, |v| (view.eye.z - v.info.origin.z) / v.info.spacing.z);
@@ -332,7 +375,24 @@ fn scan_data(
         let rows = sp.rows_per_pass.min(h - row0);
         let mut zb = vec![Cursor::default(); (rows * w) as usize];
         stats.passes += 1;
-        let mut left = zb.len();
+        // Pixels whose rays miss all data need nothing (they keep the background).
+        let missed: usize = zb
+            .par_chunks_mut(w as usize)
+            .enumerate()
+            .map(|(r, row)| {
+                let y = row0 + r as u32;
+                let mut n = 0;
+                for (x, c) in row.iter_mut().enumerate() {
+                    let ray = view.ray(x as f32 + 0.5, y as f32 + 0.5);
+                    if hybrid.is_empty() || hybrid.clip(&ray).is_none_or(|(_, t1)| t1 < 0.0) {
+                        c.entry.done = true;
+                        n += 1;
+                    }
+                }
+                n
+            })
+            .sum();
+        let mut left = zb.len() - missed;
         for &j in &order {
             if left == 0 {
                 break;
@@ -347,6 +407,17 @@ fn scan_data(
                 _ => None,
             };
             stats.blocks_loaded += 1;
+            let bsp = match (vol, window) {
+                (Some(v), Some(w)) if sp.bsp => {
+                    let tree = bsps.trees[j].get_or_insert_with(|| {
+                        let _s = info_span!("create_bsp_tree", block = j).entered();
+                        Arc::new(Bsp::build(v, w, plan.planes[j], plan.planes[j + 1]))
+                    });
+                    stats.bsp_nodes += tree.len() as u64;
+                    Some(tree.clone())
+                }
+                _ => None,
+            };
             let fp = &footprints[j];
             stats.footprint_pixels += fp.spans[row0 as usize..(row0 + rows) as usize]
                 .iter()
@@ -356,12 +427,13 @@ fn scan_data(
                 j,
                 plan,
                 window,
+                bsp: bsp.as_deref(),
                 surfaces: &buckets.surfaces[j],
                 cuts: &buckets.cuts[j],
             };
-            counters =
-                counters + hybrid_scanning(ps, vol, &blk, &footprints[j], view, row0, &mut zb);
-            left = z_buffer_terminated(&zb);
+            let c = hybrid_scanning(ps, vol, &blk, &footprints[j], view, row0, &mut zb);
+            left = z_buffer_terminated(left, c.ended);
+            counters = counters + c;
         }
         for (i, c) in zb.iter().enumerate() {
             let p = row0 as usize * w as usize + i;
@@ -377,6 +449,7 @@ fn scan_data(
     stats.slices_read = resident.slices_read;
     stats.rays = counters.rays;
     stats.volume_samples = counters.volume_samples;
+    stats.samples_skipped = counters.samples_skipped;
     stats.geometry_tests = counters.geometry_tests;
     Ok(frame)
 }
@@ -437,6 +510,12 @@ fn hybrid_scanning(
 ) -> Counters {
     let _s = info_span!("hybrid_scanning", block = blk.j).entered();
     let width = view.width as usize;
+    let mask = |ids: &[u32]| {
+        ids.iter()
+            .fold(0u64, |m, &i| m | if i < 64 { 1 << i } else { 0 })
+    };
+    let overflow = blk.surfaces.iter().chain(blk.cuts).any(|&i| i >= 64);
+    let bucket = (mask(blk.surfaces), mask(blk.cuts), overflow);
     zb.par_chunks_mut(width)
         .enumerate()
         .map_init(Scratch::default, |scratch, (r, row)| {
@@ -445,7 +524,7 @@ fn hybrid_scanning(
             let (x0, x1) = fp.spans[y as usize];
             for x in x0..x1 {
                 let cur = &mut row[x as usize];
-                if cur.entry.done {
+                if cur.entry.done || cur.idle_in(blk.j, blk.plan, bucket, ps.step) {
                     continue;
                 }
                 let ray = view.ray(x as f32 + 0.5, y as f32 + 0.5);
@@ -456,9 +535,10 @@ fn hybrid_scanning(
         .reduce(Counters::default, |a, b| a + b)
 }
 
-/// Z_Buffer_Terminated: how many pixels of the pass are still live.
-fn z_buffer_terminated(zb: &[Cursor]) -> usize {
-    zb.iter().filter(|c| !c.entry.done).count()
+/// Z_Buffer_Terminated: how many pixels of the pass are still live after a block in
+/// which `ended` of them finished.
+fn z_buffer_terminated(live: usize, ended: u64) -> usize {
+    live.saturating_sub(ended as usize)
 }
 
 /// Global_Cleanup: free per-frame resources.

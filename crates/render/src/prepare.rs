@@ -171,6 +171,20 @@ pub(crate) struct PreparedScene {
     pub min_transmittance: f32,
     /// Sample distance in world units.
     pub step: f32,
+    /// Masks of all surfaces and cutting objects (the first 64), and whether there are
+    /// more: a ray that has settled them all and has no samples left is finished.
+    pub all_surfaces: u64,
+    pub all_cuts: u64,
+    pub many_objects: bool,
+}
+
+/// A mask of the lowest `n` bits (all 64 for `n ≥ 64`).
+fn low_bits(n: usize) -> u64 {
+    if n >= 64 {
+        u64::MAX
+    } else {
+        (1u64 << n) - 1
+    }
 }
 
 /// World-unit sample distance of a scene.
@@ -252,6 +266,7 @@ impl PreparedScene {
                 }
             }
         }
+        let (n_surfaces, n_cuts) = (surfaces.len(), cuts.len());
         PreparedScene {
             materials,
             lights,
@@ -260,6 +275,9 @@ impl PreparedScene {
             background: scene.settings.background,
             min_transmittance: scene.settings.min_transmittance,
             step: world_step(scene),
+            all_surfaces: low_bits(n_surfaces),
+            all_cuts: low_bits(n_cuts),
+            many_objects: n_surfaces > 64 || n_cuts > 64,
         }
     }
 

@@ -21,7 +21,7 @@ fn axis(x: f32, n: usize) -> (usize, usize, f32) {
 
 impl PreparedVolume {
     /// Trilinear reconstruction of `data` (a window's slices from `z0`) at `q`.
-    #[inline]
+    #[inline(always)]
     pub fn trilinear(&self, data: &[f32], z0: usize, q: Vec3) -> f32 {
         let [nx, ny, nz] = self.info.dims;
         let (x0, x1, fx) = axis(q.x, nx);

@@ -61,6 +61,10 @@ pub struct FrameStats {
     pub peak_resident_slices: usize,
     /// Slices read from the volume source while streaming.
     pub slices_read: u64,
+    /// Samples whose voxels were never read because their BSP region is empty.
+    pub samples_skipped: u64,
+    /// Nodes of the blocks' BSP trees (0 with the BSP off).
+    pub bsp_nodes: u64,
     /// Pixels inside the footprints of the blocks scanned (summed over blocks and passes).
     pub footprint_pixels: u64,
     /// Loading_Direction's choice: ascending, descending or centre-outwards.
@@ -85,6 +89,8 @@ impl FrameStats {
             peak_resident_slices: 0,
             slices_read: 0,
             footprint_pixels: 0,
+            samples_skipped: 0,
+            bsp_nodes: 0,
             loading_direction: String::new(),
         }
     }
@@ -101,7 +107,10 @@ impl FrameStats {
 pub(crate) struct Counters {
     pub rays: u64,
     pub volume_samples: u64,
+    pub samples_skipped: u64,
     pub geometry_tests: u64,
+    /// Pixels whose rays ended (terminated or finished).
+    pub ended: u64,
 }
 
 impl std::ops::Add for Counters {
@@ -110,6 +119,8 @@ impl std::ops::Add for Counters {
         Counters {
             rays: self.rays + o.rays,
             volume_samples: self.volume_samples + o.volume_samples,
+            samples_skipped: self.samples_skipped + o.samples_skipped,
+            ended: self.ended + o.ended,
             geometry_tests: self.geometry_tests + o.geometry_tests,
         }
     }

@@ -15,6 +15,7 @@
 //! sample quantity, so an interval may straddle two blocks.
 
 use crate::blocks::{BlockPlan, Window};
+use crate::bsp::{Bsp, Rect};
 use crate::prepare::{PreparedScene, PreparedVolume};
 use crate::shade::{normal_from_gradient, shade};
 use crate::stats::Counters;
@@ -51,7 +52,11 @@ struct CutEvent {
 #[derive(Clone, Copy, Debug)]
 struct Sample {
     t: f32,
+    /// Index-space position (to read the value later when the BSP skipped it).
+    q: Vec3,
+    /// The reconstructed value; valid once `valued`.
     value: f32,
+    valued: bool,
     cell: u32,
     /// Shaded colour for the sample's own cell, once computed.
     color: Option<Vec3>,
@@ -75,13 +80,49 @@ pub(crate) struct Cursor {
     cuts: Vec<CutEvent>,
     ci: usize,
     mask: u64,
+    /// Index-space height of the ray origin and its rate along the ray: where the next
+    /// sample lies, without rebuilding the ray.
+    qz0: f32,
+    dqz: f32,
+    /// Objects (by index, the first 64) and cutting objects already settled for this ray:
+    /// tested, or known never to be met.
+    settled_surfaces: u64,
+    settled_cuts: u64,
 }
 
-/// The block being scanned: its index, the plan, the resident window, its buckets.
+/// The bit of object `i` in a settled mask (objects past 64 are never marked).
+#[inline]
+fn bit(i: u32) -> u64 {
+    if i < 64 {
+        1u64 << i
+    } else {
+        0
+    }
+}
+
+impl Cursor {
+    /// True when block `j` cannot change this pixel: its bucket holds no object, every
+    /// known crossing has been composited, and the next sample lies in another block.
+    #[inline]
+    pub fn idle_in(&self, j: usize, plan: &BlockPlan, bucket: (u64, u64, bool), step: f32) -> bool {
+        let (surfaces, cuts, overflow) = bucket;
+        self.started
+            && !overflow
+            && surfaces & !self.settled_surfaces == 0
+            && cuts & !self.settled_cuts == 0
+            && self.hi == self.hits.len()
+            && (self.k_next > self.k_end
+                || plan.owner(self.qz0 + self.dqz * (self.k_next * step)) != j)
+    }
+}
+
+/// The block being scanned: its index, the plan, the resident window, its BSP tree, its
+/// buckets.
 pub(crate) struct BlockCtx<'a> {
     pub j: usize,
     pub plan: &'a BlockPlan,
     pub window: Option<&'a Window>,
+    pub bsp: Option<&'a Bsp>,
     pub surfaces: &'a [u32],
     pub cuts: &'a [u32],
 }
@@ -114,6 +155,7 @@ pub(crate) fn advance(
     if !cur.started {
         cur.started = true;
         counters.rays += 1;
+        (cur.qz0, cur.dqz) = (q0.z, dq.z);
         cur.k_next = 1.0;
         cur.k_end = 0.0;
         if let Some(v) = vol {
@@ -135,9 +177,13 @@ pub(crate) fn advance(
         counters,
         q0,
         dq,
+        leaf: None,
     };
     tr.discover(scratch);
     tr.run(&mut scratch.crossings);
+    if cur.entry.done {
+        counters.ended += 1;
+    }
 }
 
 /// Everything one ray's trace reads and writes in one block.
@@ -151,6 +197,8 @@ struct Tracer<'a> {
     /// Index-space ray origin and direction.
     q0: Vec3,
     dq: Vec3,
+    /// The BSP leaf of the last sample.
+    leaf: Option<(Rect, Option<u32>)>,
 }
 
 impl Tracer<'_> {
@@ -176,11 +224,22 @@ impl Tracer<'_> {
     fn discover(&mut self, s: &mut Scratch) {
         let mut found = false;
         for &i in self.blk.surfaces {
+            if self.cur.settled_surfaces & bit(i) != 0 {
+                continue;
+            }
             let o = &self.ps.surfaces[i as usize];
             match o.bounds.clip(self.ray) {
-                Some((t0, t1)) if t1 >= 0.0 && self.owner(t0.max(0.0)) == self.blk.j => {}
-                _ => continue,
+                Some((t0, t1)) if t1 >= 0.0 => {
+                    if self.owner(t0.max(0.0)) != self.blk.j {
+                        continue;
+                    }
+                }
+                _ => {
+                    self.cur.settled_surfaces |= bit(i);
+                    continue;
+                }
             }
+            self.cur.settled_surfaces |= bit(i);
             self.counters.geometry_tests += 1;
             s.tmp.clear();
             o.object.intersect(self.ray, 0.0, f32::INFINITY, &mut s.tmp);
@@ -207,11 +266,22 @@ impl Tracer<'_> {
         }
         let mut found = false;
         for &i in self.blk.cuts {
+            if self.cur.settled_cuts & bit(i) != 0 {
+                continue;
+            }
             let c = &self.ps.cuts[i as usize];
             match c.bounds.clip(self.ray) {
-                Some((t0, t1)) if t1 >= 0.0 && self.owner(t0.max(0.0)) == self.blk.j => {}
-                _ => continue,
+                Some((t0, t1)) if t1 >= 0.0 => {
+                    if self.owner(t0.max(0.0)) != self.blk.j {
+                        continue;
+                    }
+                }
+                _ => {
+                    self.cur.settled_cuts |= bit(i);
+                    continue;
+                }
             }
+            self.cur.settled_cuts |= bit(i);
             self.counters.geometry_tests += 1;
             s.intervals.clear();
             c.object.intervals(self.ray, &mut s.intervals);
@@ -291,7 +361,19 @@ impl Tracer<'_> {
                     q.z,
                     self.blk.j
                 );
+                // The next sample lies in a later block: read this block's last value now,
+                // while its slices are resident, in case the next interval needs it.
+                if let Some(mut p) = self.cur.prev.take() {
+                    self.ensure_value(&mut p);
+                    self.cur.prev = Some(p);
+                }
                 break;
+            }
+            if let Some(cell) = self.empty_cell(q) {
+                if self.cur.prev.is_none_or(|p| p.cell == cell) {
+                    self.skip_empty_run(cell, step);
+                    continue;
+                }
             }
             let s = match self.cur.prev.take() {
                 None => {
@@ -305,6 +387,10 @@ impl Tracer<'_> {
                 }
                 Some(mut a) => {
                     let mut s = self.sample(t, q);
+                    if a.cell != s.cell {
+                        self.ensure_value(&mut a);
+                        self.ensure_value(&mut s);
+                    }
                     self.integrate(&mut a, &mut s, crossings);
                     s
                 }
@@ -323,8 +409,94 @@ impl Tracer<'_> {
             // Samples ahead in a later block: surfaces before the first of them.
             self.hits_before(self.cur.k_next * step, false);
         }
-        if self.done() {
+        if self.done() || self.finished() {
             self.cur.entry.done = true;
+        }
+    }
+
+    /// No samples ahead, every object settled, every crossing composited: nothing can
+    /// change this pixel any more.
+    #[inline]
+    fn finished(&self) -> bool {
+        self.cur.k_next > self.cur.k_end
+            && !self.ps.many_objects
+            && self.cur.settled_surfaces & self.ps.all_surfaces == self.ps.all_surfaces
+            && self.cur.settled_cuts & self.ps.all_cuts == self.ps.all_cuts
+            && self.cur.hi == self.cur.hits.len()
+    }
+
+    /// Samples from `k_next` on that lie in the current empty BSP leaf (and block) change
+    /// nothing but the surfaces between them: composite those, and leave the last sample
+    /// of the run as `prev` (its value unread). Membership of sample `k` in the leaf is
+    /// monotone in `k` (positions are monotone in `k`), so the run is found by galloping.
+    fn skip_empty_run(&mut self, cell: u32, step: f32) {
+        let (rect, _) = self.leaf.expect("leaf of the run's first sample");
+        let dims = self.vol.expect("volume").info.dims;
+        let inside = |k: f32| {
+            let q = self.q0 + self.dq * (k * step);
+            self.blk.plan.owner(q.z) == self.blk.j && rect.contains(q.x, q.y, dims)
+        };
+        let (first, end) = (self.cur.k_next, self.cur.k_end);
+        let (mut lo, mut d) = (first, 1.0f32);
+        // Gallop: lo is inside; find hi outside (or past the end).
+        let hi = loop {
+            let probe = lo + d;
+            if probe > end || !inside(probe) {
+                break probe.min(end + 1.0);
+            }
+            lo = probe;
+            d *= 2.0;
+        };
+        let mut hi = hi;
+        while hi - lo > 1.0 {
+            let mid = (lo + ((hi - lo) * 0.5).floor()).max(lo + 1.0);
+            if inside(mid) {
+                lo = mid;
+            } else {
+                hi = mid;
+            }
+        }
+        let t_last = lo * step;
+        self.hits_before(t_last, true);
+        self.counters.samples_skipped += (lo - first + 1.0) as u64;
+        let q = self.q0 + self.dq * t_last;
+        self.cur.prev = Some(Sample {
+            t: t_last,
+            q,
+            value: 0.0,
+            valued: false,
+            cell,
+            color: None,
+            normal: None,
+        });
+        self.cur.k_next = lo + 1.0;
+    }
+
+    /// Read a skipped sample's value (only boundary placement between two different
+    /// cells needs it).
+    #[inline]
+    fn ensure_value(&mut self, s: &mut Sample) {
+        if !s.valued {
+            let vol = self.vol.expect("volume");
+            let w = self.blk.window.expect("resident slices");
+            s.value = vol.value(w, s.q);
+            s.valued = true;
+            self.counters.volume_samples += 1;
+        }
+    }
+
+    /// The empty cell of `q`'s BSP leaf, if the leaf is empty.
+    #[inline]
+    fn empty_cell(&mut self, q: Vec3) -> Option<u32> {
+        let bsp = self.blk.bsp?;
+        let dims = self.vol.expect("volume").info.dims;
+        match self.leaf {
+            Some((r, e)) if r.contains(q.x, q.y, dims) => e,
+            _ => {
+                let l = bsp.leaf(q.x, q.y, dims);
+                self.leaf = Some(l);
+                l.1
+            }
         }
     }
 
@@ -332,6 +504,19 @@ impl Tracer<'_> {
     /// it is resident, whenever its material is visible and lit.
     #[inline]
     fn sample(&mut self, t: f32, q: Vec3) -> Sample {
+        if let Some(cell) = self.empty_cell(q) {
+            // In an empty region of the block: the cell is known, nothing to read.
+            self.counters.samples_skipped += 1;
+            return Sample {
+                t,
+                q,
+                value: 0.0,
+                valued: false,
+                cell,
+                color: None,
+                normal: None,
+            };
+        }
         let vol = self.vol.expect("sampling needs a volume");
         let w = self.blk.window.expect("sampling needs resident slices");
         let (value, cell) = vol.value_and_cell(w, q);
@@ -347,7 +532,9 @@ impl Tracer<'_> {
         };
         Sample {
             t,
+            q,
             value,
+            valued: true,
             cell,
             color: None,
             normal,

@@ -48,38 +48,49 @@ fn every_block_thickness_loading_direction_and_pass_count_gives_the_same_bits() 
     ];
     for (dir, from) in cameras {
         let s = scene(from);
-        let reference = render(&s, ScanOptions::default());
+        // One block, one pass, no BSP: the plain ray caster over a resident volume.
+        let reference = render(
+            &s,
+            ScanOptions {
+                no_bsp: true,
+                ..ScanOptions::default()
+            },
+        );
         assert_eq!(reference.stats.blocks_loaded, 1);
+        assert_eq!(reference.stats.samples_skipped, 0);
         let reference_bits = bits(&reference);
-        for (slices, rows) in [
-            (2, None),
-            (8, None),
-            (3, Some(7)),
-            (2, Some(1)),
-            (1000, Some(13)),
+        for (slices, rows, no_bsp) in [
+            (None, None, false),
+            (Some(2), None, true),
+            (Some(2), None, false),
+            (Some(8), None, false),
+            (Some(3), Some(7), true),
+            (Some(2), Some(1), false),
+            (Some(1000), Some(13), false),
         ] {
-            let f = render(
-                &s,
-                ScanOptions {
-                    block_slices: Some(slices),
-                    pass_rows: rows,
-                    ..ScanOptions::default()
-                },
-            );
+            let o = ScanOptions {
+                block_slices: slices,
+                pass_rows: rows,
+                no_bsp,
+                ..ScanOptions::default()
+            };
+            let f = render(&s, o);
+            let whole = slices.is_some_and(|n| n >= 72);
             assert_eq!(
                 f.stats.loading_direction,
-                if slices >= 72 { "ascending" } else { dir },
+                if whole { "ascending" } else { dir },
                 "{dir}"
             );
-            assert!(
-                bits(&f) == reference_bits,
-                "{dir}: {slices}-slice blocks, rows per pass {rows:?} differ"
-            );
-            assert_eq!(f.stats.volume_samples, reference.stats.volume_samples);
+            assert!(bits(&f) == reference_bits, "{dir}: {o:?} differs");
+            if no_bsp {
+                assert_eq!(f.stats.volume_samples, reference.stats.volume_samples);
+            } else {
+                assert!(f.stats.volume_samples <= reference.stats.volume_samples);
+            }
             // Each object is tested at most once per ray (a ray ended by an opaque surface
             // never tests the buckets behind it).
             assert!(f.stats.geometry_tests <= reference.stats.geometry_tests);
-            if slices == 2 {
+            if slices == Some(2) {
                 assert!(
                     f.stats.peak_resident_slices <= 4,
                     "two-slice blocks keep at most four slices resident"
@@ -95,7 +106,13 @@ fn every_block_thickness_loading_direction_and_pass_count_gives_the_same_bits() 
 #[test]
 fn a_memory_budget_picks_blocks_and_passes_and_changes_nothing() {
     let s = scene(Vec3::new(-230.0, -500.0, 300.0));
-    let reference = bits(&render(&s, ScanOptions::default()));
+    let reference = bits(&render(
+        &s,
+        ScanOptions {
+            no_bsp: true,
+            ..ScanOptions::default()
+        },
+    ));
     // 56×68 float slices are 15 KiB; 200 KiB holds a few slices and part of the z-buffer.
     let f = render(
         &s,
@@ -136,4 +153,114 @@ fn blocks_outside_the_footprint_scan_fewer_pixels() {
         "{} of {whole}",
         f.stats.footprint_pixels
     );
+}
+
+/// A sparse volume: a few small blobs in a large empty grid.
+fn sparse() -> Scene {
+    use brewster_scene::{Classification, Interpolation, Light, LightKind, Material, VolumeLayer};
+    use brewster_volume::{Grid, Range, ScalarData};
+    let n = 96usize;
+    let mut v = vec![0.0f32; n * n * n];
+    let blobs = [
+        (20.0, 30.0, 40.0, 6.0),
+        (70.0, 60.0, 25.0, 9.0),
+        (50.0, 50.0, 75.0, 5.0),
+    ];
+    for k in 0..n {
+        for j in 0..n {
+            for i in 0..n {
+                let p = Vec3::new(i as f32, j as f32, k as f32);
+                for (x, y, z, r) in blobs {
+                    let d = r - (p - Vec3::new(x, y, z)).length();
+                    v[i + n * (j + n * k)] = v[i + n * (j + n * k)].max(100.0 + 20.0 * d);
+                }
+            }
+        }
+    }
+    let mut s = Scene::default();
+    let soft = s
+        .materials
+        .add(Material::new("soft", Vec3::new(0.9, 0.6, 0.4), 0.05));
+    let hard = s.materials.add(Material::new("hard", Vec3::ONE, 0.8));
+    s.volume = Some(VolumeLayer {
+        source: Arc::new(Grid {
+            dims: [n; 3],
+            spacing: Vec3::ONE,
+            origin: Vec3::ZERO,
+            data: ScalarData::F32(v),
+        }),
+        labels: None,
+        classification: Classification::ranges(&[
+            Range {
+                from: 60.0,
+                to: 150.0,
+                material: soft,
+            },
+            Range {
+                from: 150.0,
+                to: 1e9,
+                material: hard,
+            },
+        ]),
+        interpolation: Interpolation::Trilinear,
+    });
+    s.lights.push(Light {
+        kind: LightKind::Directional {
+            dir: Vec3::new(1.0, 1.0, -1.0),
+        },
+        color: Vec3::ONE,
+        intensity: 1.0,
+        shadows: false,
+    });
+    s.camera = CameraDesc {
+        from: Vec3::new(-150.0, -120.0, 200.0),
+        at: Vec3::splat(48.0),
+        ..CameraDesc::default()
+    };
+    s.settings.width = 80;
+    s.settings.height = 80;
+    s
+}
+
+#[test]
+fn sparse_volume_renders_identically_with_and_without_the_bsp_and_reads_far_fewer_voxels() {
+    let s = sparse();
+    let off = render(
+        &s,
+        ScanOptions {
+            no_bsp: true,
+            ..ScanOptions::default()
+        },
+    );
+    let on = render(&s, ScanOptions::default());
+    assert!(bits(&on) == bits(&off), "BSP on and off differ");
+    assert!(on.stats.bsp_nodes > 0);
+    assert!(on.stats.samples_skipped > 0);
+    assert!(
+        on.stats.volume_samples * 4 < off.stats.volume_samples,
+        "BSP read {} samples, without {}",
+        on.stats.volume_samples,
+        off.stats.volume_samples
+    );
+    assert!(off.alpha.iter().any(|&a| a > 0.5), "the blobs are in view");
+    // Nearest-neighbour reconstruction and streamed blocks keep the promise too.
+    let mut n = s.clone();
+    if let Some(v) = n.volume.as_mut() {
+        v.interpolation = brewster_scene::Interpolation::Nearest;
+    }
+    let a = render(
+        &n,
+        ScanOptions {
+            no_bsp: true,
+            ..ScanOptions::default()
+        },
+    );
+    let b = render(
+        &n,
+        ScanOptions {
+            block_slices: Some(2),
+            ..ScanOptions::default()
+        },
+    );
+    assert!(bits(&a) == bits(&b));
 }

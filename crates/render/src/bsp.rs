@@ -1,0 +1,205 @@
+//! The BSP tree of a block (paper §3.5): a 2-D subdivision of the block's slab into
+//! regions that are *empty* (every value the block can reconstruct there falls into one
+//! invisible classification cell) and regions that hold data. The occupancy of the
+//! block's slices is combined (the paper's binary OR of the two slices), the tree splits
+//! the rectangle at its centre, alternately vertically and horizontally, until a region
+//! is empty, the maximum depth is reached or the region is too small. Rays skip the
+//! voxel reads of samples in empty regions; their cell is known without reading.
+
+use crate::blocks::Window;
+use crate::prepare::PreparedVolume;
+
+/// Deepest split.
+const MAX_DEPTH: u32 = 16;
+/// Regions of at most this many cells per side are not split further.
+const MIN_SIZE: u32 = 4;
+
+/// A node's rectangle of 2-D cells `[x0, x1) × [y0, y1)`; cell `(i, j)` is the column
+/// between voxel columns `i, i+1` and `j, j+1`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub(crate) struct Rect {
+    pub x0: u32,
+    pub y0: u32,
+    pub x1: u32,
+    pub y1: u32,
+}
+
+#[derive(Clone, Copy, Debug)]
+enum Node {
+    /// A region: `Some(cell)` when every value in it classifies to that invisible cell.
+    Leaf { rect: Rect, empty: Option<u32> },
+    /// Children `left` (the lower or left half) and `right`, split on `axis` (0 = x) at
+    /// `at`.
+    Split {
+        axis: u8,
+        at: u32,
+        left: u32,
+        right: u32,
+    },
+}
+
+/// One block's tree.
+#[derive(Debug)]
+pub(crate) struct Bsp {
+    nodes: Vec<Node>,
+    /// Cells per axis.
+    cells: [u32; 2],
+}
+
+/// The column cell of index-space coordinate `x` along an axis of `n` voxels.
+#[inline]
+fn cell_of(x: f32, n: usize) -> u32 {
+    if n < 2 {
+        0
+    } else {
+        (x.clamp(0.0, (n - 1) as f32) as u32).min(n as u32 - 2)
+    }
+}
+
+impl Bsp {
+    /// Build the tree for slices `z0 ..= z1` (the block), reading them from `w`.
+    pub fn build(vol: &PreparedVolume, w: &Window, z0: usize, z1: usize) -> Bsp {
+        let [nx, ny, _] = vol.info.dims;
+        let (cx, cy) = ((nx.max(2) - 1) as u32, (ny.max(2) - 1) as u32);
+        // Per voxel column: min and max over the block's slices (values or labels).
+        let src = w.labels.as_ref().unwrap_or(&w.data);
+        let n = nx * ny;
+        let mut lo = vec![f32::INFINITY; n];
+        let mut hi = vec![f32::NEG_INFINITY; n];
+        for z in z0..=z1 {
+            let s = &src[(z - w.z0) * n..(z - w.z0 + 1) * n];
+            for i in 0..n {
+                lo[i] = lo[i].min(s[i]);
+                hi[i] = hi[i].max(s[i]);
+            }
+        }
+        // Per 2-D cell: the single invisible cell all its values fall into, if any.
+        let mut uniform = vec![u32::MAX; (cx * cy) as usize];
+        for j in 0..cy as usize {
+            for i in 0..cx as usize {
+                let cols = [
+                    (i, j),
+                    ((i + 1).min(nx - 1), j),
+                    (i, (j + 1).min(ny - 1)),
+                    ((i + 1).min(nx - 1), (j + 1).min(ny - 1)),
+                ];
+                let (mut a, mut b) = (f32::INFINITY, f32::NEG_INFINITY);
+                for (x, y) in cols {
+                    a = a.min(lo[x + nx * y]);
+                    b = b.max(hi[x + nx * y]);
+                }
+                let (ca, same) = if vol.class.is_labels() || vol.has_labels {
+                    // Nearest labels: the region is uniform only if every label is equal.
+                    (vol.class.cell(a), a == b)
+                } else {
+                    // Widen by a few ulps: a trilinear blend may round just outside its
+                    // corners.
+                    let (a, b) = (a - a.abs() * 1e-6 - 1e-30, b + b.abs() * 1e-6 + 1e-30);
+                    let ca = vol.class.cell(a);
+                    (ca, ca == vol.class.cell(b))
+                };
+                if same && vol.cell(ca).sigma <= 0.0 {
+                    uniform[i + j * cx as usize] = ca;
+                }
+            }
+        }
+        let mut t = Bsp {
+            nodes: Vec::new(),
+            cells: [cx, cy],
+        };
+        t.split(
+            &uniform,
+            Rect {
+                x0: 0,
+                y0: 0,
+                x1: cx,
+                y1: cy,
+            },
+            0,
+        );
+        t
+    }
+
+    /// Build the subtree for `r`, returning its node index.
+    fn split(&mut self, uniform: &[u32], r: Rect, depth: u32) -> u32 {
+        let cx = self.cells[0];
+        let first = uniform[(r.x0 + r.y0 * cx) as usize];
+        let all_same = first != u32::MAX
+            && (r.y0..r.y1).all(|y| (r.x0..r.x1).all(|x| uniform[(x + y * cx) as usize] == first));
+        let me = self.nodes.len() as u32;
+        let (w, h) = (r.x1 - r.x0, r.y1 - r.y0);
+        if all_same || depth >= MAX_DEPTH || (w <= MIN_SIZE && h <= MIN_SIZE) {
+            self.nodes.push(Node::Leaf {
+                rect: r,
+                empty: all_same.then_some(first),
+            });
+            return me;
+        }
+        // Alternate the split direction; fall back to the other axis when one is too thin.
+        let axis = if (depth.is_multiple_of(2) && w > MIN_SIZE) || h <= MIN_SIZE {
+            0u8
+        } else {
+            1u8
+        };
+        let at = if axis == 0 {
+            r.x0 + w / 2
+        } else {
+            r.y0 + h / 2
+        };
+        self.nodes.push(Node::Split {
+            axis,
+            at,
+            left: 0,
+            right: 0,
+        });
+        let (a, b) = if axis == 0 {
+            (Rect { x1: at, ..r }, Rect { x0: at, ..r })
+        } else {
+            (Rect { y1: at, ..r }, Rect { y0: at, ..r })
+        };
+        let left = self.split(uniform, a, depth + 1);
+        let right = self.split(uniform, b, depth + 1);
+        self.nodes[me as usize] = Node::Split {
+            axis,
+            at,
+            left,
+            right,
+        };
+        me
+    }
+
+    /// The leaf holding index-space point `(qx, qy)`: its rectangle and, if empty, its
+    /// cell.
+    #[inline]
+    pub fn leaf(&self, qx: f32, qy: f32, dims: [usize; 3]) -> (Rect, Option<u32>) {
+        let c = [cell_of(qx, dims[0]), cell_of(qy, dims[1])];
+        let mut i = 0u32;
+        loop {
+            match self.nodes[i as usize] {
+                Node::Leaf { rect, empty } => return (rect, empty),
+                Node::Split {
+                    axis,
+                    at,
+                    left,
+                    right,
+                } => {
+                    i = if c[axis as usize] < at { left } else { right };
+                }
+            }
+        }
+    }
+
+    /// Number of nodes.
+    pub fn len(&self) -> usize {
+        self.nodes.len()
+    }
+}
+
+impl Rect {
+    /// True when index-space `(qx, qy)` falls into this rectangle's cells.
+    #[inline]
+    pub fn contains(&self, qx: f32, qy: f32, dims: [usize; 3]) -> bool {
+        let (x, y) = (cell_of(qx, dims[0]), cell_of(qy, dims[1]));
+        x >= self.x0 && x < self.x1 && y >= self.y0 && y < self.y1
+    }
+}
