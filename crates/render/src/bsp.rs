@@ -193,6 +193,11 @@ impl Bsp {
     pub fn len(&self) -> usize {
         self.nodes.len()
     }
+
+    /// Memory held by the tree.
+    pub fn bytes(&self) -> u64 {
+        (self.nodes.len() * std::mem::size_of::<Node>()) as u64
+    }
 }
 
 impl Rect {

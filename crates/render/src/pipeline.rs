@@ -57,6 +57,10 @@ struct BspCache {
     volume: usize,
     planes: Vec<usize>,
     trees: Vec<Option<Arc<Bsp>>>,
+    /// Bytes held by `trees`, and how many may be held (a share of the memory budget
+    /// when streaming; trees beyond it are built, used and dropped).
+    bytes: u64,
+    limit: u64,
 }
 
 /// Bytes one pixel's z-buffer entry costs, with room for a few surface crossings.
@@ -145,6 +149,11 @@ impl Renderer {
                 volume: vol_id,
                 planes: sp.plan.planes.clone(),
                 trees: vec![None; sp.plan.len()],
+                bytes: 0,
+                limit: match (sp.in_core, self.options.memory_budget) {
+                    (false, Some(b)) => b / 8,
+                    _ => u64::MAX,
+                },
             };
         }
         let frame = self.pool.install(|| {
@@ -409,12 +418,20 @@ fn scan_data(
             stats.blocks_loaded += 1;
             let bsp = match (vol, window) {
                 (Some(v), Some(w)) if sp.bsp => {
-                    let tree = bsps.trees[j].get_or_insert_with(|| {
-                        let _s = info_span!("create_bsp_tree", block = j).entered();
-                        Arc::new(Bsp::build(v, w, plan.planes[j], plan.planes[j + 1]))
-                    });
+                    let tree = match &bsps.trees[j] {
+                        Some(t) => t.clone(),
+                        None => {
+                            let _s = info_span!("create_bsp_tree", block = j).entered();
+                            let t = Arc::new(Bsp::build(v, w, plan.planes[j], plan.planes[j + 1]));
+                            if bsps.bytes + t.bytes() <= bsps.limit {
+                                bsps.bytes += t.bytes();
+                                bsps.trees[j] = Some(t.clone());
+                            }
+                            t
+                        }
+                    };
                     stats.bsp_nodes += tree.len() as u64;
-                    Some(tree.clone())
+                    Some(tree)
                 }
                 _ => None,
             };

@@ -264,3 +264,35 @@ fn sparse_volume_renders_identically_with_and_without_the_bsp_and_reads_far_fewe
     );
     assert!(bits(&a) == bits(&b));
 }
+
+#[test]
+fn no_block_is_loaded_once_every_pixel_has_ended() {
+    use brewster_geometry::Cuboid;
+    use brewster_math::Aabb;
+    use brewster_scene::{Material, Role, SceneObject};
+    // An opaque wall between the camera and the head covers the whole image: every ray
+    // ends on it, in the first block, and the remaining blocks are never loaded.
+    let mut s = scene(Vec3::new(0.0, 0.0, 400.0));
+    s.camera.up = Vec3::Y;
+    let wall = s.materials.add(Material::new("wall", Vec3::ONE, 1.0));
+    s.objects.push(SceneObject {
+        object: Arc::new(Cuboid {
+            aabb: Aabb::new(Vec3::new(-1e4, -1e4, 200.0), Vec3::new(1e4, 1e4, 210.0)),
+        }),
+        material: wall,
+        role: Role::Visible,
+    });
+    let f = render(
+        &s,
+        ScanOptions {
+            block_slices: Some(2),
+            ..ScanOptions::default()
+        },
+    );
+    assert_eq!(
+        f.stats.blocks_loaded, 1,
+        "only the block nearest the camera"
+    );
+    assert_eq!(f.stats.volume_samples, 0);
+    assert!(f.alpha.iter().all(|&a| a == 1.0));
+}
