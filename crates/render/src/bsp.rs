@@ -26,8 +26,13 @@ pub(crate) struct Rect {
 
 #[derive(Clone, Copy, Debug)]
 enum Node {
-    /// A region: `Some(cell)` when every value in it classifies to that invisible cell.
-    Leaf { rect: Rect, empty: Option<u32> },
+    /// A region: `Some(cell)` when every value in it classifies to that invisible cell;
+    /// `list` numbers the leaf for the object lists of [`Bsp::attach`].
+    Leaf {
+        rect: Rect,
+        empty: Option<u32>,
+        list: u32,
+    },
     /// Children `left` (the lower or left half) and `right`, split on `axis` (0 = x) at
     /// `at`.
     Split {
@@ -44,7 +49,23 @@ pub(crate) struct Bsp {
     nodes: Vec<Node>,
     /// Cells per axis.
     cells: [u32; 2],
+    /// Number of leaves.
+    leaves: u32,
 }
+
+/// The geometric objects attached to a block's BSP leaves (the paper's object lists,
+/// split with the tree): per leaf, the ids of the objects whose bounds overlap its region,
+/// plus the objects reaching outside the volume's cross-section. Ids are the caller's
+/// (surfaces as they are, cutting objects with [`CUT_ID`] set). Rebuilt per frame, since
+/// objects move while the volume and its tree stay.
+#[derive(Debug, Default)]
+pub(crate) struct LeafLists {
+    leaves: Vec<Vec<u32>>,
+    pub outside: Vec<u32>,
+}
+
+/// Marks a cutting object's id in a [`LeafLists`] entry.
+pub(crate) const CUT_ID: u32 = 1 << 31;
 
 /// The column cell of index-space coordinate `x` along an axis of `n` voxels.
 #[inline]
@@ -106,6 +127,7 @@ impl Bsp {
         let mut t = Bsp {
             nodes: Vec::new(),
             cells: [cx, cy],
+            leaves: 0,
         };
         t.split(
             &uniform,
@@ -132,7 +154,9 @@ impl Bsp {
             self.nodes.push(Node::Leaf {
                 rect: r,
                 empty: all_same.then_some(first),
+                list: self.leaves,
             });
+            self.leaves += 1;
             return me;
         }
         // Alternate the split direction; fall back to the other axis when one is too thin.
@@ -176,7 +200,7 @@ impl Bsp {
         let mut i = 0u32;
         loop {
             match self.nodes[i as usize] {
-                Node::Leaf { rect, empty } => return (rect, empty),
+                Node::Leaf { rect, empty, .. } => return (rect, empty),
                 Node::Split {
                     axis,
                     at,
@@ -192,6 +216,92 @@ impl Bsp {
     /// Number of nodes.
     pub fn len(&self) -> usize {
         self.nodes.len()
+    }
+
+    /// Attach objects to the leaves their index-space cross-section `[x0, x1] × [y0, y1]`
+    /// overlaps; `inside` says the object lies wholly within the volume box (the others
+    /// are always candidates: a ray may meet them where the tree does not reach).
+    pub fn attach(&self, objects: &[(u32, [f32; 4], bool)], dims: [usize; 3]) -> LeafLists {
+        let mut l = LeafLists {
+            leaves: vec![Vec::new(); self.leaves as usize],
+            outside: Vec::new(),
+        };
+        for &(id, [x0, y0, x1, y1], inside) in objects {
+            if !inside {
+                l.outside.push(id);
+                continue;
+            }
+            let (c0, c1) = (
+                [cell_of(x0, dims[0]), cell_of(y0, dims[1])],
+                [cell_of(x1, dims[0]), cell_of(y1, dims[1])],
+            );
+            let mut stack = vec![0u32];
+            while let Some(i) = stack.pop() {
+                match self.nodes[i as usize] {
+                    Node::Leaf { list, .. } => l.leaves[list as usize].push(id),
+                    Node::Split {
+                        axis,
+                        at,
+                        left,
+                        right,
+                    } => {
+                        let a = axis as usize;
+                        if c0[a] < at {
+                            stack.push(left);
+                        }
+                        if c1[a] >= at {
+                            stack.push(right);
+                        }
+                    }
+                }
+            }
+        }
+        l
+    }
+
+    /// The ids of the objects attached to every leaf the ray `q0 + dq·t` crosses for `t`
+    /// in `[t0, t1]` (index space), front to back, plus those outside; unsorted, may repeat.
+    pub fn objects_along(
+        &self,
+        lists: &LeafLists,
+        q0: [f32; 2],
+        dq: [f32; 2],
+        t0: f32,
+        t1: f32,
+        out: &mut Vec<u32>,
+    ) {
+        out.extend_from_slice(&lists.outside);
+        let mut stack = vec![(0u32, t0, t1)];
+        while let Some((i, a, b)) = stack.pop() {
+            match self.nodes[i as usize] {
+                Node::Leaf { list, .. } => out.extend_from_slice(&lists.leaves[list as usize]),
+                Node::Split {
+                    axis,
+                    at,
+                    left,
+                    right,
+                } => {
+                    let ax = axis as usize;
+                    let (o, d, c) = (q0[ax], dq[ax], at as f32);
+                    let side = |t: f32| if o + d * t < c { left } else { right };
+                    let tc = if d != 0.0 { (c - o) / d } else { f32::NAN };
+                    if tc > a && tc < b {
+                        // Overlap the halves a little: rounding near the split line must
+                        // not lose the leaf on either side.
+                        let pad = 1e-4 * (tc.abs() + 1.0);
+                        stack.push((side(b), (tc - pad).max(a), b));
+                        stack.push((side(a), a, (tc + pad).min(b)));
+                    } else {
+                        // Both ends on one side (or on the plane): visit both when unsure.
+                        let (sa, sb) = (side(a), side(b));
+                        stack.push((sa, a, b));
+                        if sb != sa {
+                            stack.push((sb, a, b));
+                        }
+                    }
+                }
+            }
+        }
     }
 
     /// Memory held by the tree.

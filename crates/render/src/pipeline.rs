@@ -7,7 +7,7 @@
 //! (Write_Image / Send_Image, by the caller) → Global_Cleanup.
 
 use crate::blocks::{loading_order, padded, BlockPlan, Buckets, Footprint, Resident, Window};
-use crate::bsp::Bsp;
+use crate::bsp::{Bsp, LeafLists, CUT_ID};
 use crate::prepare::{volume_key, world_step, PreparedScene, PreparedVolume};
 use crate::stats::{Counters, FrameStats, StageState};
 use crate::trace::{advance, BlockCtx, Cursor, Scratch};
@@ -440,11 +440,20 @@ fn scan_data(
                 .iter()
                 .map(|&(a, b)| b.saturating_sub(a) as u64)
                 .sum::<u64>();
+            let lists = match (&bsp, vol) {
+                (Some(t), Some(v))
+                    if buckets.surfaces[j].len() + buckets.cuts[j].len() > LIST_MIN =>
+                {
+                    Some(attach_objects(t, v, ps, &buckets, j))
+                }
+                _ => None,
+            };
             let blk = BlockCtx {
                 j,
                 plan,
                 window,
                 bsp: bsp.as_deref(),
+                lists: lists.as_ref(),
                 surfaces: &buckets.surfaces[j],
                 cuts: &buckets.cuts[j],
             };
@@ -467,8 +476,39 @@ fn scan_data(
     stats.rays = counters.rays;
     stats.volume_samples = counters.volume_samples;
     stats.samples_skipped = counters.samples_skipped;
+    stats.object_checks = counters.object_checks;
     stats.geometry_tests = counters.geometry_tests;
     Ok(frame)
+}
+
+/// Buckets with more objects than this use the BSP's object lists.
+const LIST_MIN: usize = 8;
+
+/// Attach block `j`'s bucket to its BSP leaves (ids: surfaces, and cuts with `CUT_ID`).
+fn attach_objects(
+    t: &Bsp,
+    v: &PreparedVolume,
+    ps: &PreparedScene,
+    b: &Buckets,
+    j: usize,
+) -> LeafLists {
+    let entry = |id: u32, bounds: &Aabb| {
+        let p = padded(bounds);
+        let lo = (p.min - v.info.origin) * v.inv_spacing;
+        let hi = (p.max - v.info.origin) * v.inv_spacing;
+        let inside = p.min.cmpge(v.bounds.min).all() && p.max.cmple(v.bounds.max).all();
+        (id, [lo.x, lo.y, hi.x, hi.y], inside)
+    };
+    let objects: Vec<(u32, [f32; 4], bool)> = b.surfaces[j]
+        .iter()
+        .map(|&i| entry(i, &ps.surfaces[i as usize].bounds))
+        .chain(
+            b.cuts[j]
+                .iter()
+                .map(|&i| entry(i | CUT_ID, &ps.cuts[i as usize].bounds)),
+        )
+        .collect();
+    t.attach(&objects, v.info.dims)
 }
 
 /// Hybrid_Box: the bounds of all data (volume and finite objects).

@@ -65,6 +65,8 @@ pub struct FrameStats {
     pub samples_skipped: u64,
     /// Nodes of the blocks' BSP trees (0 with the BSP off).
     pub bsp_nodes: u64,
+    /// Object bounds checked to find which objects each ray enters in each block.
+    pub object_checks: u64,
     /// Pixels inside the footprints of the blocks scanned (summed over blocks and passes).
     pub footprint_pixels: u64,
     /// Loading_Direction's choice: ascending, descending or centre-outwards.
@@ -91,6 +93,7 @@ impl FrameStats {
             footprint_pixels: 0,
             samples_skipped: 0,
             bsp_nodes: 0,
+            object_checks: 0,
             loading_direction: String::new(),
         }
     }
@@ -111,6 +114,8 @@ pub(crate) struct Counters {
     pub geometry_tests: u64,
     /// Pixels whose rays ended (terminated or finished).
     pub ended: u64,
+    /// Object bounds checked while looking for the objects a ray enters in a block.
+    pub object_checks: u64,
 }
 
 impl std::ops::Add for Counters {
@@ -121,6 +126,7 @@ impl std::ops::Add for Counters {
             volume_samples: self.volume_samples + o.volume_samples,
             samples_skipped: self.samples_skipped + o.samples_skipped,
             ended: self.ended + o.ended,
+            object_checks: self.object_checks + o.object_checks,
             geometry_tests: self.geometry_tests + o.geometry_tests,
         }
     }

@@ -15,7 +15,7 @@
 //! sample quantity, so an interval may straddle two blocks.
 
 use crate::blocks::{BlockPlan, Window};
-use crate::bsp::{Bsp, Rect};
+use crate::bsp::{Bsp, LeafLists, Rect, CUT_ID};
 use crate::prepare::{PreparedScene, PreparedVolume};
 use crate::shade::{normal_from_gradient, shade};
 use crate::stats::Counters;
@@ -123,6 +123,8 @@ pub(crate) struct BlockCtx<'a> {
     pub plan: &'a BlockPlan,
     pub window: Option<&'a Window>,
     pub bsp: Option<&'a Bsp>,
+    /// The objects attached to the BSP's leaves (for large buckets).
+    pub lists: Option<&'a LeafLists>,
     pub surfaces: &'a [u32],
     pub cuts: &'a [u32],
 }
@@ -132,6 +134,7 @@ pub(crate) struct BlockCtx<'a> {
 pub(crate) struct Scratch {
     tmp: Vec<SurfaceHit>,
     intervals: Vec<(f32, f32)>,
+    candidates: Vec<u32>,
     crossings: Vec<(f32, u32)>,
 }
 
@@ -222,11 +225,69 @@ impl Tracer<'_> {
     /// Test the bucket's objects that this ray enters in this block (each object is
     /// tested once per ray: in the block where the ray first enters its bounds).
     fn discover(&mut self, s: &mut Scratch) {
+        match (self.blk.bsp, self.blk.lists) {
+            (Some(bsp), Some(lists)) => {
+                // The BSP's object lists: only objects attached to the leaves this ray's
+                // stretch of the block crosses (plus those reaching outside the volume).
+                s.candidates.clear();
+                if let Some((t0, t1)) = self.block_span() {
+                    let (q0, dq) = ([self.q0.x, self.q0.y], [self.dq.x, self.dq.y]);
+                    bsp.objects_along(lists, q0, dq, t0, t1, &mut s.candidates);
+                } else {
+                    s.candidates.extend_from_slice(&lists.outside);
+                }
+                s.candidates.sort_unstable();
+                s.candidates.dedup();
+                let ids = std::mem::take(&mut s.candidates);
+                let split = ids.partition_point(|&i| i & CUT_ID == 0);
+                self.discover_surfaces(&ids[..split], s);
+                let cuts: Vec<u32> = ids[split..].iter().map(|&i| i & !CUT_ID).collect();
+                self.discover_cuts(&cuts, s);
+                s.candidates = ids;
+            }
+            _ => {
+                self.discover_surfaces(self.blk.surfaces, s);
+                self.discover_cuts(self.blk.cuts, s);
+            }
+        }
+    }
+
+    /// The ray's parameter range inside the volume box within this block's slab (padded
+    /// a little), or `None` when it has none.
+    fn block_span(&self) -> Option<(f32, f32)> {
+        let vol = self.vol?;
+        let (ta, tb) = vol.bounds.clip(self.ray)?;
+        let (mut lo, mut hi) = (ta.max(0.0), tb);
+        let planes = &self.blk.plan.planes;
+        let j = self.blk.j;
+        if self.dq.z != 0.0 {
+            let t = |p: usize| (p as f32 - self.q0.z) / self.dq.z;
+            let (a, b) = (
+                if j == 0 {
+                    f32::NEG_INFINITY
+                } else {
+                    t(planes[j])
+                },
+                if j + 1 == self.blk.plan.len() {
+                    f32::INFINITY
+                } else {
+                    t(planes[j + 1])
+                },
+            );
+            let (a, b) = if a <= b { (a, b) } else { (b, a) };
+            lo = lo.max(a - 1e-4 * (a.abs() + 1.0));
+            hi = hi.min(b + 1e-4 * (b.abs() + 1.0));
+        }
+        (lo <= hi).then_some((lo, hi))
+    }
+
+    fn discover_surfaces(&mut self, ids: &[u32], s: &mut Scratch) {
         let mut found = false;
-        for &i in self.blk.surfaces {
+        for &i in ids {
             if self.cur.settled_surfaces & bit(i) != 0 {
                 continue;
             }
+            self.counters.object_checks += 1;
             let o = &self.ps.surfaces[i as usize];
             match o.bounds.clip(self.ray) {
                 Some((t0, t1)) if t1 >= 0.0 => {
@@ -264,11 +325,15 @@ impl Tracer<'_> {
                     .then(a.sub.cmp(&b.sub))
             });
         }
+    }
+
+    fn discover_cuts(&mut self, ids: &[u32], s: &mut Scratch) {
         let mut found = false;
-        for &i in self.blk.cuts {
+        for &i in ids {
             if self.cur.settled_cuts & bit(i) != 0 {
                 continue;
             }
+            self.counters.object_checks += 1;
             let c = &self.ps.cuts[i as usize];
             match c.bounds.clip(self.ray) {
                 Some((t0, t1)) if t1 >= 0.0 => {

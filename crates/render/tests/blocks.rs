@@ -296,3 +296,86 @@ fn no_block_is_loaded_once_every_pixel_has_ended() {
     assert_eq!(f.stats.volume_samples, 0);
     assert!(f.alpha.iter().all(|&a| a == 1.0));
 }
+
+#[test]
+fn bsp_object_lists_find_the_same_objects_with_fewer_checks() {
+    use brewster_geometry::{Cuboid, Sphere};
+    use brewster_math::Aabb;
+    use brewster_scene::{Material, Role, SceneObject};
+    let mut s = scene(Vec3::new(-230.0, -500.0, 300.0));
+    let red = s
+        .materials
+        .add(Material::new("red", Vec3::new(0.9, 0.1, 0.1), 0.6));
+    let brain = s.materials.id("brain").unwrap();
+    // Forty small spheres inside and around the head, and two cutting boxes.
+    for i in 0..40 {
+        let f = i as f32;
+        let c = Vec3::new(
+            (f * 37.0) % 180.0 - 90.0,
+            (f * 53.0) % 200.0 - 100.0,
+            (f * 71.0) % 220.0 - 110.0,
+        );
+        s.objects.push(SceneObject {
+            object: Arc::new(Sphere {
+                center: c,
+                radius: 6.0 + (f % 5.0),
+            }),
+            material: red,
+            role: Role::Visible,
+        });
+    }
+    for (lo, hi) in [
+        (Vec3::new(10.0, -90.0, -20.0), Vec3::new(60.0, -30.0, 40.0)),
+        (Vec3::new(-70.0, 0.0, 0.0), Vec3::new(-20.0, 60.0, 90.0)),
+    ] {
+        s.objects.push(SceneObject {
+            object: Arc::new(Cuboid {
+                aabb: Aabb::new(lo, hi),
+            }),
+            material: red,
+            role: Role::Cutting {
+                allow: vec![brain],
+                visible: false,
+            },
+        });
+    }
+    let reference = render(
+        &s,
+        ScanOptions {
+            no_bsp: true,
+            ..ScanOptions::default()
+        },
+    );
+    for slices in [2, 8] {
+        let with_lists = render(
+            &s,
+            ScanOptions {
+                block_slices: Some(slices),
+                ..ScanOptions::default()
+            },
+        );
+        let without = render(
+            &s,
+            ScanOptions {
+                block_slices: Some(slices),
+                no_bsp: true,
+                ..ScanOptions::default()
+            },
+        );
+        assert!(
+            bits(&with_lists) == bits(&reference),
+            "{slices}-slice blocks with object lists differ"
+        );
+        assert!(bits(&without) == bits(&reference));
+        assert_eq!(
+            with_lists.stats.geometry_tests, without.stats.geometry_tests,
+            "the same objects are tested"
+        );
+        assert!(
+            with_lists.stats.object_checks < without.stats.object_checks,
+            "{} vs {}",
+            with_lists.stats.object_checks,
+            without.stats.object_checks
+        );
+    }
+}
