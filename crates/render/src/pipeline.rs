@@ -355,7 +355,7 @@ fn scan_data(
     let (buckets, footprints) = {
         let _s = info_span!("block_and_bucket_management").entered();
         let b = Buckets::new(ps, plan, vol, view.eye);
-        let f: Vec<Footprint> = (0..plan.len())
+        let f: Vec<Regions> = (0..plan.len())
             .map(|j| footprint(ps, vol, plan, &b, j, view))
             .collect();
         (b, f)
@@ -435,7 +435,7 @@ fn scan_data(
                 }
                 _ => None,
             };
-            let fp = &footprints[j];
+            let fp = &footprints[j].all;
             stats.footprint_pixels += fp.spans[row0 as usize..(row0 + rows) as usize]
                 .iter()
                 .map(|&(a, b)| b.saturating_sub(a) as u64)
@@ -449,6 +449,8 @@ fn scan_data(
                 _ => None,
             };
             let blk = BlockCtx {
+                ps,
+                vol,
                 j,
                 plan,
                 window,
@@ -457,7 +459,7 @@ fn scan_data(
                 surfaces: &buckets.surfaces[j],
                 cuts: &buckets.cuts[j],
             };
-            let c = hybrid_scanning(ps, vol, &blk, &footprints[j], view, row0, &mut zb);
+            let c = hybrid_scanning(&blk, &footprints[j], view, row0, &mut zb);
             left = z_buffer_terminated(left, c.ended);
             counters = counters + c;
         }
@@ -477,6 +479,7 @@ fn scan_data(
     stats.volume_samples = counters.volume_samples;
     stats.samples_skipped = counters.samples_skipped;
     stats.object_checks = counters.object_checks;
+    stats.region_pixels = [counters.region_v, counters.region_g, counters.region_h];
     stats.geometry_tests = counters.geometry_tests;
     Ok(frame)
 }
@@ -522,8 +525,8 @@ fn hybrid_box(ps: &PreparedScene, vol: Option<&PreparedVolume>, stats: &mut Fram
     b
 }
 
-/// The screen footprint of block `j`: its volume slab (region V) and its bucket's
-/// objects (region G), overlapping in region H; everything else is E and never scanned.
+/// The screen regions of block `j`: its volume slab (region V) and its bucket's objects
+/// (region G), overlapping in region H; everything else is E and never scanned.
 fn footprint(
     ps: &PreparedScene,
     vol: Option<&PreparedVolume>,
@@ -531,7 +534,7 @@ fn footprint(
     b: &Buckets,
     j: usize,
     view: &View,
-) -> Footprint {
+) -> Regions {
     let (zlo, zhi) = plan.world_slab(j, vol);
     let clip = |bx: Aabb| {
         let mut c = bx;
@@ -539,33 +542,54 @@ fn footprint(
         c.max.z = c.max.z.min(zhi);
         c
     };
-    let mut f = match vol {
+    let vf = match vol {
         Some(v) => Footprint::of_box(view, &padded(&clip(v.bounds))),
         None => Footprint::empty(view.height),
     };
+    let mut f = vf.clone();
     let geo = b.surfaces[j]
         .iter()
         .map(|&i| ps.surfaces[i as usize].bounds)
         .chain(b.cuts[j].iter().map(|&i| ps.cuts[i as usize].bounds))
         .fold(Aabb::EMPTY, |acc, x| acc.union(&padded(&x)));
-    if !geo.is_empty() {
-        f.union(&Footprint::of_box(view, &clip(geo)));
+    let geo = if geo.is_empty() {
+        Footprint::empty(view.height)
+    } else {
+        Footprint::of_box(view, &clip(geo))
+    };
+    f.union(&geo);
+    Regions {
+        all: f,
+        geo,
+        vol: vf,
     }
-    f
+}
+
+/// A block's screen regions: everything it may touch, the part where its volume slab
+/// may be (V ∪ H) and the part where its bucket's objects may be (G ∪ H).
+struct Regions {
+    all: Footprint,
+    geo: Footprint,
+    vol: Footprint,
+}
+
+#[inline]
+fn within(f: &Footprint, x: u32, y: u32) -> bool {
+    let (a, b) = f.spans[y as usize];
+    x >= a && x < b
 }
 
 /// Hybrid_Scanning: advance every live pixel in the block's footprint, rows in parallel;
 /// a pixel's result does not depend on which thread traced it.
 fn hybrid_scanning(
-    ps: &PreparedScene,
-    vol: Option<&PreparedVolume>,
     blk: &BlockCtx,
-    fp: &Footprint,
+    fp: &Regions,
     view: &View,
     row0: u32,
     zb: &mut [Cursor],
 ) -> Counters {
     let _s = info_span!("hybrid_scanning", block = blk.j).entered();
+    let ps = blk.ps;
     let width = view.width as usize;
     let mask = |ids: &[u32]| {
         ids.iter()
@@ -578,14 +602,23 @@ fn hybrid_scanning(
         .map_init(Scratch::default, |scratch, (r, row)| {
             let mut c = Counters::default();
             let y = row0 + r as u32;
-            let (x0, x1) = fp.spans[y as usize];
+            let (x0, x1) = fp.all.spans[y as usize];
             for x in x0..x1 {
                 let cur = &mut row[x as usize];
-                if cur.entry.done || cur.idle_in(blk.j, blk.plan, bucket, ps.step) {
+                // Region G or H: the bucket's objects may be entered here; region V: only
+                // volume, so the cheaper path that never looks at objects.
+                let in_geo = within(&fp.geo, x, y);
+                let objects = if in_geo { bucket } else { (0, 0, false) };
+                if cur.entry.done || cur.idle_in(blk.j, blk.plan, objects, ps.step) {
                     continue;
                 }
+                match (in_geo, within(&fp.vol, x, y)) {
+                    (true, true) => c.region_h += 1,
+                    (true, false) => c.region_g += 1,
+                    (false, _) => c.region_v += 1,
+                }
                 let ray = view.ray(x as f32 + 0.5, y as f32 + 0.5);
-                advance(ps, vol, blk, &ray, cur, scratch, &mut c);
+                advance(blk, &ray, cur, in_geo, scratch, &mut c);
             }
             c
         })

@@ -67,6 +67,9 @@ pub struct FrameStats {
     pub bsp_nodes: u64,
     /// Object bounds checked to find which objects each ray enters in each block.
     pub object_checks: u64,
+    /// Pixel visits per block by Hybrid_Scanning region: V (volume only), G (geometry
+    /// only), H (hybrid); pixels of region E are never visited.
+    pub region_pixels: [u64; 3],
     /// Pixels inside the footprints of the blocks scanned (summed over blocks and passes).
     pub footprint_pixels: u64,
     /// Loading_Direction's choice: ascending, descending or centre-outwards.
@@ -94,6 +97,7 @@ impl FrameStats {
             samples_skipped: 0,
             bsp_nodes: 0,
             object_checks: 0,
+            region_pixels: [0; 3],
             loading_direction: String::new(),
         }
     }
@@ -116,6 +120,10 @@ pub(crate) struct Counters {
     pub ended: u64,
     /// Object bounds checked while looking for the objects a ray enters in a block.
     pub object_checks: u64,
+    /// Pixel visits in regions V (volume only), G (geometry only), H (hybrid).
+    pub region_v: u64,
+    pub region_g: u64,
+    pub region_h: u64,
 }
 
 impl std::ops::Add for Counters {
@@ -127,6 +135,9 @@ impl std::ops::Add for Counters {
             samples_skipped: self.samples_skipped + o.samples_skipped,
             ended: self.ended + o.ended,
             object_checks: self.object_checks + o.object_checks,
+            region_v: self.region_v + o.region_v,
+            region_g: self.region_g + o.region_g,
+            region_h: self.region_h + o.region_h,
             geometry_tests: self.geometry_tests + o.geometry_tests,
         }
     }

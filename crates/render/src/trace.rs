@@ -119,6 +119,8 @@ impl Cursor {
 /// The block being scanned: its index, the plan, the resident window, its BSP tree, its
 /// buckets.
 pub(crate) struct BlockCtx<'a> {
+    pub ps: &'a PreparedScene,
+    pub vol: Option<&'a PreparedVolume>,
     pub j: usize,
     pub plan: &'a BlockPlan,
     pub window: Option<&'a Window>,
@@ -138,16 +140,17 @@ pub(crate) struct Scratch {
     crossings: Vec<(f32, u32)>,
 }
 
-/// Advance the pixel's ray through block `blk.j`.
+/// Advance the pixel's ray through block `blk.j`; `in_geo` says the pixel lies where the
+/// block's objects may be (otherwise they are not looked at).
 pub(crate) fn advance(
-    ps: &PreparedScene,
-    vol: Option<&PreparedVolume>,
     blk: &BlockCtx,
     ray: &Ray,
     cur: &mut Cursor,
+    in_geo: bool,
     scratch: &mut Scratch,
     counters: &mut Counters,
 ) {
+    let (ps, vol) = (blk.ps, blk.vol);
     let (q0, dq) = match vol {
         Some(v) => (
             (ray.origin - v.info.origin) * v.inv_spacing,
@@ -182,7 +185,9 @@ pub(crate) fn advance(
         dq,
         leaf: None,
     };
-    tr.discover(scratch);
+    if in_geo {
+        tr.discover(scratch);
+    }
     tr.run(&mut scratch.crossings);
     if cur.entry.done {
         counters.ended += 1;
