@@ -7,11 +7,17 @@
 //! implement it; a new class is a new type implementing [`Object`], nothing else changes.
 //! Objects know no materials: the scene pairs each object with one.
 
+mod csg;
+mod load;
 mod mesh;
 mod shapes;
 
+pub use csg::{combine, Csg, CsgOp};
+pub use load::{load_mesh, MeshFileError};
 pub use mesh::{Mesh, MeshError};
-pub use shapes::{intersect_triangle, Cuboid, Plane, Sphere, Triangle};
+pub use shapes::{
+    intersect_triangle, Cuboid, Cylinder, Plane, Polygon, PolygonError, Sphere, Triangle,
+};
 
 use brewster_math::{Aabb, Ray, Vec2, Vec3};
 use std::fmt::Debug;

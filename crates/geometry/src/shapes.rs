@@ -353,3 +353,311 @@ mod tests {
         }
     }
 }
+
+/// A finite cylinder with flat caps, from `a` to `b`.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Cylinder {
+    /// Centre of the first cap.
+    pub a: Vec3,
+    /// Centre of the second cap.
+    pub b: Vec3,
+    /// Radius.
+    pub radius: f32,
+}
+
+impl Cylinder {
+    /// The ray's inside interval (unclipped) and which surface bounds each end:
+    /// `true` for the side, `false` for a cap.
+    fn span(&self, ray: &Ray) -> Option<((f64, bool), (f64, bool))> {
+        let axis = (self.b - self.a).as_dvec3();
+        let h = axis.length();
+        if h == 0.0 || self.radius <= 0.0 {
+            return None;
+        }
+        let u = axis / h;
+        let (o, d) = ((ray.origin - self.a).as_dvec3(), ray.dir.as_dvec3());
+        let (ou, du) = (o.dot(u), d.dot(u));
+        let (op, dp) = (o - u * ou, d - u * du);
+        let r = self.radius as f64;
+        // Side: |op + t·dp| = r, solved like the sphere (distance of the axis to the ray).
+        let side = {
+            let a = dp.length_squared();
+            if a == 0.0 {
+                if op.length_squared() <= r * r {
+                    (f64::NEG_INFINITY, f64::INFINITY)
+                } else {
+                    return None;
+                }
+            } else {
+                let b = op.dot(dp) / a;
+                let f = op - dp * b;
+                let disc = (r * r - f.length_squared()) / a;
+                if disc < 0.0 {
+                    return None;
+                }
+                let s = disc.sqrt();
+                (-b - s, -b + s)
+            }
+        };
+        let caps = if du == 0.0 {
+            if (0.0..=h).contains(&ou) {
+                (f64::NEG_INFINITY, f64::INFINITY)
+            } else {
+                return None;
+            }
+        } else {
+            let (t0, t1) = (-ou / du, (h - ou) / du);
+            if t0 <= t1 {
+                (t0, t1)
+            } else {
+                (t1, t0)
+            }
+        };
+        let start = if side.0 >= caps.0 {
+            (side.0, true)
+        } else {
+            (caps.0, false)
+        };
+        let end = if side.1 <= caps.1 {
+            (side.1, true)
+        } else {
+            (caps.1, false)
+        };
+        (start.0 < end.0).then_some((start, end))
+    }
+
+    fn hit(&self, ray: &Ray, t: f64, side: bool) -> SurfaceHit {
+        let axis = (self.b - self.a).normalize_or_zero();
+        let p = ray.at(t as f32);
+        let along = (p - self.a).dot(axis);
+        let normal = if side {
+            (p - self.a - axis * along).normalize_or_zero()
+        } else if along > 0.5 * (self.b - self.a).length() {
+            axis
+        } else {
+            -axis
+        };
+        let h = (self.b - self.a).length().max(f32::MIN_POSITIVE);
+        SurfaceHit {
+            t: t as f32,
+            normal,
+            uv: Vec2::new(0.0, along / h),
+        }
+    }
+}
+
+impl Object for Cylinder {
+    fn bounds(&self) -> Aabb {
+        let r = Vec3::splat(self.radius);
+        Aabb::new(self.a.min(self.b) - r, self.a.max(self.b) + r)
+    }
+
+    fn intersect(&self, ray: &Ray, t_min: f32, t_max: f32, out: &mut Vec<SurfaceHit>) {
+        if let Some((s, e)) = self.span(ray) {
+            for (t, side) in [s, e] {
+                let tf = t as f32;
+                if tf > t_min && tf < t_max && tf.is_finite() {
+                    out.push(self.hit(ray, t, side));
+                }
+            }
+        }
+    }
+
+    fn is_solid(&self) -> bool {
+        true
+    }
+
+    fn intervals(&self, ray: &Ray, out: &mut Vec<(f32, f32)>) {
+        if let Some(((s, _), (e, _))) = self.span(ray) {
+            let (s, e) = (s as f32, e as f32);
+            if e > 0.0 {
+                out.push((s.max(0.0), e));
+            }
+        }
+    }
+}
+
+/// Why a polygon cannot be built.
+#[derive(Clone, Debug, PartialEq)]
+pub enum PolygonError {
+    /// Fewer than three corners, or all on a line.
+    Degenerate,
+    /// The corners do not lie in one plane (distance of the farthest, relative to size).
+    NotPlanar(f32),
+}
+
+impl std::fmt::Display for PolygonError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            PolygonError::Degenerate => write!(f, "a polygon needs three corners not on one line"),
+            PolygonError::NotPlanar(d) => write!(
+                f,
+                "polygon corners are not in one plane (off by {d:.3} of its size)"
+            ),
+        }
+    }
+}
+
+impl std::error::Error for PolygonError {}
+
+/// A planar polygon, convex or concave (even–odd rule), one-sided geometry with two-sided
+/// shading.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Polygon {
+    points: Vec<Vec3>,
+    normal: Vec3,
+    u: Vec3,
+    v: Vec3,
+    flat: Vec<Vec2>,
+}
+
+impl Polygon {
+    /// A polygon through `points` (in order).
+    pub fn new(points: Vec<Vec3>) -> Result<Polygon, PolygonError> {
+        if points.len() < 3 || points.iter().any(|p| !p.is_finite()) {
+            return Err(PolygonError::Degenerate);
+        }
+        // Newell's normal: robust for concave polygons.
+        let mut n = Vec3::ZERO;
+        for i in 0..points.len() {
+            let (p, q) = (points[i], points[(i + 1) % points.len()]);
+            n += Vec3::new(
+                (p.y - q.y) * (p.z + q.z),
+                (p.z - q.z) * (p.x + q.x),
+                (p.x - q.x) * (p.y + q.y),
+            );
+        }
+        let normal = n.try_normalize().ok_or(PolygonError::Degenerate)?;
+        let size = points
+            .iter()
+            .fold(Aabb::EMPTY, |b, &p| b.grow(p))
+            .size()
+            .max_element();
+        let off = points
+            .iter()
+            .map(|&p| (p - points[0]).dot(normal).abs())
+            .fold(0.0, f32::max);
+        if off > 1e-4 * size {
+            return Err(PolygonError::NotPlanar(off / size));
+        }
+        let u = normal.any_orthonormal_vector();
+        let v = normal.cross(u);
+        let flat = points
+            .iter()
+            .map(|&p| Vec2::new((p - points[0]).dot(u), (p - points[0]).dot(v)))
+            .collect();
+        Ok(Polygon {
+            points,
+            normal,
+            u,
+            v,
+            flat,
+        })
+    }
+
+    /// Even–odd point-in-polygon test in the plane.
+    fn contains(&self, p: Vec2) -> bool {
+        let mut inside = false;
+        let n = self.flat.len();
+        for i in 0..n {
+            let (a, b) = (self.flat[i], self.flat[(i + n - 1) % n]);
+            if (a.y > p.y) != (b.y > p.y) && p.x < (b.x - a.x) * (p.y - a.y) / (b.y - a.y) + a.x {
+                inside = !inside;
+            }
+        }
+        inside
+    }
+}
+
+impl Object for Polygon {
+    fn bounds(&self) -> Aabb {
+        self.points.iter().fold(Aabb::EMPTY, |b, &p| b.grow(p))
+    }
+
+    fn intersect(&self, ray: &Ray, t_min: f32, t_max: f32, out: &mut Vec<SurfaceHit>) {
+        let den = ray.dir.dot(self.normal);
+        if den == 0.0 {
+            return;
+        }
+        let t = (self.points[0] - ray.origin).dot(self.normal) / den;
+        if !(t > t_min && t < t_max && t.is_finite()) {
+            return;
+        }
+        let q = ray.at(t) - self.points[0];
+        let p = Vec2::new(q.dot(self.u), q.dot(self.v));
+        if self.contains(p) {
+            out.push(SurfaceHit {
+                t,
+                normal: self.normal,
+                uv: p,
+            });
+        }
+    }
+}
+
+#[cfg(test)]
+mod more_tests {
+    use super::*;
+
+    #[test]
+    fn cylinder_side_and_caps() {
+        let c = Cylinder {
+            a: Vec3::ZERO,
+            b: Vec3::new(0.0, 0.0, 10.0),
+            radius: 2.0,
+        };
+        let mut iv = Vec::new();
+        c.intervals(&Ray::new(Vec3::new(-10.0, 0.0, 5.0), Vec3::X), &mut iv);
+        assert_eq!(iv, vec![(8.0, 12.0)]);
+        iv.clear();
+        c.intervals(&Ray::new(Vec3::new(1.0, 0.0, -5.0), Vec3::Z), &mut iv);
+        assert_eq!(iv, vec![(5.0, 15.0)]);
+        let mut h = Vec::new();
+        c.intersect(
+            &Ray::new(Vec3::new(1.0, 0.0, -5.0), Vec3::Z),
+            0.0,
+            f32::INFINITY,
+            &mut h,
+        );
+        assert_eq!(h[0].normal, -Vec3::Z);
+        assert_eq!(h[1].normal, Vec3::Z);
+        iv.clear();
+        c.intervals(&Ray::new(Vec3::new(3.0, 0.0, -5.0), Vec3::Z), &mut iv);
+        assert!(iv.is_empty(), "parallel ray outside the radius misses");
+    }
+
+    #[test]
+    fn concave_polygon_has_a_notch() {
+        // An L shape in z = 0.
+        let l = Polygon::new(vec![
+            Vec3::new(0.0, 0.0, 0.0),
+            Vec3::new(4.0, 0.0, 0.0),
+            Vec3::new(4.0, 1.0, 0.0),
+            Vec3::new(1.0, 1.0, 0.0),
+            Vec3::new(1.0, 4.0, 0.0),
+            Vec3::new(0.0, 4.0, 0.0),
+        ])
+        .unwrap();
+        let hit = |x: f32, y: f32| {
+            let mut h = Vec::new();
+            l.intersect(
+                &Ray::new(Vec3::new(x, y, 5.0), -Vec3::Z),
+                0.0,
+                f32::INFINITY,
+                &mut h,
+            );
+            h.len()
+        };
+        assert_eq!(hit(0.5, 0.5), 1);
+        assert_eq!(hit(3.0, 0.5), 1);
+        assert_eq!(hit(3.0, 3.0), 0, "the notch");
+        assert_eq!(
+            Polygon::new(vec![Vec3::ZERO, Vec3::X, Vec3::X * 2.0]),
+            Err(PolygonError::Degenerate)
+        );
+        assert!(matches!(
+            Polygon::new(vec![Vec3::ZERO, Vec3::X, Vec3::Y, Vec3::new(1.0, 1.0, 0.5)]),
+            Err(PolygonError::NotPlanar(_))
+        ));
+    }
+}

@@ -131,6 +131,34 @@ impl Default for Settings {
     }
 }
 
+/// A scene's stereo request (paper §4), as plain data: lengths in one unit of the user's
+/// choice; the screen width in pixels is the image width.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct StereoDesc {
+    /// Distance between the eyes.
+    pub eye_distance: f32,
+    /// Distance from the eyes to the screen.
+    pub viewing_distance: f32,
+    /// Width of the picture on the screen.
+    pub screen_width: f32,
+    /// Where the look-at point sits: > 0 behind the screen, 0 in it, < 0 in front.
+    pub object_distance: f32,
+    /// Display method, e.g. `"anaglyph-color"` (see `docs/scene-language.md`).
+    pub mode: String,
+}
+
+impl Default for StereoDesc {
+    fn default() -> Self {
+        StereoDesc {
+            eye_distance: 6.4,
+            viewing_distance: 76.0,
+            screen_width: 40.0,
+            object_distance: 0.0,
+            mode: "anaglyph-color".into(),
+        }
+    }
+}
+
 /// Why a scene cannot be rendered.
 #[derive(Debug, thiserror::Error, PartialEq)]
 pub enum SceneError {
