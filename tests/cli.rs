@@ -249,3 +249,124 @@ fn stereo_separate_writes_both_fields_and_unfusable_settings_are_refused() {
     assert!(String::from_utf8_lossy(&o.stderr).contains("diverge"));
     assert!(!dir.path().join("w.png").exists());
 }
+
+fn scene(name: &str) -> String {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../../scenes")
+        .join(name)
+        .display()
+        .to_string()
+}
+
+#[test]
+fn a_frame_range_writes_exactly_those_frames_identical_to_the_full_run() {
+    let dir = tempfile::tempdir().unwrap();
+    let orbit = scene("orbit.rhai");
+    ok(&brewster(
+        dir.path(),
+        &[
+            "render",
+            &orbit,
+            "--out-dir",
+            "full",
+            "--width",
+            "40",
+            "--height",
+            "40",
+            "--stats-json",
+            "s.json",
+        ],
+    ));
+    ok(&brewster(
+        dir.path(),
+        &[
+            "render",
+            &orbit,
+            "--out-dir",
+            "part",
+            "--frames",
+            "10..12",
+            "--width",
+            "40",
+            "--height",
+            "40",
+        ],
+    ));
+    let full: Vec<_> = std::fs::read_dir(dir.path().join("full"))
+        .unwrap()
+        .collect();
+    assert_eq!(full.len(), 36);
+    let mut part: Vec<String> = std::fs::read_dir(dir.path().join("part"))
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .collect();
+    part.sort();
+    assert_eq!(part, vec!["orbit-10.png", "orbit-11.png", "orbit-12.png"]);
+    for f in &part {
+        let a = std::fs::read(dir.path().join("full").join(f)).unwrap();
+        let b = std::fs::read(dir.path().join("part").join(f)).unwrap();
+        assert!(a == b, "{f} differs between the full run and the sub-range");
+    }
+    let v: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(dir.path().join("s.json")).unwrap()).unwrap();
+    let frames = v["frames"].as_array().unwrap();
+    assert_eq!(frames.len(), 36);
+    assert_eq!(
+        frames[1]["stages"]["global_update"], "reused",
+        "a camera-only animation reuses Global_Update"
+    );
+    let o = brewster(dir.path(), &["render", &orbit, "--frames", "30..40"]);
+    assert!(!o.status.success());
+    assert!(String::from_utf8_lossy(&o.stderr).contains("0..35"));
+}
+
+#[test]
+fn example_scenes_render() {
+    let dir = tempfile::tempdir().unwrap();
+    for s in ["head.rhai", "hybrid.rhai"] {
+        ok(&brewster(
+            dir.path(),
+            &[
+                "render",
+                &scene(s),
+                "--out-dir",
+                ".",
+                "--width",
+                "64",
+                "--height",
+                "64",
+            ],
+        ));
+        let name = s.replace(".rhai", ".png");
+        let img = image::open(dir.path().join(&name)).unwrap().to_rgb8();
+        let lit = img
+            .pixels()
+            .filter(|p| p.0.iter().map(|&c| c as u32).sum::<u32>() > 150)
+            .count();
+        assert!(lit > 64 * 64 / 10, "{name}: only {lit} lit pixels");
+    }
+}
+
+#[test]
+fn script_errors_name_file_line_and_column() {
+    let dir = tempfile::tempdir().unwrap();
+    std::fs::write(
+        dir.path().join("bad.rhai"),
+        "material(\"m\", #{});\nlet s = sphere([0, 0, 0], 1, \"nope\");\n",
+    )
+    .unwrap();
+    let o = brewster(dir.path(), &["render", "bad.rhai"]);
+    assert!(!o.status.success());
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(err.contains("bad.rhai:2:9: "), "{err}");
+    assert!(err.contains("unknown material 'nope'"), "{err}");
+    assert_eq!(err.lines().count(), 1, "{err}");
+    std::fs::write(
+        dir.path().join("forever.rhai"),
+        "let i = 0;\nwhile true { i += 1; }\n",
+    )
+    .unwrap();
+    let o = brewster(dir.path(), &["render", "forever.rhai"]);
+    assert!(!o.status.success());
+    assert!(String::from_utf8_lossy(&o.stderr).contains("operation limit"));
+}

@@ -6,7 +6,7 @@ use anyhow::{bail, Context, Result};
 use brewster_math::Vec3;
 use brewster_output::{write_atomic, write_png, write_png_rgb, Depth};
 use brewster_render::{FrameStats, Renderer, ScanOptions, StageState};
-use brewster_scene::{Encoding, Interpolation, Scene, SliceSource};
+use brewster_scene::{Encoding, Interpolation, Scene, SliceSource, StereoDesc};
 use brewster_stereo::display::{self, Glasses, Picture};
 use brewster_stereo::{Field, Limit, StereoSystem};
 use brewster_volume::load::{self, FileType, LoadOptions, RawSpec};
@@ -35,12 +35,18 @@ enum Command {
 
 #[derive(Args)]
 struct RenderArgs {
-    /// A volume file (.nii, .nii.gz, .mha, .mhd, raw with --raw-dims, or a directory of
-    /// slice images). Without it, the embedded demo is rendered.
+    /// A scene script (.rhai) or a volume file (.nii, .nii.gz, .mha, .mhd, raw with
+    /// --raw-dims, or a directory of slice images). Without it, the embedded demo.
     input: Option<PathBuf>,
-    /// Output image.
-    #[arg(short, long, default_value = "brewster.png")]
-    output: PathBuf,
+    /// Output image (default `brewster.png`; for a script emitting one frame, that frame).
+    #[arg(short, long)]
+    output: Option<PathBuf>,
+    /// Where a script's frames go, as `DIR/NAME.png` (default: the current directory).
+    #[arg(long, value_name = "DIR")]
+    out_dir: Option<PathBuf>,
+    /// Render only frames A to B of a script (inclusive, counted from 0), or frame N.
+    #[arg(long, value_name = "A..B")]
+    frames: Option<String>,
     /// Image width in pixels (overrides the scene).
     #[arg(long)]
     width: Option<u32>,
@@ -172,15 +178,71 @@ fn main() -> ExitCode {
     }
 }
 
-fn load_scene(args: &RenderArgs) -> Result<Scene> {
+/// One frame to render: its name, scene, stereo request and output file.
+struct Job {
+    name: String,
+    scene: Scene,
+    stereo: Option<StereoDesc>,
+    output: PathBuf,
+}
+
+/// Turn the input (nothing, a volume file or a scene script) into frames to render.
+fn jobs(args: &RenderArgs) -> Result<Vec<Job>> {
+    let single = |scene: Scene| -> Vec<Job> {
+        let output = args
+            .output
+            .clone()
+            .unwrap_or_else(|| PathBuf::from("brewster.png"));
+        let output = match &args.out_dir {
+            Some(d) if args.output.is_none() => d.join(output),
+            _ => output,
+        };
+        let name = output
+            .file_stem()
+            .map(|s| s.to_string_lossy().into_owned())
+            .unwrap_or_else(|| "frame".into());
+        vec![Job {
+            name,
+            scene,
+            stereo: None,
+            output,
+        }]
+    };
     let Some(input) = &args.input else {
-        return Ok(brewster_scene::demo());
+        return Ok(single(brewster_scene::demo()));
     };
     if input.extension().is_some_and(|e| e == "rhai") {
-        bail!(
-            "{}: scene scripts are not supported by this build yet",
-            input.display()
-        );
+        let program = brewster_script::run_file(input, &brewster_script::Limits::default())?;
+        if program.frames.is_empty() {
+            bail!(
+                "{}: the script renders no frame (call render(\"name\"))",
+                input.display()
+            );
+        }
+        let total = program.frames.len();
+        let (first, last) = match &args.frames {
+            Some(r) => parse_frames(r, total)?,
+            None => (0, total - 1),
+        };
+        let dir = args.out_dir.clone().unwrap_or_else(|| PathBuf::from("."));
+        let only_one = first == last;
+        return Ok(program
+            .frames
+            .into_iter()
+            .filter(|f| (first..=last).contains(&f.index))
+            .map(|f| {
+                let output = match (&args.output, only_one) {
+                    (Some(o), true) => o.clone(),
+                    _ => dir.join(format!("{}.png", f.name)),
+                };
+                Job {
+                    name: f.name,
+                    scene: f.scene,
+                    stereo: f.stereo,
+                    output,
+                }
+            })
+            .collect());
     }
     let raw = match args.raw_dims {
         Some(dims) => Some(RawSpec {
@@ -207,11 +269,34 @@ fn load_scene(args: &RenderArgs) -> Result<Scene> {
     };
     let info = source.info();
     tracing::info!(file = %input.display(), dims = ?info.dims, spacing = ?info.spacing, "volume opened");
-    Ok(brewster_scene::auto_scene(source)?)
+    Ok(single(brewster_scene::auto_scene(source)?))
 }
 
-fn render(args: RenderArgs) -> Result<()> {
-    let mut scene = load_scene(&args)?;
+/// Parse `--frames A..B` (inclusive, 0-based) or `--frames N` against `total` frames.
+fn parse_frames(r: &str, total: usize) -> Result<(usize, usize)> {
+    let num = |s: &str| {
+        s.trim()
+            .parse::<usize>()
+            .with_context(|| format!("--frames {r:?}: {s:?} is not a frame number"))
+    };
+    let (a, b) = match r.split_once("..") {
+        Some((a, b)) => (num(a)?, num(b.trim_start_matches('='))?),
+        None => {
+            let n = num(r)?;
+            (n, n)
+        }
+    };
+    if a > b || b >= total {
+        bail!(
+            "--frames {r}: the script renders frames 0..{} ({total} frames)",
+            total - 1
+        );
+    }
+    Ok((a, b))
+}
+
+/// Command-line overrides of a job's scene.
+fn apply_overrides(args: &RenderArgs, scene: &mut Scene) {
     if let Some(w) = args.width {
         scene.settings.width = w;
     }
@@ -231,56 +316,112 @@ fn render(args: RenderArgs) -> Result<()> {
             Interpolation::Trilinear
         };
     }
-    let name = args
-        .output
-        .file_stem()
-        .map(|s| s.to_string_lossy().into_owned())
-        .unwrap_or_else(|| "frame".into());
+}
+
+fn render(args: RenderArgs) -> Result<()> {
+    if args.block_slices.is_some_and(|n| n < 2) {
+        bail!("--block-slices must be at least 2 (a block is two neighbouring slices or more)");
+    }
+    let mut jobs = jobs(&args)?;
     let options = ScanOptions {
         memory_budget: args.memory_mb.map(|m| m.saturating_mul(1 << 20)),
         block_slices: args.block_slices,
         pass_rows: None,
         no_bsp: args.no_bsp,
     };
-    if args.block_slices.is_some_and(|n| n < 2) {
-        bail!("--block-slices must be at least 2 (a block is two neighbouring slices or more)");
-    }
     let mut renderer = Renderer::new(args.threads)?.with_options(options);
     let depth = if args.png16 {
         Depth::Sixteen
     } else {
         Depth::Eight
     };
-    let stats = match &args.stereo {
-        None => {
-            let mut frame = renderer.render(&scene, &name)?;
-            write_png(&args.output, &frame, scene.settings.encoding, depth)?;
-            frame.stats.stage("write_image", StageState::Ran);
-            vec![frame.stats]
+    if let Some(d) = &args.out_dir {
+        std::fs::create_dir_all(d)
+            .with_context(|| format!("{}: cannot create the output directory", d.display()))?;
+    }
+    let progress = Progress::new(jobs.len() as u64);
+    let mut stats = Vec::new();
+    for job in &mut jobs {
+        apply_overrides(&args, &mut job.scene);
+        let stereo = match (&args.stereo, &job.stereo) {
+            (Some(mode), _) => Some(StereoDesc {
+                eye_distance: args.eye_distance,
+                viewing_distance: args.viewing_distance,
+                screen_width: args.screen_width,
+                object_distance: args.object_distance,
+                mode: mode.clone(),
+            }),
+            (None, s) => s.clone(),
+        };
+        match stereo {
+            None => {
+                let mut frame = renderer.render(&job.scene, &job.name)?;
+                write_png(&job.output, &frame, job.scene.settings.encoding, depth)?;
+                frame.stats.stage("write_image", StageState::Ran);
+                stats.push(frame.stats);
+            }
+            Some(st) => stats.extend(render_stereo(&args, &st, job, &mut renderer, depth)?),
         }
-        Some(mode) => render_stereo(&args, mode, &scene, &name, &mut renderer, depth)?,
-    };
-    tracing::info!(file = %args.output.display(), "image written");
+        progress.frame_done(&job.output);
+    }
+    progress.finish();
     if let Some(p) = &args.stats_json {
         write_stats(p, &stats)?;
     }
     Ok(())
 }
 
-/// Render both fields through the stereo system and combine them as `mode` says.
+/// Progress of a run: a bar on a terminal, log lines otherwise.
+struct Progress {
+    bar: Option<indicatif::ProgressBar>,
+}
+
+impl Progress {
+    fn new(frames: u64) -> Progress {
+        use std::io::IsTerminal;
+        let bar = (frames > 1 && std::io::stderr().is_terminal()).then(|| {
+            let b = indicatif::ProgressBar::new(frames);
+            b.set_style(
+                indicatif::ProgressStyle::with_template(
+                    "{bar:40} {pos}/{len} frames, {per_sec}, ETA {eta} {msg}",
+                )
+                .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
+            );
+            b
+        });
+        Progress { bar }
+    }
+
+    fn frame_done(&self, file: &Path) {
+        match &self.bar {
+            Some(b) => {
+                b.set_message(file.display().to_string());
+                b.inc(1);
+            }
+            None => tracing::info!(file = %file.display(), "frame written"),
+        }
+    }
+
+    fn finish(&self) {
+        if let Some(b) = &self.bar {
+            b.finish_and_clear();
+        }
+    }
+}
+
+/// Render both fields through the stereo system and combine them as the mode says.
 fn render_stereo(
     args: &RenderArgs,
-    mode: &str,
-    scene: &Scene,
-    name: &str,
+    st: &StereoDesc,
+    job: &Job,
     renderer: &mut Renderer,
     depth: Depth,
 ) -> Result<Vec<FrameStats>> {
     let system = StereoSystem {
-        eye_distance: args.eye_distance,
-        viewing_distance: args.viewing_distance,
-        screen_width: args.screen_width,
-        object_distance: args.object_distance,
+        eye_distance: st.eye_distance,
+        viewing_distance: st.viewing_distance,
+        screen_width: st.screen_width,
+        object_distance: st.object_distance,
     };
     if system.check()? == Limit::BeyondFusion {
         tracing::warn!(
@@ -289,6 +430,14 @@ fn render_stereo(
             "|object distance| exceeds viewing distance / 3 (eq. 10): the fields may not fuse"
         );
     }
+    if !STEREO_MODES.contains(&st.mode.as_str()) {
+        bail!(
+            "unknown stereo mode {:?} (known: {})",
+            st.mode,
+            STEREO_MODES.join(", ")
+        );
+    }
+    let (scene, name) = (&job.scene, &job.name);
     let s = &scene.settings;
     let mono = scene.camera.view(s.width, s.height)?;
     let mut stats = Vec::new();
@@ -305,14 +454,14 @@ fn render_stereo(
     }
     let (l, r) = (&fields[0], &fields[1]);
     let enc = s.encoding;
-    if mode == "separate" {
-        let dir = args.output.parent().unwrap_or(Path::new(""));
+    if st.mode == "separate" {
+        let dir = job.output.parent().unwrap_or(Path::new(""));
         for (pic, suffix) in [(l, "left"), (r, "right")] {
             let p = dir.join(format!("{name}_{suffix}.png"));
             write_png_rgb(&p, pic.width, pic.height, &pic.color, enc, depth)?;
         }
     } else {
-        let out = match mode {
+        let out = match st.mode.as_str() {
             "anaglyph-gray" => display::anaglyph_gray(l, r, Glasses::RedCyan),
             "anaglyph-gray-rg" => display::anaglyph_gray(l, r, Glasses::RedGreen),
             "anaglyph-color" => display::anaglyph_color(l, r),
@@ -320,10 +469,9 @@ fn render_stereo(
             "wide-eyed" => display::wide_eyed(l, r, args.gap),
             "cross-eyed" => display::cross_eyed(l, r, args.gap),
             "side-by-side" => display::side_by_side(l, r),
-            "top-bottom" => display::top_bottom(l, r),
-            other => bail!("unknown stereo mode {other:?}"),
+            _ => display::top_bottom(l, r),
         };
-        write_png_rgb(&args.output, out.width, out.height, &out.color, enc, depth)?;
+        write_png_rgb(&job.output, out.width, out.height, &out.color, enc, depth)?;
     }
     for st in &mut stats {
         st.stage("write_image", StageState::Ran);

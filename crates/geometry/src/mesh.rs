@@ -125,6 +125,22 @@ impl Mesh {
         Mesh::new(p, tris, None, None)
     }
 
+    /// The mesh with every vertex mapped by `m` (normals by its inverse transpose).
+    pub fn transformed(&self, m: brewster_math::Mat4) -> Result<Mesh, MeshError> {
+        let nm = m.inverse().transpose();
+        let positions = self
+            .positions
+            .iter()
+            .map(|&p| m.transform_point3(p))
+            .collect();
+        let normals = self.normals.as_ref().map(|n| {
+            n.iter()
+                .map(|&v| nm.transform_vector3(v).normalize_or_zero())
+                .collect()
+        });
+        Mesh::new(positions, self.triangles.clone(), normals, self.uvs.clone())
+    }
+
     /// Number of triangles.
     pub fn triangle_count(&self) -> usize {
         self.triangles.len()

@@ -4,7 +4,7 @@
 use crate::opts::{fail, finite, num, vec3, Fail, Opts};
 use crate::{FrameDesc, Limits, Program, ScriptError};
 use brewster_geometry::{Csg, CsgOp, Cuboid, Cylinder, Object, Polygon, Sphere, Triangle};
-use brewster_math::Vec3;
+use brewster_math::{Mat4, Vec3};
 use brewster_scene::{
     Classification, Encoding, Interpolation, Light, LightKind, Material, Role, Scene, SceneObject,
     Shading, SliceSource, StereoDesc, VolumeLayer,
@@ -381,7 +381,7 @@ fn register_scene(e: &mut Engine, st: &Shared) {
             None => [144, 176, 184],
             Some(d) => {
                 let v = vec3(&d, "phantom_head option 'dims'")?;
-                let ok = |x: f32| x >= 2.0 && x <= 1024.0 && x.fract() == 0.0;
+                let ok = |x: f32| (2.0..=1024.0).contains(&x) && x.fract() == 0.0;
                 if !(ok(v.x) && ok(v.y) && ok(v.z)) {
                     return Err(fail(
                         "phantom_head option 'dims': three whole numbers from 2 to 1024",
@@ -645,15 +645,35 @@ fn register_scene(e: &mut Engine, st: &Shared) {
         let poly = Polygon::new(p).map_err(|e| fail(format!("polygon: {e}")))?;
         s.borrow_mut().add(Arc::new(poly), m)
     });
+    // load_mesh(path, material[, #{ scale, rotate: [x°, y°, z°], translate }])
     let s = st.clone();
-    e.register_fn(
-        "load_mesh",
-        move |path: &str, m: &str| -> Result<Obj, Fail> {
-            let p = s.borrow().path(path);
-            let mesh = brewster_geometry::load_mesh(&p).map_err(|e| fail(e.to_string()))?;
-            s.borrow_mut().add(Arc::new(mesh), m)
-        },
-    );
+    let mesh_fn = move |path: &str, m: &str, o: Map| -> Result<Obj, Fail> {
+        let mut o = Opts::new(o, "load_mesh");
+        let scale = o.num("scale")?.unwrap_or(1.0);
+        let rot = o.vec("rotate")?.unwrap_or(Vec3::ZERO);
+        let tr = o.vec("translate")?.unwrap_or(Vec3::ZERO);
+        o.finish()?;
+        if scale <= 0.0 {
+            return Err(fail("load_mesh option 'scale' must be positive"));
+        }
+        let p = s.borrow().path(path);
+        let mesh = brewster_geometry::load_mesh(&p).map_err(|e| fail(e.to_string()))?;
+        // Scale, then rotate about x, y, z (degrees), then translate.
+        let t = Mat4::from_translation(tr)
+            * Mat4::from_rotation_z(rot.z.to_radians())
+            * Mat4::from_rotation_y(rot.y.to_radians())
+            * Mat4::from_rotation_x(rot.x.to_radians())
+            * Mat4::from_scale(Vec3::splat(scale));
+        let mesh = mesh
+            .transformed(t)
+            .map_err(|e| fail(format!("{}: {e}", p.display())))?;
+        s.borrow_mut().add(Arc::new(mesh), m)
+    };
+    let m2 = mesh_fn.clone();
+    e.register_fn("load_mesh", move |path: &str, m: &str| {
+        m2(path, m, Map::new())
+    });
+    e.register_fn("load_mesh", mesh_fn);
 
     // CSG: the result replaces its operands and takes the first operand's material.
     for (name, op) in [

@@ -1,6 +1,5 @@
 //! The scene language: every function, CSG on rays, errors with their position, sandbox.
 
-use brewster_geometry::Object;
 use brewster_math::{Ray, Vec3};
 use brewster_scene::{LightKind, Role, Shading};
 use brewster_script::{run_source, Limits, Program, ScriptError};
