@@ -370,3 +370,47 @@ fn script_errors_name_file_line_and_column() {
     assert!(!o.status.success());
     assert!(String::from_utf8_lossy(&o.stderr).contains("operation limit"));
 }
+
+#[test]
+fn video_collects_the_frames_of_the_run() {
+    use image::AnimationDecoder;
+    let dir = tempfile::tempdir().unwrap();
+    let orbit = scene("orbit.rhai");
+    ok(&brewster(
+        dir.path(),
+        &[
+            "render",
+            &orbit,
+            "--out-dir",
+            "f",
+            "--frames",
+            "3..6",
+            "--width",
+            "24",
+            "--height",
+            "24",
+            "--video",
+            "o.gif",
+        ],
+    ));
+    let f = std::fs::File::open(dir.path().join("o.gif")).unwrap();
+    let frames = image::codecs::gif::GifDecoder::new(std::io::BufReader::new(f))
+        .unwrap()
+        .into_frames()
+        .count();
+    assert_eq!(frames, 4);
+    // A format that needs ffmpeg: refused up front when ffmpeg is missing, before any work.
+    let has_ffmpeg = Command::new("ffmpeg")
+        .arg("-version")
+        .output()
+        .is_ok_and(|o| o.status.success());
+    if !has_ffmpeg {
+        let o = brewster(
+            dir.path(),
+            &["render", &orbit, "--out-dir", "g", "--video", "o.mp4"],
+        );
+        assert!(!o.status.success());
+        assert!(String::from_utf8_lossy(&o.stderr).contains("ffmpeg"));
+        assert!(!dir.path().join("g").exists());
+    }
+}

@@ -4,7 +4,7 @@
 
 use anyhow::{bail, Context, Result};
 use brewster_math::Vec3;
-use brewster_output::{write_atomic, write_png, write_png_rgb, Depth};
+use brewster_output::{write_atomic, write_png, write_png_rgb, write_video, Depth, VideoFrame};
 use brewster_render::{FrameStats, Renderer, ScanOptions, StageState};
 use brewster_scene::{Encoding, Interpolation, Scene, SliceSource, StereoDesc};
 use brewster_stereo::display::{self, Glasses, Picture};
@@ -47,6 +47,13 @@ struct RenderArgs {
     /// Render only frames A to B of a script (inclusive, counted from 0), or frame N.
     #[arg(long, value_name = "A..B")]
     frames: Option<String>,
+    /// Also encode the frames of this run into a video: `.gif` (built in) or any format
+    /// ffmpeg writes (`.mp4`, `.webm`, …; needs ffmpeg on PATH).
+    #[arg(long, value_name = "PATH")]
+    video: Option<PathBuf>,
+    /// Frames per second of `--video`.
+    #[arg(long, default_value_t = 25)]
+    fps: u32,
     /// Image width in pixels (overrides the scene).
     #[arg(long)]
     width: Option<u32>,
@@ -322,6 +329,21 @@ fn render(args: RenderArgs) -> Result<()> {
     if args.block_slices.is_some_and(|n| n < 2) {
         bail!("--block-slices must be at least 2 (a block is two neighbouring slices or more)");
     }
+    if let Some(v) = &args.video {
+        let gif = v.extension().is_some_and(|e| e.eq_ignore_ascii_case("gif"));
+        let ffmpeg = || {
+            std::process::Command::new("ffmpeg")
+                .arg("-version")
+                .output()
+                .is_ok_and(|o| o.status.success())
+        };
+        if !gif && !ffmpeg() {
+            bail!(
+                "{}: ffmpeg is not on PATH: install it, or write an animated .gif instead",
+                v.display()
+            );
+        }
+    }
     let mut jobs = jobs(&args)?;
     let options = ScanOptions {
         memory_budget: args.memory_mb.map(|m| m.saturating_mul(1 << 20)),
@@ -341,6 +363,7 @@ fn render(args: RenderArgs) -> Result<()> {
     }
     let progress = Progress::new(jobs.len() as u64);
     let mut stats = Vec::new();
+    let mut video = Vec::new();
     for job in &mut jobs {
         apply_overrides(&args, &mut job.scene);
         let stereo = match (&args.stereo, &job.stereo) {
@@ -358,13 +381,36 @@ fn render(args: RenderArgs) -> Result<()> {
                 let mut frame = renderer.render(&job.scene, &job.name)?;
                 write_png(&job.output, &frame, job.scene.settings.encoding, depth)?;
                 frame.stats.stage("write_image", StageState::Ran);
+                if args.video.is_some() {
+                    let rgb = brewster_output::rgb8(&frame.color, job.scene.settings.encoding);
+                    video.push(VideoFrame {
+                        width: frame.width,
+                        height: frame.height,
+                        rgb,
+                    });
+                }
                 stats.push(frame.stats);
             }
-            Some(st) => stats.extend(render_stereo(&args, &st, job, &mut renderer, depth)?),
+            Some(st) => {
+                let (s, pic) = render_stereo(&args, &st, job, &mut renderer, depth)?;
+                stats.extend(s);
+                if args.video.is_some() {
+                    let rgb = brewster_output::rgb8(&pic.color, job.scene.settings.encoding);
+                    video.push(VideoFrame {
+                        width: pic.width,
+                        height: pic.height,
+                        rgb,
+                    });
+                }
+            }
         }
         progress.frame_done(&job.output);
     }
     progress.finish();
+    if let Some(v) = &args.video {
+        write_video(v, &video, args.fps)?;
+        tracing::info!(file = %v.display(), frames = video.len(), "video written");
+    }
     if let Some(p) = &args.stats_json {
         write_stats(p, &stats)?;
     }
@@ -416,7 +462,7 @@ fn render_stereo(
     job: &Job,
     renderer: &mut Renderer,
     depth: Depth,
-) -> Result<Vec<FrameStats>> {
+) -> Result<(Vec<FrameStats>, Picture)> {
     let system = StereoSystem {
         eye_distance: st.eye_distance,
         viewing_distance: st.viewing_distance,
@@ -454,12 +500,13 @@ fn render_stereo(
     }
     let (l, r) = (&fields[0], &fields[1]);
     let enc = s.encoding;
-    if st.mode == "separate" {
+    let shown = if st.mode == "separate" {
         let dir = job.output.parent().unwrap_or(Path::new(""));
         for (pic, suffix) in [(l, "left"), (r, "right")] {
             let p = dir.join(format!("{name}_{suffix}.png"));
             write_png_rgb(&p, pic.width, pic.height, &pic.color, enc, depth)?;
         }
+        l.clone()
     } else {
         let out = match st.mode.as_str() {
             "anaglyph-gray" => display::anaglyph_gray(l, r, Glasses::RedCyan),
@@ -472,11 +519,12 @@ fn render_stereo(
             _ => display::top_bottom(l, r),
         };
         write_png_rgb(&job.output, out.width, out.height, &out.color, enc, depth)?;
-    }
+        out
+    };
     for st in &mut stats {
         st.stage("write_image", StageState::Ran);
     }
-    Ok(stats)
+    Ok((stats, shown))
 }
 
 /// Write the `--stats-json` document: `{"frames": [...]}`.

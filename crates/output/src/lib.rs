@@ -199,8 +199,145 @@ mod tests {
     }
 
     #[test]
+    fn animated_gif_holds_every_frame() {
+        let dir = tempfile::tempdir().unwrap();
+        let frames: Vec<VideoFrame> = (0..3u8)
+            .map(|i| VideoFrame {
+                width: 4,
+                height: 2,
+                rgb: vec![i * 80; 24],
+            })
+            .collect();
+        let p = dir.path().join("a.gif");
+        write_video(&p, &frames, 10).unwrap();
+        let f = std::fs::File::open(&p).unwrap();
+        let dec = image::codecs::gif::GifDecoder::new(std::io::BufReader::new(f)).unwrap();
+        use image::AnimationDecoder;
+        assert_eq!(dec.into_frames().count(), 3);
+        let mixed = vec![
+            frames[0].clone(),
+            VideoFrame {
+                width: 2,
+                height: 2,
+                rgb: vec![0; 12],
+            },
+        ];
+        assert!(write_video(&dir.path().join("b.gif"), &mixed, 10).is_err());
+    }
+
+    #[test]
     fn write_into_missing_directory_is_an_error_naming_the_file() {
         let e = write_atomic(Path::new("/nonexistent-dir/x.png"), b"x").unwrap_err();
         assert!(e.to_string().contains("/nonexistent-dir/x.png"));
     }
+}
+
+/// One frame of an animation: 8-bit RGB.
+#[derive(Clone, Debug)]
+pub struct VideoFrame {
+    /// Width.
+    pub width: u32,
+    /// Height.
+    pub height: u32,
+    /// RGB bytes, row by row.
+    pub rgb: Vec<u8>,
+}
+
+/// Encode frames as an animation at `fps`: `.gif` with the image crate; any other
+/// extension (`.mp4`, `.webm`, `.mkv`, …) through `ffmpeg`, which must be on `PATH`.
+/// Written to a temporary name and renamed.
+pub fn write_video(path: &Path, frames: &[VideoFrame], fps: u32) -> Result<(), OutputError> {
+    let io = |source| OutputError::Io {
+        path: path.to_owned(),
+        source,
+    };
+    let enc = |message: String| OutputError::Encode {
+        path: path.to_owned(),
+        message,
+    };
+    if frames.is_empty() {
+        return Err(enc("no frames to encode".into()));
+    }
+    let (w, h) = (frames[0].width, frames[0].height);
+    if frames.iter().any(|f| (f.width, f.height) != (w, h)) {
+        return Err(enc("frames differ in size; a video needs one size".into()));
+    }
+    let ext = path
+        .extension()
+        .map(|e| e.to_string_lossy().to_ascii_lowercase())
+        .unwrap_or_default();
+    if ext == "gif" {
+        let mut out = Vec::new();
+        {
+            let mut g = image::codecs::gif::GifEncoder::new_with_speed(&mut out, 10);
+            g.set_repeat(image::codecs::gif::Repeat::Infinite)
+                .map_err(|e| enc(e.to_string()))?;
+            let delay = image::Delay::from_numer_denom_ms(1000, fps.max(1));
+            for f in frames {
+                let rgba: Vec<u8> = f
+                    .rgb
+                    .chunks_exact(3)
+                    .flat_map(|c| [c[0], c[1], c[2], 255])
+                    .collect();
+                let buf = image::RgbaImage::from_raw(w, h, rgba).expect("frame size");
+                g.encode_frame(image::Frame::from_parts(buf, 0, 0, delay))
+                    .map_err(|e| enc(e.to_string()))?;
+            }
+        }
+        return write_atomic(path, &out);
+    }
+    let dir = match path.parent() {
+        Some(d) if !d.as_os_str().is_empty() => d,
+        _ => Path::new("."),
+    };
+    let tmp = tempfile::Builder::new()
+        .prefix(".video.")
+        .suffix(&format!(".{ext}"))
+        .tempfile_in(dir)
+        .map_err(io)?;
+    let mut child = std::process::Command::new("ffmpeg")
+        .args([
+            "-y",
+            "-loglevel",
+            "error",
+            "-f",
+            "rawvideo",
+            "-pix_fmt",
+            "rgb24",
+            "-s",
+            &format!("{w}x{h}"),
+            "-r",
+            &fps.to_string(),
+            "-i",
+            "-",
+        ])
+        .args([
+            "-pix_fmt",
+            "yuv420p",
+            "-vf",
+            "pad=ceil(iw/2)*2:ceil(ih/2)*2",
+        ])
+        .arg(tmp.path())
+        .stdin(std::process::Stdio::piped())
+        .spawn()
+        .map_err(|e| {
+            enc(if e.kind() == std::io::ErrorKind::NotFound {
+                "ffmpeg is not on PATH: install it, or write an animated .gif instead".into()
+            } else {
+                format!("cannot start ffmpeg: {e}")
+            })
+        })?;
+    {
+        let stdin = child.stdin.as_mut().expect("piped stdin");
+        for f in frames {
+            stdin.write_all(&f.rgb).map_err(io)?;
+        }
+    }
+    drop(child.stdin.take());
+    let status = child.wait().map_err(io)?;
+    if !status.success() {
+        return Err(enc(format!("ffmpeg failed ({status})")));
+    }
+    tmp.persist(path).map_err(|e| io(e.error))?;
+    Ok(())
 }

@@ -337,3 +337,69 @@ fn label_volume_decides_material_with_nearest_labels() {
         "T = {t}, expected in [{lo}, {hi}]"
     );
 }
+
+#[test]
+fn cutting_object_removes_disallowed_geometry_too() {
+    // A red sphere half inside an invisible cutting box that allows nothing: the part of
+    // the sphere inside the box is gone (rays see through to the blue wall behind it).
+    let mut s = Scene::default();
+    let mut red = Material::new("red", Vec3::X, 1.0);
+    red.shading = Shading::None;
+    let red = s.materials.add(red);
+    let mut blue = Material::new("blue", Vec3::Z, 1.0);
+    blue.shading = Shading::None;
+    let blue = s.materials.add(blue);
+    let cut = s.materials.add(Material::new("cut", Vec3::ONE, 0.0));
+    s.objects.push(SceneObject {
+        object: Arc::new(Sphere {
+            center: Vec3::ZERO,
+            radius: 20.0,
+        }),
+        material: red,
+        role: Role::Visible,
+    });
+    s.objects.push(SceneObject {
+        object: Arc::new(Cuboid {
+            aabb: Aabb::new(
+                Vec3::new(-100.0, -100.0, -100.0),
+                Vec3::new(0.0, 100.0, 100.0),
+            ),
+        }),
+        material: cut,
+        role: Role::Cutting {
+            allow: vec![blue],
+            visible: false,
+        },
+    });
+    s.objects.push(SceneObject {
+        object: Arc::new(Cuboid {
+            aabb: Aabb::new(
+                Vec3::new(-100.0, 50.0, -100.0),
+                Vec3::new(100.0, 60.0, 100.0),
+            ),
+        }),
+        material: blue,
+        role: Role::Visible,
+    });
+    s.camera = CameraDesc {
+        from: Vec3::new(0.0, -200.0, 0.0),
+        ..CameraDesc::default()
+    };
+    s.settings.width = 32;
+    s.settings.height = 32;
+    let f = Renderer::new(1)
+        .unwrap()
+        .render(&s, "cut-geometry")
+        .unwrap();
+    let row = (16 * 32) as usize;
+    assert_eq!(
+        f.color[row + 12],
+        Vec3::Z,
+        "inside the cut: the sphere is gone, the wall shows"
+    );
+    assert_eq!(
+        f.color[row + 20],
+        Vec3::X,
+        "outside the cut: the sphere remains"
+    );
+}
