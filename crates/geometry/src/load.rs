@@ -39,7 +39,9 @@ fn read_ply(path: &Path) -> Result<MeshParts, MeshFileError> {
     let f = std::fs::File::open(path).map_err(|e| err(path, e))?;
     let mut r = std::io::BufReader::new(f);
     let parser = ply_rs::parser::Parser::<ply_rs::ply::DefaultElement>::new();
-    let ply = parser.read_ply(&mut r).map_err(|e| err(path, format!("cannot read PLY: {e}")))?;
+    let ply = parser
+        .read_ply(&mut r)
+        .map_err(|e| err(path, format!("cannot read PLY: {e}")))?;
     let scalar = |p: Option<&Property>| -> Option<f32> {
         Some(match p? {
             Property::Float(v) => *v,
@@ -53,7 +55,10 @@ fn read_ply(path: &Path) -> Result<MeshParts, MeshFileError> {
             _ => return None,
         })
     };
-    let verts = ply.payload.get("vertex").ok_or_else(|| err(path, "PLY file has no vertex element"))?;
+    let verts = ply
+        .payload
+        .get("vertex")
+        .ok_or_else(|| err(path, "PLY file has no vertex element"))?;
     let mut positions = Vec::with_capacity(verts.len());
     let mut normals = Vec::with_capacity(verts.len());
     for (i, v) in verts.iter().enumerate() {
@@ -62,13 +67,26 @@ fn read_ply(path: &Path) -> Result<MeshParts, MeshFileError> {
             return Err(err(path, format!("PLY vertex {i} lacks numeric x, y, z")));
         };
         positions.push(Vec3::new(x, y, z));
-        if let (Some(a), Some(b), Some(c)) = (scalar(v.get("nx")), scalar(v.get("ny")), scalar(v.get("nz"))) {
+        if let (Some(a), Some(b), Some(c)) = (
+            scalar(v.get("nx")),
+            scalar(v.get("ny")),
+            scalar(v.get("nz")),
+        ) {
             normals.push(Vec3::new(a, b, c));
         }
     }
     let mut triangles = Vec::new();
-    for (i, face) in ply.payload.get("face").map(Vec::as_slice).unwrap_or_default().iter().enumerate() {
-        let list = face.get("vertex_indices").or_else(|| face.get("vertex_index"));
+    for (i, face) in ply
+        .payload
+        .get("face")
+        .map(Vec::as_slice)
+        .unwrap_or_default()
+        .iter()
+        .enumerate()
+    {
+        let list = face
+            .get("vertex_indices")
+            .or_else(|| face.get("vertex_index"));
         let idx: Vec<u32> = match list {
             Some(Property::ListInt(l)) => l.iter().map(|&v| v.max(0) as u32).collect(),
             Some(Property::ListUInt(l)) => l.clone(),
@@ -153,7 +171,12 @@ pub fn load_mesh(path: &Path) -> Result<Mesh, MeshFileError> {
             (p, t, None)
         }
         "ply" => read_ply(path)?,
-        _ => return Err(err(path, "unknown mesh format (expected .obj, .ply or .stl)")),
+        _ => {
+            return Err(err(
+                path,
+                "unknown mesh format (expected .obj, .ply or .stl)",
+            ))
+        }
     };
     Mesh::new(positions, triangles, normals, None).map_err(|e: MeshError| err(path, e))
 }
@@ -164,14 +187,20 @@ mod tests {
     use crate::Object;
     use brewster_math::Ray;
 
-    const TETRA_OBJ: &str = "v 0 0 0\nv 1 0 0\nv 0 1 0\nv 0 0 1\nf 1 3 2\nf 1 2 4\nf 1 4 3\nf 2 3 4\n";
+    const TETRA_OBJ: &str =
+        "v 0 0 0\nv 1 0 0\nv 0 1 0\nv 0 0 1\nf 1 3 2\nf 1 2 4\nf 1 4 3\nf 2 3 4\n";
     const TETRA_PLY: &str = "ply\nformat ascii 1.0\nelement vertex 4\nproperty float x\nproperty float y\nproperty float z\n\
         element face 4\nproperty list uchar int vertex_indices\nend_header\n0 0 0\n1 0 0\n0 1 0\n0 0 1\n\
         3 0 2 1\n3 0 1 3\n3 0 3 2\n3 1 2 3\n";
 
     fn crossings(m: &Mesh) -> usize {
         let mut h = Vec::new();
-        m.intersect(&Ray::new(Vec3::new(0.2, 0.2, -1.0), Vec3::Z), 0.0, f32::INFINITY, &mut h);
+        m.intersect(
+            &Ray::new(Vec3::new(0.2, 0.2, -1.0), Vec3::Z),
+            0.0,
+            f32::INFINITY,
+            &mut h,
+        );
         h.len()
     }
 
@@ -188,10 +217,11 @@ mod tests {
         assert_eq!((crossings(&a), crossings(&b)), (2, 2));
         // STL written by stl_io from the same triangles.
         let v = [Vec3::ZERO, Vec3::X, Vec3::Y, Vec3::Z];
-        let faces = [[0, 2, 1], [0, 1, 3], [0, 3, 2], [1, 2, 3]].map(|f: [usize; 3]| stl_io::Triangle {
-            normal: stl_io::Normal::new([0.0, 0.0, 1.0]),
-            vertices: f.map(|i| stl_io::Vertex::new(v[i].to_array())),
-        });
+        let faces =
+            [[0, 2, 1], [0, 1, 3], [0, 3, 2], [1, 2, 3]].map(|f: [usize; 3]| stl_io::Triangle {
+                normal: stl_io::Normal::new([0.0, 0.0, 1.0]),
+                vertices: f.map(|i| stl_io::Vertex::new(v[i].to_array())),
+            });
         let stl = dir.path().join("t.stl");
         let mut file = std::fs::File::create(&stl).unwrap();
         stl_io::write_stl(&mut file, faces.iter()).unwrap();
@@ -205,7 +235,10 @@ mod tests {
         let dir = tempfile::tempdir().unwrap();
         for (name, text) in [
             ("bad.obj", "v 0 0 0\nf 1 2 3\n"),
-            ("bad.ply", "ply\nformat ascii 1.0\nelement vertex 1\nproperty float x\nend_header\n1\n"),
+            (
+                "bad.ply",
+                "ply\nformat ascii 1.0\nelement vertex 1\nproperty float x\nend_header\n1\n",
+            ),
             ("bad.stl", "solid x\nfacet normal 0 0 1\n"),
             ("bad.xyz", ""),
         ] {

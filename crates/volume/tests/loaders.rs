@@ -340,3 +340,84 @@ fn uncompressed_nifti_and_raw_stream_in_place_and_truncation_is_caught_at_open()
         "plain files are not copied to the cache"
     );
 }
+
+/// Write one 16-bit signed CT slice as a DICOM file.
+fn write_dicom_slice(path: &Path, rows: u16, cols: u16, z: f64, values: &[i16]) {
+    use dicom_core::{dicom_value, DataElement, PrimitiveValue, VR};
+    use dicom_dictionary_std::{tags, uids};
+    use dicom_object::{meta::FileMetaTableBuilder, InMemDicomObject};
+    let bytes: Vec<u8> = values.iter().flat_map(|v| v.to_le_bytes()).collect();
+    let obj = InMemDicomObject::from_element_iter([
+        DataElement::new(tags::SOP_CLASS_UID, VR::UI, uids::CT_IMAGE_STORAGE),
+        DataElement::new(
+            tags::SOP_INSTANCE_UID,
+            VR::UI,
+            format!("2.25.1{}", (z * 10.0) as i64 + 1000),
+        ),
+        DataElement::new(tags::ROWS, VR::US, PrimitiveValue::from(rows)),
+        DataElement::new(tags::COLUMNS, VR::US, PrimitiveValue::from(cols)),
+        DataElement::new(tags::BITS_ALLOCATED, VR::US, PrimitiveValue::from(16u16)),
+        DataElement::new(tags::BITS_STORED, VR::US, PrimitiveValue::from(16u16)),
+        DataElement::new(tags::HIGH_BIT, VR::US, PrimitiveValue::from(15u16)),
+        DataElement::new(
+            tags::PIXEL_REPRESENTATION,
+            VR::US,
+            PrimitiveValue::from(1u16),
+        ),
+        DataElement::new(tags::SAMPLES_PER_PIXEL, VR::US, PrimitiveValue::from(1u16)),
+        DataElement::new(tags::PHOTOMETRIC_INTERPRETATION, VR::CS, "MONOCHROME2"),
+        DataElement::new(
+            tags::IMAGE_POSITION_PATIENT,
+            VR::DS,
+            dicom_value!(Strs, ["-10".to_string(), "-20".to_string(), format!("{z}")]),
+        ),
+        DataElement::new(
+            tags::IMAGE_ORIENTATION_PATIENT,
+            VR::DS,
+            dicom_value!(Strs, ["1", "0", "0", "0", "1", "0"]),
+        ),
+        DataElement::new(
+            tags::PIXEL_SPACING,
+            VR::DS,
+            dicom_value!(Strs, ["0.5", "0.75"]),
+        ),
+        DataElement::new(tags::SLICE_THICKNESS, VR::DS, "2.5"),
+        DataElement::new(tags::RESCALE_SLOPE, VR::DS, "1"),
+        DataElement::new(tags::RESCALE_INTERCEPT, VR::DS, "-1024"),
+        DataElement::new(tags::PIXEL_DATA, VR::OW, PrimitiveValue::from(bytes)),
+    ]);
+    let file = obj
+        .with_meta(FileMetaTableBuilder::new().transfer_syntax(uids::EXPLICIT_VR_LITTLE_ENDIAN))
+        .unwrap();
+    file.write_to_file(path).unwrap();
+}
+
+#[test]
+fn dicom_series_is_sorted_by_position_with_rescale_applied() {
+    let dir = tempfile::tempdir().unwrap();
+    // Four 3×2 slices at z = 0, 2.5, 5, 7.5, written under names in a shuffled order.
+    for (name, k) in [("b.dcm", 2), ("d.dcm", 0), ("a.dcm", 3), ("c", 1)] {
+        let vals: Vec<i16> = (0..6).map(|i| 1024 + 100 * k as i16 + i).collect();
+        write_dicom_slice(&dir.path().join(name), 2, 3, 2.5 * k as f64, &vals);
+    }
+    std::fs::write(dir.path().join("notes.txt"), "not DICOM").unwrap();
+    let g = load(dir.path(), &LoadOptions::default()).unwrap();
+    assert_eq!(g.dims, [3, 2, 4]);
+    assert_eq!(g.spacing, Vec3::new(0.75, 0.5, 2.5));
+    assert_eq!(g.data.scalar_type(), ScalarType::I16);
+    for k in 0..4 {
+        for i in 0..6usize {
+            assert_eq!(
+                g.value(i % 3, i / 3, k),
+                (100 * k + i) as f32,
+                "slice {k} voxel {i}"
+            );
+        }
+    }
+    // A broken DICOM file names itself.
+    let mut bytes = std::fs::read(dir.path().join("a.dcm")).unwrap();
+    bytes.truncate(200);
+    std::fs::write(dir.path().join("e.dcm"), &bytes).unwrap();
+    let e = load(dir.path(), &LoadOptions::default()).unwrap_err();
+    assert!(e.to_string().contains("e.dcm"), "{e}");
+}

@@ -1,11 +1,13 @@
 //! Volume loaders, one module per format, and [`load`], which picks one by the path.
 
+mod dicom;
 mod metaimage;
 mod nifti;
 mod raw;
 mod slices;
 mod stream;
 
+pub use self::dicom::load_dicom_series;
 pub use self::metaimage::{load_metaimage, metaimage_layout};
 pub use self::nifti::{load_nifti, nifti_layout};
 pub use self::raw::{load_raw, raw_layout, RawSpec};
@@ -218,8 +220,8 @@ pub struct LoadOptions {
 }
 
 /// Load a volume, choosing the format by the path: `.nii`/`.nii.gz` (NIfTI-1),
-/// `.mha`/`.mhd` (MetaImage), a directory of PNG/TIFF slices, or raw with
-/// [`LoadOptions::raw`].
+/// `.mha`/`.mhd` (MetaImage), a directory of DICOM files or of PNG/TIFF slices, or raw
+/// with [`LoadOptions::raw`].
 pub fn load(path: &Path, opts: &LoadOptions) -> Result<Grid, VolumeError> {
     let name = path
         .file_name()
@@ -227,6 +229,8 @@ pub fn load(path: &Path, opts: &LoadOptions) -> Result<Grid, VolumeError> {
         .unwrap_or_default();
     let mut grid = if let Some(spec) = &opts.raw {
         load_raw(path, spec)?
+    } else if path.is_dir() && dicom::dir_has_dicom(path) {
+        self::dicom::load_dicom_series(path)?
     } else if path.is_dir() {
         load_slices(path, opts.slice_spacing.unwrap_or(1.0))?
     } else if name.ends_with(".nii") || name.ends_with(".nii.gz") {
