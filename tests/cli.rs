@@ -414,3 +414,80 @@ fn video_collects_the_frames_of_the_run() {
         assert!(!dir.path().join("g").exists());
     }
 }
+
+#[test]
+fn every_stereo_mode_writes_its_files() {
+    use image::AnimationDecoder;
+    let dir = tempfile::tempdir().unwrap();
+    let size = ["--width", "48", "--height", "40"];
+    for mode in [
+        "anaglyph-gray",
+        "anaglyph-gray-rg",
+        "anaglyph-color",
+        "anaglyph-dubois",
+        "side-by-side",
+        "top-bottom",
+        "autostereogram",
+        "autostereogram-texture",
+    ] {
+        let out = format!("{mode}.png");
+        let mut a = vec!["render", "--stereo", mode, "-o", &out];
+        a.extend(size);
+        ok(&brewster(dir.path(), &a));
+        let img = image::open(dir.path().join(&out)).unwrap();
+        let (w, h) = match mode {
+            "side-by-side" => (96, 40),
+            "top-bottom" => (48, 80),
+            _ => (48, 40),
+        };
+        assert_eq!((img.width(), img.height()), (w, h), "{mode}");
+    }
+    let mut a = vec![
+        "render",
+        "--stereo",
+        "mpo",
+        "-o",
+        "pair.png",
+        "--depth-maps",
+    ];
+    a.extend(size);
+    ok(&brewster(dir.path(), &a));
+    let mpo = std::fs::read(dir.path().join("pair.mpo")).unwrap();
+    assert!(mpo.windows(2).filter(|w| w == &[0xFF, 0xD8]).count() >= 2);
+    assert!(mpo.windows(4).any(|w| w == b"MPF\0"));
+    let d = image::open(dir.path().join("pair_left_depth.png")).unwrap();
+    assert_eq!(d.color(), image::ColorType::L16);
+    // Frame-sequential: both fields as files, and L, R per frame in a video.
+    let orbit = scene("orbit.rhai");
+    ok(&brewster(
+        dir.path(),
+        &[
+            "render",
+            &orbit,
+            "--frames",
+            "0..1",
+            "--out-dir",
+            "fs",
+            "--stereo",
+            "frame-sequential",
+            "--width",
+            "24",
+            "--height",
+            "24",
+            "--video",
+            "fs.gif",
+        ],
+    ));
+    assert!(
+        dir.path().join("fs/orbit-00_left.png").exists()
+            && dir.path().join("fs/orbit-01_right.png").exists()
+    );
+    let f = std::fs::File::open(dir.path().join("fs.gif")).unwrap();
+    assert_eq!(
+        image::codecs::gif::GifDecoder::new(std::io::BufReader::new(f))
+            .unwrap()
+            .into_frames()
+            .count(),
+        4
+    );
+}

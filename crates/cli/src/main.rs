@@ -4,11 +4,15 @@
 
 use anyhow::{bail, Context, Result};
 use brewster_math::Vec3;
-use brewster_output::{write_atomic, write_png, write_png_rgb, write_video, Depth, VideoFrame};
+use brewster_output::{
+    write_atomic, write_depth_png, write_mpo, write_png, write_png_rgb, write_video, Depth,
+    VideoFrame,
+};
 use brewster_render::{FrameStats, Renderer, ScanOptions, StageState};
 use brewster_scene::{Encoding, Interpolation, Scene, SliceSource, StereoDesc};
+use brewster_stereo::autostereo::{self, Pattern};
 use brewster_stereo::display::{self, Glasses, Picture};
-use brewster_stereo::{Field, Limit, StereoSystem};
+use brewster_stereo::{Limit, StartCondition, StereoSystem};
 use brewster_volume::load::{self, FileType, LoadOptions, RawSpec};
 use clap::{Args, Parser, Subcommand};
 use std::path::{Path, PathBuf};
@@ -72,8 +76,9 @@ struct RenderArgs {
     /// Reconstruction between voxels: "trilinear" (scalar, then classify) or "nearest".
     #[arg(long, value_parser = ["trilinear", "nearest"])]
     interpolation: Option<String>,
-    /// Stereo output: separate, anaglyph-gray (red/cyan), anaglyph-gray-rg, anaglyph-color,
-    /// anaglyph-dubois, wide-eyed, cross-eyed, side-by-side, top-bottom.
+    /// Stereo output: separate, frame-sequential, anaglyph-gray (red/cyan), anaglyph-gray-rg,
+    /// anaglyph-color, anaglyph-dubois, wide-eyed, cross-eyed, side-by-side, top-bottom,
+    /// autostereogram, autostereogram-texture, mpo.
     #[arg(long, value_parser = STEREO_MODES)]
     stereo: Option<String>,
     /// Stereo: distance between the eyes (any unit, the same for all stereo lengths).
@@ -101,6 +106,9 @@ struct RenderArgs {
     /// Turn off the blocks' BSP trees (empty-space skipping); the image is the same.
     #[arg(long)]
     no_bsp: bool,
+    /// Also write each frame's depth map (`NAME_depth.png`, 16-bit grey, white nearest).
+    #[arg(long)]
+    depth_maps: bool,
     /// Write 16-bit PNG channels.
     #[arg(long)]
     png16: bool,
@@ -127,8 +135,12 @@ struct RenderArgs {
     slice_spacing: Option<f32>,
 }
 
-const STEREO_MODES: [&str; 9] = [
+const STEREO_MODES: [&str; 13] = [
     "separate",
+    "frame-sequential",
+    "autostereogram",
+    "autostereogram-texture",
+    "mpo",
     "anaglyph-gray",
     "anaglyph-gray-rg",
     "anaglyph-color",
@@ -373,6 +385,7 @@ fn render(args: RenderArgs) -> Result<()> {
                 screen_width: args.screen_width,
                 object_distance: args.object_distance,
                 mode: mode.clone(),
+                start: None,
             }),
             (None, s) => s.clone(),
         };
@@ -380,6 +393,15 @@ fn render(args: RenderArgs) -> Result<()> {
             None => {
                 let mut frame = renderer.render(&job.scene, &job.name)?;
                 write_png(&job.output, &frame, job.scene.settings.encoding, depth)?;
+                if args.depth_maps {
+                    let z = autostereo::normalise_depth(&frame.depth);
+                    write_depth_png(
+                        &sibling(&job.output, "depth"),
+                        frame.width,
+                        frame.height,
+                        &z,
+                    )?;
+                }
                 frame.stats.stage("write_image", StageState::Ran);
                 if args.video.is_some() {
                     let rgb = brewster_output::rgb8(&frame.color, job.scene.settings.encoding);
@@ -392,15 +414,17 @@ fn render(args: RenderArgs) -> Result<()> {
                 stats.push(frame.stats);
             }
             Some(st) => {
-                let (s, pic) = render_stereo(&args, &st, job, &mut renderer, depth)?;
+                let (s, pics) = render_stereo(&args, &st, job, &mut renderer, depth)?;
                 stats.extend(s);
                 if args.video.is_some() {
-                    let rgb = brewster_output::rgb8(&pic.color, job.scene.settings.encoding);
-                    video.push(VideoFrame {
-                        width: pic.width,
-                        height: pic.height,
-                        rgb,
-                    });
+                    for pic in pics {
+                        let rgb = brewster_output::rgb8(&pic.color, job.scene.settings.encoding);
+                        video.push(VideoFrame {
+                            width: pic.width,
+                            height: pic.height,
+                            rgb,
+                        });
+                    }
                 }
             }
         }
@@ -455,14 +479,29 @@ impl Progress {
     }
 }
 
-/// Render both fields through the stereo system and combine them as the mode says.
+/// `file` with `_suffix` added to its stem (`head.png` → `head_depth.png`).
+fn sibling(file: &Path, suffix: &str) -> PathBuf {
+    let stem = file
+        .file_stem()
+        .map(|s| s.to_string_lossy().into_owned())
+        .unwrap_or_default();
+    let ext = file
+        .extension()
+        .map(|e| e.to_string_lossy().into_owned())
+        .unwrap_or_else(|| "png".into());
+    file.with_file_name(format!("{stem}_{suffix}.{ext}"))
+}
+
+/// Render a stereo frame as the mode says: both fields combined (anaglyphs, pairs, MPO),
+/// written apart (separate, frame-sequential), or a single-image autostereogram from the
+/// mono camera's depth. Returns the stats and the pictures a video shows, in order.
 fn render_stereo(
     args: &RenderArgs,
     st: &StereoDesc,
     job: &Job,
     renderer: &mut Renderer,
     depth: Depth,
-) -> Result<(Vec<FrameStats>, Picture)> {
+) -> Result<(Vec<FrameStats>, Vec<Picture>)> {
     let system = StereoSystem {
         eye_distance: st.eye_distance,
         viewing_distance: st.viewing_distance,
@@ -485,12 +524,50 @@ fn render_stereo(
     }
     let (scene, name) = (&job.scene, &job.name);
     let s = &scene.settings;
-    let mono = scene.camera.view(s.width, s.height)?;
+    let enc = s.encoding;
     let mut stats = Vec::new();
+    if st.mode.starts_with("autostereogram") {
+        let mut frame = renderer.render(scene, name)?;
+        let z = autostereo::normalise_depth(&frame.depth);
+        let e = 2.0 * system.offset_x_pixels(frame.width);
+        let pattern = if st.mode == "autostereogram" {
+            Pattern::RandomDot
+        } else {
+            Pattern::Texture
+        };
+        let pic = autostereo::autostereogram(&z, frame.width, frame.height, e, pattern, 0);
+        write_png_rgb(&job.output, pic.width, pic.height, &pic.color, enc, depth)?;
+        if args.depth_maps {
+            write_depth_png(
+                &sibling(&job.output, "depth"),
+                frame.width,
+                frame.height,
+                &z,
+            )?;
+        }
+        frame.stats.stage("write_image", StageState::Ran);
+        return Ok((vec![frame.stats], vec![pic]));
+    }
+    let start = st
+        .start
+        .map(|(distance, fov_deg, readjust)| StartCondition {
+            distance,
+            fov_deg,
+            readjust,
+        });
+    let (left, right) =
+        brewster_stereo::render_fields(renderer, scene, &system, start.as_ref(), name)?;
     let mut fields = Vec::new();
-    for (field, suffix) in [(Field::Left, "left"), (Field::Right, "right")] {
-        let view = system.field_view(&mono, field);
-        let frame = renderer.render_view(scene, &view, &format!("{name}_{suffix}"))?;
+    for (frame, suffix) in [(left, "left"), (right, "right")] {
+        if args.depth_maps {
+            let z = autostereo::normalise_depth(&frame.depth);
+            write_depth_png(
+                &sibling(&job.output, &format!("{suffix}_depth")),
+                frame.width,
+                frame.height,
+                &z,
+            )?;
+        }
         fields.push(Picture {
             width: frame.width,
             height: frame.height,
@@ -499,27 +576,47 @@ fn render_stereo(
         stats.push(frame.stats);
     }
     let (l, r) = (&fields[0], &fields[1]);
-    let enc = s.encoding;
-    let shown = if st.mode == "separate" {
-        let dir = job.output.parent().unwrap_or(Path::new(""));
-        for (pic, suffix) in [(l, "left"), (r, "right")] {
-            let p = dir.join(format!("{name}_{suffix}.png"));
-            write_png_rgb(&p, pic.width, pic.height, &pic.color, enc, depth)?;
+    let shown = match st.mode.as_str() {
+        "separate" | "frame-sequential" => {
+            for (pic, suffix) in [(l, "left"), (r, "right")] {
+                write_png_rgb(
+                    &sibling(&job.output, suffix),
+                    pic.width,
+                    pic.height,
+                    &pic.color,
+                    enc,
+                    depth,
+                )?;
+            }
+            if st.mode == "separate" {
+                vec![l.clone()]
+            } else {
+                vec![l.clone(), r.clone()]
+            }
         }
-        l.clone()
-    } else {
-        let out = match st.mode.as_str() {
-            "anaglyph-gray" => display::anaglyph_gray(l, r, Glasses::RedCyan),
-            "anaglyph-gray-rg" => display::anaglyph_gray(l, r, Glasses::RedGreen),
-            "anaglyph-color" => display::anaglyph_color(l, r),
-            "anaglyph-dubois" => display::anaglyph_dubois(l, r),
-            "wide-eyed" => display::wide_eyed(l, r, args.gap),
-            "cross-eyed" => display::cross_eyed(l, r, args.gap),
-            "side-by-side" => display::side_by_side(l, r),
-            _ => display::top_bottom(l, r),
-        };
-        write_png_rgb(&job.output, out.width, out.height, &out.color, enc, depth)?;
-        out
+        "mpo" => {
+            let f = |p: &Picture| VideoFrame {
+                width: p.width,
+                height: p.height,
+                rgb: brewster_output::rgb8(&p.color, enc),
+            };
+            write_mpo(&job.output.with_extension("mpo"), &f(l), &f(r), 92)?;
+            vec![l.clone()]
+        }
+        mode => {
+            let out = match mode {
+                "anaglyph-gray" => display::anaglyph_gray(l, r, Glasses::RedCyan),
+                "anaglyph-gray-rg" => display::anaglyph_gray(l, r, Glasses::RedGreen),
+                "anaglyph-color" => display::anaglyph_color(l, r),
+                "anaglyph-dubois" => display::anaglyph_dubois(l, r),
+                "wide-eyed" => display::wide_eyed(l, r, args.gap),
+                "cross-eyed" => display::cross_eyed(l, r, args.gap),
+                "side-by-side" => display::side_by_side(l, r),
+                _ => display::top_bottom(l, r),
+            };
+            write_png_rgb(&job.output, out.width, out.height, &out.color, enc, depth)?;
+            vec![out]
+        }
     };
     for st in &mut stats {
         st.stage("write_image", StageState::Ran);

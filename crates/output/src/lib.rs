@@ -341,3 +341,158 @@ pub fn write_video(path: &Path, frames: &[VideoFrame], fps: u32) -> Result<(), O
     tmp.persist(path).map_err(|e| io(e.error))?;
     Ok(())
 }
+
+/// Write a stereo pair as an MPO file (CIPA DC-007): two baseline JPEGs, the first with an
+/// APP2 "MPF" segment whose MP Index IFD lists both images (type "disparity image"), the
+/// second with its MP Attribute IFD. 3-D cameras, viewers and handhelds open it.
+pub fn write_mpo(
+    path: &Path,
+    left: &VideoFrame,
+    right: &VideoFrame,
+    quality: u8,
+) -> Result<(), OutputError> {
+    let enc = |message: String| OutputError::Encode {
+        path: path.to_owned(),
+        message,
+    };
+    let jpeg = |f: &VideoFrame| -> Result<Vec<u8>, OutputError> {
+        let mut out = Vec::new();
+        image::codecs::jpeg::JpegEncoder::new_with_quality(&mut out, quality)
+            .encode(&f.rgb, f.width, f.height, image::ExtendedColorType::Rgb8)
+            .map_err(|e| enc(e.to_string()))?;
+        Ok(out)
+    };
+    let (a, b) = (jpeg(left)?, jpeg(right)?);
+    // Little-endian TIFF-style IFD entries: tag, type, count, value/offset.
+    fn entry(out: &mut Vec<u8>, tag: u16, ty: u16, count: u32, value: [u8; 4]) {
+        out.extend_from_slice(&tag.to_le_bytes());
+        out.extend_from_slice(&ty.to_le_bytes());
+        out.extend_from_slice(&count.to_le_bytes());
+        out.extend_from_slice(&value);
+    }
+    const UNDEFINED: u16 = 7;
+    const LONG: u16 = 4;
+    // First image's MP header: "II*\0", IFD at 8; 3 entries; next IFD 0; then the entries.
+    let ifd_len = 2 + 3 * 12 + 4;
+    let entries_at = 8 + ifd_len as u32;
+    let app2_a = |size_a: u32, offset_b: u32, size_b: u32| -> Vec<u8> {
+        let mut h = b"II*\0".to_vec();
+        h.extend_from_slice(&8u32.to_le_bytes());
+        h.extend_from_slice(&3u16.to_le_bytes());
+        entry(&mut h, 0xB000, UNDEFINED, 4, *b"0100");
+        entry(&mut h, 0xB001, LONG, 1, 2u32.to_le_bytes());
+        entry(&mut h, 0xB002, UNDEFINED, 32, entries_at.to_le_bytes());
+        h.extend_from_slice(&0u32.to_le_bytes());
+        // MP entries: attribute (representative flag + disparity type 0x020002), size,
+        // offset (from the MP header), two dependent-image entries.
+        for (attr, size, offset) in [
+            (0x2002_0002u32, size_a, 0u32),
+            (0x0002_0002, size_b, offset_b),
+        ] {
+            h.extend_from_slice(&attr.to_le_bytes());
+            h.extend_from_slice(&size.to_le_bytes());
+            h.extend_from_slice(&offset.to_le_bytes());
+            h.extend_from_slice(&[0, 0, 0, 0]);
+        }
+        h
+    };
+    let app2_b = {
+        let mut h = b"II*\0".to_vec();
+        h.extend_from_slice(&8u32.to_le_bytes());
+        h.extend_from_slice(&2u16.to_le_bytes());
+        entry(&mut h, 0xB000, UNDEFINED, 4, *b"0100");
+        entry(&mut h, 0xB101, LONG, 1, 2u32.to_le_bytes());
+        h.extend_from_slice(&0u32.to_le_bytes());
+        h
+    };
+    let segment = |payload: &[u8]| -> Vec<u8> {
+        let mut s = vec![0xFF, 0xE2];
+        s.extend_from_slice(&((payload.len() + 2 + 4) as u16).to_be_bytes());
+        s.extend_from_slice(b"MPF\0");
+        s.extend_from_slice(payload);
+        s
+    };
+    // Insert after SOI and a leading APP0 (JFIF), if any.
+    let insert_at = |j: &[u8]| -> usize {
+        if j.len() > 6 && j[2] == 0xFF && j[3] == 0xE0 {
+            4 + u16::from_be_bytes([j[4], j[5]]) as usize
+        } else {
+            2
+        }
+    };
+    let seg_b = segment(&app2_b);
+    let second: Vec<u8> = [&b[..insert_at(&b)], &seg_b[..], &b[insert_at(&b)..]].concat();
+    let seg_a_len = segment(&app2_a(0, 0, 0)).len();
+    let pos_a = insert_at(&a);
+    let first_len = a.len() + seg_a_len;
+    let mp_header = (pos_a + 8) as u32; // marker, length, "MPF\0"
+    let seg_a = segment(&app2_a(
+        first_len as u32,
+        first_len as u32 - mp_header,
+        second.len() as u32,
+    ));
+    let mut file = Vec::with_capacity(first_len + second.len());
+    file.extend_from_slice(&a[..pos_a]);
+    file.extend_from_slice(&seg_a);
+    file.extend_from_slice(&a[pos_a..]);
+    file.extend_from_slice(&second);
+    write_atomic(path, &file)
+}
+
+#[cfg(test)]
+mod mpo_tests {
+    use super::*;
+
+    #[test]
+    fn mpo_index_points_at_both_jpegs() {
+        let dir = tempfile::tempdir().unwrap();
+        let f = |v: u8| VideoFrame {
+            width: 16,
+            height: 8,
+            rgb: vec![v; 16 * 8 * 3],
+        };
+        let p = dir.path().join("pair.mpo");
+        write_mpo(&p, &f(40), &f(200), 90).unwrap();
+        let bytes = std::fs::read(&p).unwrap();
+        assert_eq!(&bytes[..2], &[0xFF, 0xD8]);
+        let at = bytes.windows(4).position(|w| w == b"MPF\0").unwrap();
+        let hdr = at + 4;
+        assert_eq!(&bytes[hdr..hdr + 4], b"II*\0");
+        let u32_at = |i: usize| u32::from_le_bytes(bytes[i..i + 4].try_into().unwrap());
+        let entries = hdr + u32_at(hdr + 8 + 2 + 2 * 12 + 8) as usize;
+        let (size_a, size_b, off_b) = (
+            u32_at(entries + 4),
+            u32_at(entries + 16 + 4),
+            u32_at(entries + 16 + 8),
+        );
+        assert_eq!((size_a + size_b) as usize, bytes.len());
+        let b_start = hdr + off_b as usize;
+        assert_eq!(b_start, size_a as usize);
+        assert_eq!(&bytes[b_start..b_start + 2], &[0xFF, 0xD8]);
+        let img_a = image::load_from_memory_with_format(
+            &bytes[..size_a as usize],
+            image::ImageFormat::Jpeg,
+        )
+        .unwrap();
+        let img_b =
+            image::load_from_memory_with_format(&bytes[b_start..], image::ImageFormat::Jpeg)
+                .unwrap();
+        assert_eq!((img_a.width(), img_b.height()), (16, 8));
+        assert!(
+            img_a.to_rgb8().get_pixel(3, 3)[0] < 80 && img_b.to_rgb8().get_pixel(3, 3)[0] > 160,
+            "left then right"
+        );
+    }
+}
+
+/// Write a normalised depth map (`z ∈ [0, 1]`, 1 nearest) as a 16-bit grey PNG.
+pub fn write_depth_png(path: &Path, width: u32, height: u32, z: &[f32]) -> Result<(), OutputError> {
+    let data: Vec<u16> = z
+        .iter()
+        .map(|&v| (v.clamp(0.0, 1.0) * 65535.0 + 0.5) as u16)
+        .collect();
+    let buf = image::ImageBuffer::<image::Luma<u16>, _>::from_raw(width, height, data)
+        .expect("depth size");
+    let bytes = encode_png(path, image::DynamicImage::ImageLuma16(buf))?;
+    write_atomic(path, &bytes)
+}

@@ -145,6 +145,9 @@ pub struct StereoDesc {
     pub object_distance: f32,
     /// Display method, e.g. `"anaglyph-color"` (see `docs/scene-language.md`).
     pub mode: String,
+    /// Animation start condition (eqs. 12–14): camera distance `|D0 − M0|` and field of
+    /// view when `stereo` was called with `readjust`, and whether to re-adjust.
+    pub start: Option<(f32, f32, bool)>,
 }
 
 impl Default for StereoDesc {
@@ -155,6 +158,7 @@ impl Default for StereoDesc {
             screen_width: 40.0,
             object_distance: 0.0,
             mode: "anaglyph-color".into(),
+            start: None,
         }
     }
 }

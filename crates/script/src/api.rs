@@ -882,6 +882,11 @@ fn register_scene(e: &mut Engine, st: &Shared) {
         if let Some(m) = o.string("mode")? {
             d.mode = m;
         }
+        if let Some(r) = o.bool("readjust")? {
+            // The start condition of eqs. 12–14 is the camera now.
+            let c = s.borrow().scene.camera;
+            d.start = Some(((c.at - c.from).length(), c.fov_deg, r));
+        }
         o.finish()?;
         s.borrow_mut().stereo = Some(d);
         Ok(())

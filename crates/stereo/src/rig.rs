@@ -117,11 +117,28 @@ impl StereoSystem {
     /// shear S2 is implied by keeping that plane). World scale cancels out: offsets are
     /// proportional to the focal length and pixel size of the mono view.
     pub fn field_view(&self, mono: &View, field: Field) -> View {
+        self.field_view_with_offset(mono, field, self.offset_z(mono.focal))
+    }
+
+    /// The field camera during an animation: the depth offset follows the start condition
+    /// (eqs. 12–14) instead of the current camera alone.
+    pub fn animated_field_view(
+        &self,
+        mono: &View,
+        fov_deg: f32,
+        start: &StartCondition,
+        field: Field,
+    ) -> View {
+        let z0 = self.offset_z(start.distance);
+        self.field_view_with_offset(mono, field, start.offset_z(z0, mono.focal, fov_deg))
+    }
+
+    fn field_view_with_offset(&self, mono: &View, field: Field, offset_z: f32) -> View {
         if field == Field::Mono {
             return *mono;
         }
         let off_x = self.offset_x_pixels(mono.width) * mono.pixel_size * field.sign();
-        let s1 = Mat4::from_translation(Vec3::new(0.0, 0.0, self.offset_z(mono.focal)));
+        let s1 = Mat4::from_translation(Vec3::new(0.0, 0.0, offset_z));
         let world_to_screen = s1 * mono.world_to_screen;
         let screen_to_world = world_to_screen.inverse();
         let eye_screen = Vec3::new(off_x, 0.0, -mono.focal);
@@ -168,5 +185,34 @@ impl StereoSystem {
     /// depth behind the screen plane is `z` (world units, in the field system).
     pub fn parallax_pixels(&self, mono: &View, z: f32) -> f32 {
         2.0 * self.offset_x_pixels(mono.width) * z / (z + mono.focal)
+    }
+}
+
+/// The start condition of an animation (eqs. 12–14): camera distance `|D0 − M0|` and
+/// viewing angle when the stereo system was defined.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct StartCondition {
+    /// `|D0 − M0|`, world units.
+    pub distance: f32,
+    /// Vertical field of view, degrees.
+    pub fov_deg: f32,
+    /// Re-adjust the depth offset as the camera moves and zooms (`true`), or keep the
+    /// start's offset (`false`: the scene then stays at a fixed distance from the screen
+    /// and only changes size).
+    pub readjust: bool,
+}
+
+impl StartCondition {
+    /// The depth offset for a camera `distance` away with field of view `fov_deg`, given
+    /// the start's offset `offset_z0`: eq. 12 scales it by `t1 = |D − M| / |D0 − M0|`
+    /// (eq. 13); a zoom counts as the dolly of the same magnification,
+    /// `tan(b/2) / tan(b0/2)` (our reading of the garbled eq. 14).
+    pub fn offset_z(&self, offset_z0: f32, distance: f32, fov_deg: f32) -> f32 {
+        if !self.readjust {
+            return offset_z0;
+        }
+        let t1 = distance / self.distance.max(f32::MIN_POSITIVE);
+        let zoom = (fov_deg.to_radians() * 0.5).tan() / (self.fov_deg.to_radians() * 0.5).tan();
+        offset_z0 * t1 * zoom
     }
 }

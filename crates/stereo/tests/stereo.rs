@@ -275,3 +275,52 @@ fn cross_eyed_pair_is_wide_eyed_with_halves_swapped() {
     assert_eq!((tb.width, tb.height), (2, 2));
     assert_eq!(&tb.color[2..], &r.color[..]);
 }
+
+#[test]
+fn animation_readjusts_the_depth_offset_with_camera_distance_and_zoom() {
+    use brewster_stereo::StartCondition;
+    let s = StereoSystem {
+        object_distance: 12.0,
+        ..StereoSystem::default()
+    };
+    let cam = |d: f32, fov: f32| {
+        CameraDesc {
+            from: Vec3::new(0.0, -d, 0.0),
+            at: Vec3::ZERO,
+            fov_deg: fov,
+            ..CameraDesc::default()
+        }
+        .view(200, 100)
+        .unwrap()
+    };
+    let start = StartCondition {
+        distance: 500.0,
+        fov_deg: 30.0,
+        readjust: true,
+    };
+    let depth_of_d = |v: &View| v.world_to_screen.transform_point3(Vec3::ZERO).z;
+    // At the start the animated camera is the plain one.
+    let m0 = cam(500.0, 30.0);
+    assert!(
+        (depth_of_d(&s.animated_field_view(&m0, 30.0, &start, Field::Left))
+            - depth_of_d(&s.field_view(&m0, Field::Left)))
+        .abs()
+            < 1e-3
+    );
+    // Half the distance: the depth offset halves (eq. 12, t1 = 1/2).
+    let m1 = cam(250.0, 30.0);
+    let z1 = depth_of_d(&s.animated_field_view(&m1, 30.0, &start, Field::Left));
+    assert!((z1 - s.offset_z(500.0) * 0.5).abs() < 1e-3, "{z1}");
+    // A zoom with the same magnification as that dolly gives the same offset.
+    let fov = 2.0 * ((15f32.to_radians()).tan() * 0.5).atan().to_degrees();
+    let m2 = cam(500.0, fov);
+    let z2 = depth_of_d(&s.animated_field_view(&m2, fov, &start, Field::Left));
+    assert!((z2 - z1).abs() < 1e-2, "zoom {z2} vs dolly {z1}");
+    // Without re-adjustment the offset stays that of the start.
+    let fixed = StartCondition {
+        readjust: false,
+        ..start
+    };
+    let z3 = depth_of_d(&s.animated_field_view(&m1, 30.0, &fixed, Field::Left));
+    assert!((z3 - s.offset_z(500.0)).abs() < 1e-3);
+}
