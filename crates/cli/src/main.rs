@@ -393,23 +393,15 @@ fn render(args: RenderArgs) -> Result<()> {
             None => {
                 let mut frame = renderer.render(&job.scene, &job.name)?;
                 write_png(&job.output, &frame, job.scene.settings.encoding, depth)?;
-                if args.depth_maps {
-                    let z = autostereo::normalise_depth(&frame.depth);
-                    write_depth_png(
-                        &sibling(&job.output, "depth"),
-                        frame.width,
-                        frame.height,
-                        &z,
-                    )?;
-                }
+                depth_map(&args, &job.output, "depth", &frame)?;
                 frame.stats.stage("write_image", StageState::Ran);
                 if args.video.is_some() {
-                    let rgb = brewster_output::rgb8(&frame.color, job.scene.settings.encoding);
-                    video.push(VideoFrame {
+                    let pic = Picture {
                         width: frame.width,
                         height: frame.height,
-                        rgb,
-                    });
+                        color: frame.color,
+                    };
+                    video.push(video_frame(&pic, job.scene.settings.encoding));
                 }
                 stats.push(frame.stats);
             }
@@ -417,14 +409,10 @@ fn render(args: RenderArgs) -> Result<()> {
                 let (s, pics) = render_stereo(&args, &st, job, &mut renderer, depth)?;
                 stats.extend(s);
                 if args.video.is_some() {
-                    for pic in pics {
-                        let rgb = brewster_output::rgb8(&pic.color, job.scene.settings.encoding);
-                        video.push(VideoFrame {
-                            width: pic.width,
-                            height: pic.height,
-                            rgb,
-                        });
-                    }
+                    video.extend(
+                        pics.iter()
+                            .map(|p| video_frame(p, job.scene.settings.encoding)),
+                    );
                 }
             }
         }
@@ -477,6 +465,30 @@ impl Progress {
             b.finish_and_clear();
         }
     }
+}
+
+/// A picture as 8-bit RGB, for videos and MPO files.
+fn video_frame(p: &Picture, enc: Encoding) -> VideoFrame {
+    VideoFrame {
+        width: p.width,
+        height: p.height,
+        rgb: brewster_output::rgb8(&p.color, enc),
+    }
+}
+
+/// With `--depth-maps`, write the frame's normalised depth beside `output` as
+/// `STEM_suffix.png`.
+fn depth_map(
+    args: &RenderArgs,
+    output: &Path,
+    suffix: &str,
+    frame: &brewster_render::Frame,
+) -> Result<()> {
+    if args.depth_maps {
+        let z = autostereo::normalise_depth(&frame.depth);
+        write_depth_png(&sibling(output, suffix), frame.width, frame.height, &z)?;
+    }
+    Ok(())
 }
 
 /// `file` with `_suffix` added to its stem (`head.png` → `head_depth.png`).
@@ -537,14 +549,7 @@ fn render_stereo(
         };
         let pic = autostereo::autostereogram(&z, frame.width, frame.height, e, pattern, 0);
         write_png_rgb(&job.output, pic.width, pic.height, &pic.color, enc, depth)?;
-        if args.depth_maps {
-            write_depth_png(
-                &sibling(&job.output, "depth"),
-                frame.width,
-                frame.height,
-                &z,
-            )?;
-        }
+        depth_map(args, &job.output, "depth", &frame)?;
         frame.stats.stage("write_image", StageState::Ran);
         return Ok((vec![frame.stats], vec![pic]));
     }
@@ -559,15 +564,7 @@ fn render_stereo(
         brewster_stereo::render_fields(renderer, scene, &system, start.as_ref(), name)?;
     let mut fields = Vec::new();
     for (frame, suffix) in [(left, "left"), (right, "right")] {
-        if args.depth_maps {
-            let z = autostereo::normalise_depth(&frame.depth);
-            write_depth_png(
-                &sibling(&job.output, &format!("{suffix}_depth")),
-                frame.width,
-                frame.height,
-                &z,
-            )?;
-        }
+        depth_map(args, &job.output, &format!("{suffix}_depth"), &frame)?;
         fields.push(Picture {
             width: frame.width,
             height: frame.height,
@@ -595,11 +592,7 @@ fn render_stereo(
             }
         }
         "mpo" => {
-            let f = |p: &Picture| VideoFrame {
-                width: p.width,
-                height: p.height,
-                rgb: brewster_output::rgb8(&p.color, enc),
-            };
+            let f = |p: &Picture| video_frame(p, enc);
             write_mpo(&job.output.with_extension("mpo"), &f(l), &f(r), 92)?;
             vec![l.clone()]
         }
