@@ -90,8 +90,17 @@ fn gyri(p: Vec3) -> f32 {
 /// top +z).
 pub fn value(p: Vec3) -> f32 {
     let w = 1.2;
-    let mut v = SKIN * inside(-skin(p), 2.0);
+    let sd = skin(p);
+    if sd >= 2.0 {
+        // Outside the skin's smoothing band: air (exactly what the layers below give).
+        return 0.0;
+    }
+    let mut v = SKIN * inside(-sd, 2.0);
     let depth = cranium_depth(p);
+    if depth <= -w {
+        // Outside the cranium: no bone, CSF or brain can reach here.
+        return v;
+    }
     // Skull: a shell of the cranium, above the cheekbones.
     let above = inside(p.z + 18.0 + 0.1 * p.y, 2.0);
     let bone = inside(depth, w) * inside(8.0 - depth, w) * above;
