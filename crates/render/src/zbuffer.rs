@@ -1,5 +1,6 @@
-//! The z-buffer (paper §3.1, §3.5): per pixel, the partial state of its ray, so a ray can
-//! be resumed block after block, reduced to a colour when the pixel ends.
+//! The z-buffer entry (paper §3.1, §3.5): per pixel, the composited part of its ray —
+//! colour, transmittance, depth — reduced to a colour when the pixel ends. The rest of the
+//! resumable state (where the trace stands) is the `Cursor` of `trace.rs`.
 
 use brewster_math::Vec3;
 
@@ -58,28 +59,6 @@ impl Entry {
     /// The final colour over `background`.
     pub fn resolve(&self, background: Vec3) -> Vec3 {
         self.color + background * self.transmittance
-    }
-}
-
-/// A rectangle of z-buffer entries.
-#[derive(Clone, Debug)]
-pub struct ZBuffer {
-    /// Width in pixels.
-    pub width: u32,
-    /// Height in pixels.
-    pub height: u32,
-    /// Entries, row by row.
-    pub entries: Vec<Entry>,
-}
-
-impl ZBuffer {
-    /// A fresh buffer.
-    pub fn new(width: u32, height: u32) -> ZBuffer {
-        ZBuffer {
-            width,
-            height,
-            entries: vec![Entry::default(); width as usize * height as usize],
-        }
     }
 }
 
