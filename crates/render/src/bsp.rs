@@ -8,6 +8,7 @@
 
 use crate::blocks::Window;
 use crate::prepare::PreparedVolume;
+use rayon::prelude::*;
 
 /// Deepest split.
 const MAX_DEPTH: u32 = 16;
@@ -85,45 +86,55 @@ impl Bsp {
         // Per voxel column: min and max over the block's slices (values or labels).
         let src = w.labels.as_ref().unwrap_or(&w.data);
         let n = nx * ny;
+        // Rows of voxel columns in parallel (each row is independent; the result does not
+        // depend on the split).
         let mut lo = vec![f32::INFINITY; n];
         let mut hi = vec![f32::NEG_INFINITY; n];
-        for z in z0..=z1 {
-            let s = &src[(z - w.z0) * n..(z - w.z0 + 1) * n];
-            for i in 0..n {
-                lo[i] = lo[i].min(s[i]);
-                hi[i] = hi[i].max(s[i]);
-            }
-        }
+        lo.par_chunks_mut(nx)
+            .zip(hi.par_chunks_mut(nx))
+            .enumerate()
+            .for_each(|(j, (lo, hi))| {
+                for z in z0..=z1 {
+                    let s = &src[(z - w.z0) * n + j * nx..(z - w.z0) * n + (j + 1) * nx];
+                    for i in 0..nx {
+                        lo[i] = lo[i].min(s[i]);
+                        hi[i] = hi[i].max(s[i]);
+                    }
+                }
+            });
         // Per 2-D cell: the single invisible cell all its values fall into, if any.
         let mut uniform = vec![u32::MAX; (cx * cy) as usize];
-        for j in 0..cy as usize {
-            for i in 0..cx as usize {
-                let cols = [
-                    (i, j),
-                    ((i + 1).min(nx - 1), j),
-                    (i, (j + 1).min(ny - 1)),
-                    ((i + 1).min(nx - 1), (j + 1).min(ny - 1)),
-                ];
-                let (mut a, mut b) = (f32::INFINITY, f32::NEG_INFINITY);
-                for (x, y) in cols {
-                    a = a.min(lo[x + nx * y]);
-                    b = b.max(hi[x + nx * y]);
+        uniform
+            .par_chunks_mut(cx as usize)
+            .enumerate()
+            .for_each(|(j, row)| {
+                for (i, slot) in row.iter_mut().enumerate() {
+                    let cols = [
+                        (i, j),
+                        ((i + 1).min(nx - 1), j),
+                        (i, (j + 1).min(ny - 1)),
+                        ((i + 1).min(nx - 1), (j + 1).min(ny - 1)),
+                    ];
+                    let (mut a, mut b) = (f32::INFINITY, f32::NEG_INFINITY);
+                    for (x, y) in cols {
+                        a = a.min(lo[x + nx * y]);
+                        b = b.max(hi[x + nx * y]);
+                    }
+                    let (ca, same) = if vol.class.is_labels() || vol.has_labels {
+                        // Nearest labels: the region is uniform only if every label is equal.
+                        (vol.class.cell(a), a == b)
+                    } else {
+                        // Widen by a few ulps: a trilinear blend may round just outside its
+                        // corners.
+                        let (a, b) = (a - a.abs() * 1e-6 - 1e-30, b + b.abs() * 1e-6 + 1e-30);
+                        let ca = vol.class.cell(a);
+                        (ca, ca == vol.class.cell(b))
+                    };
+                    if same && vol.cell(ca).sigma <= 0.0 {
+                        *slot = ca;
+                    }
                 }
-                let (ca, same) = if vol.class.is_labels() || vol.has_labels {
-                    // Nearest labels: the region is uniform only if every label is equal.
-                    (vol.class.cell(a), a == b)
-                } else {
-                    // Widen by a few ulps: a trilinear blend may round just outside its
-                    // corners.
-                    let (a, b) = (a - a.abs() * 1e-6 - 1e-30, b + b.abs() * 1e-6 + 1e-30);
-                    let ca = vol.class.cell(a);
-                    (ca, ca == vol.class.cell(b))
-                };
-                if same && vol.cell(ca).sigma <= 0.0 {
-                    uniform[i + j * cx as usize] = ca;
-                }
-            }
-        }
+            });
         let mut t = Bsp {
             nodes: Vec::new(),
             cells: [cx, cy],
