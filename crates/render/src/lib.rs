@@ -1,10 +1,12 @@
 //! The hybrid ray-casting pipeline (paper §3, DESIGN §2).
 //!
-//! [`Renderer::render`] runs the stages of figure 8 in `pipeline.rs`; the per-pixel work
-//! is the Trace in `trace.rs` (volume samples, surfaces and cutting boundaries merged in
-//! ray order), shading in `shade.rs`, volume point queries in `sample.rs`, and the
-//! resumable per-pixel ray state in `zbuffer.rs`. What Global_Update prepares lives in
-//! `prepare.rs`. A new effect goes in its stage; the trace only composites.
+//! [`Renderer::render`] runs the stages of figure 8 in `pipeline.rs`; blocks, buckets,
+//! the resident window and footprints are in `blocks.rs`, the blocks' BSP trees in
+//! `bsp.rs`. The per-pixel work is the Trace in `trace.rs` (a resumable `Cursor`: volume
+//! samples, surfaces and cutting boundaries merged in ray order), shading in `shade.rs`,
+//! volume point queries in `sample.rs`, the composited colour of a pixel in `zbuffer.rs`.
+//! What Global_Update prepares lives in `prepare.rs`. A new effect goes in its stage; the
+//! trace only composites.
 
 mod blocks;
 mod bsp;
