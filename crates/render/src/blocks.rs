@@ -49,6 +49,16 @@ impl BlockPlan {
         interior.partition_point(|&p| p as f32 <= qz)
     }
 
+    /// `owner(qz) == j`, answered with two comparisons instead of a search.
+    #[inline]
+    pub fn owns(&self, j: usize, qz: f32) -> bool {
+        if qz.is_nan() {
+            return j == 0;
+        }
+        (j == 0 || self.planes[j] as f32 <= qz)
+            && (j + 1 == self.len() || qz < self.planes[j + 1] as f32)
+    }
+
     /// Slices that must be resident to sample anywhere in block `j` with gradients:
     /// one slice beyond each end (four slices for a two-slice block).
     pub fn window(&self, j: usize, nz: usize) -> (usize, usize) {
@@ -390,6 +400,23 @@ mod tests {
         assert_eq!(BlockPlan::single(10).planes, vec![0, 9]);
         assert_eq!(BlockPlan::single(1).planes, vec![0, 0]);
         assert_eq!(BlockPlan::single(1).owner(0.0), 0);
+        for plan in [
+            BlockPlan::new(6, 1),
+            BlockPlan::new(10, 4),
+            BlockPlan::single(7),
+        ] {
+            for i in -20..200 {
+                let qz = i as f32 * 0.07 - 1.0;
+                for j in 0..plan.len() {
+                    assert_eq!(
+                        plan.owns(j, qz),
+                        plan.owner(qz) == j,
+                        "{:?} j {j} qz {qz}",
+                        plan.planes
+                    );
+                }
+            }
+        }
     }
 
     #[test]

@@ -422,8 +422,8 @@ impl Tracer<'_> {
         while !self.done() && self.cur.k_next <= self.cur.k_end {
             let t = self.cur.k_next * step;
             let q = self.q0 + self.dq * t;
-            let owner = self.blk.plan.owner(q.z);
-            if owner != self.blk.j {
+            if !self.blk.plan.owns(self.blk.j, q.z) {
+                let owner = self.blk.plan.owner(q.z);
                 debug_assert!(
                     !self.reached(owner),
                     "sample k={} at qz={} belongs to block {owner}, already passed (now {})",
@@ -504,7 +504,7 @@ impl Tracer<'_> {
         let dims = self.vol.expect("volume").info.dims;
         let inside = |k: f32| {
             let q = self.q0 + self.dq * (k * step);
-            self.blk.plan.owner(q.z) == self.blk.j && rect.contains(q.x, q.y, dims)
+            self.blk.plan.owns(self.blk.j, q.z) && rect.contains(q.x, q.y, dims)
         };
         let (first, end) = (self.cur.k_next, self.cur.k_end);
         let (mut lo, mut d) = (first, 1.0f32);
