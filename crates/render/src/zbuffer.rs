@@ -88,3 +88,34 @@ mod tests {
         assert!((e.color.x + e.transmittance - 1.0).abs() < 1e-3);
     }
 }
+
+#[cfg(test)]
+mod props {
+    use super::*;
+    use proptest::prelude::*;
+
+    proptest! {
+        /// Compositing any sequence of segments and surfaces keeps transmittance in
+        /// [0, 1], monotone, and colour finite and bounded by the brightest emission.
+        #[test]
+        fn compositing_is_monotone_bounded_and_finite(
+            steps in proptest::collection::vec((0.0f32..50.0, 0.0f32..2.0, 0.0f32..1.0, any::<bool>()), 1..3000),
+        ) {
+            let mut e = Entry::default();
+            let mut last = 1.0f32;
+            let mut t = 0.0f32;
+            for (sigma, len, c, surface) in steps {
+                if surface {
+                    e.surface(Vec3::splat(c), c, t);
+                } else {
+                    let alpha = 1.0 - (-sigma * len).exp();
+                    e.absorb(Vec3::splat(c), sigma, alpha, t, t + len);
+                }
+                t += len;
+                prop_assert!(e.transmittance.is_finite() && e.transmittance >= 0.0 && e.transmittance <= last);
+                prop_assert!(e.color.is_finite() && e.color.max_element() <= 1.0 + 1e-4);
+                last = e.transmittance;
+            }
+        }
+    }
+}
