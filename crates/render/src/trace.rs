@@ -21,7 +21,7 @@ use crate::shade::{normal_from_gradient, shade};
 use crate::stats::Counters;
 use crate::zbuffer::Entry;
 use brewster_geometry::SurfaceHit;
-use brewster_math::{Ray, Vec2, Vec3};
+use brewster_math::{Aabb, Ray, Vec2, Vec3};
 use brewster_scene::MaterialId;
 
 /// A surface crossing with what the trace needs to composite it.
@@ -88,6 +88,18 @@ pub(crate) struct Cursor {
     /// tested, or known never to be met.
     settled_surfaces: u64,
     settled_cuts: u64,
+}
+
+/// What a block does with an object for a ray.
+enum Due {
+    /// Already tested, or known never to be met.
+    Settled,
+    /// The ray enters its bounds in a later block.
+    Later,
+    /// The ray never meets its bounds.
+    Never,
+    /// The ray enters its bounds here: test it now.
+    Now,
 }
 
 /// The bit of object `i` in a settled mask (objects past 64 are never marked).
@@ -286,26 +298,37 @@ impl Tracer<'_> {
         (lo <= hi).then_some((lo, hi))
     }
 
+    /// Whether object `i` with `bounds` is to be tested by this ray in this block: each
+    /// object is tested once per ray, in the block where the ray enters its bounds.
+    fn due(&mut self, bounds: &Aabb, settled: u64, i: u32) -> Due {
+        if settled & bit(i) != 0 {
+            return Due::Settled;
+        }
+        self.counters.object_checks += 1;
+        match bounds.clip(self.ray) {
+            Some((t0, t1)) if t1 >= 0.0 => {
+                if self.owner(t0.max(0.0)) == self.blk.j {
+                    Due::Now
+                } else {
+                    Due::Later
+                }
+            }
+            _ => Due::Never,
+        }
+    }
+
     fn discover_surfaces(&mut self, ids: &[u32], s: &mut Scratch) {
         let mut found = false;
         for &i in ids {
-            if self.cur.settled_surfaces & bit(i) != 0 {
-                continue;
-            }
-            self.counters.object_checks += 1;
             let o = &self.ps.surfaces[i as usize];
-            match o.bounds.clip(self.ray) {
-                Some((t0, t1)) if t1 >= 0.0 => {
-                    if self.owner(t0.max(0.0)) != self.blk.j {
-                        continue;
-                    }
-                }
-                _ => {
+            match self.due(&o.bounds, self.cur.settled_surfaces, i) {
+                Due::Settled | Due::Later => continue,
+                Due::Never => {
                     self.cur.settled_surfaces |= bit(i);
                     continue;
                 }
+                Due::Now => self.cur.settled_surfaces |= bit(i),
             }
-            self.cur.settled_surfaces |= bit(i);
             self.counters.geometry_tests += 1;
             s.tmp.clear();
             o.object.intersect(self.ray, 0.0, f32::INFINITY, &mut s.tmp);
@@ -335,23 +358,15 @@ impl Tracer<'_> {
     fn discover_cuts(&mut self, ids: &[u32], s: &mut Scratch) {
         let mut found = false;
         for &i in ids {
-            if self.cur.settled_cuts & bit(i) != 0 {
-                continue;
-            }
-            self.counters.object_checks += 1;
             let c = &self.ps.cuts[i as usize];
-            match c.bounds.clip(self.ray) {
-                Some((t0, t1)) if t1 >= 0.0 => {
-                    if self.owner(t0.max(0.0)) != self.blk.j {
-                        continue;
-                    }
-                }
-                _ => {
+            match self.due(&c.bounds, self.cur.settled_cuts, i) {
+                Due::Settled | Due::Later => continue,
+                Due::Never => {
                     self.cur.settled_cuts |= bit(i);
                     continue;
                 }
+                Due::Now => self.cur.settled_cuts |= bit(i),
             }
-            self.cur.settled_cuts |= bit(i);
             self.counters.geometry_tests += 1;
             s.intervals.clear();
             c.object.intervals(self.ray, &mut s.intervals);

@@ -5,8 +5,8 @@ use brewster_geometry::{Cuboid, Sphere};
 use brewster_math::{Aabb, CameraDesc, Vec3};
 use brewster_render::{Frame, Renderer, StageState};
 use brewster_scene::{
-    Classification, Grid, Interpolation, Light, LightKind, Material, Role, Scene, SceneObject,
-    Shading, VolumeLayer,
+    Classification, Grid, Interpolation, Light, Material, Role, Scene, SceneObject, Shading,
+    VolumeLayer,
 };
 use brewster_volume::{Range, ScalarData};
 use std::sync::Arc;
@@ -158,12 +158,7 @@ fn volume_only_scene_does_no_geometry_tests_and_geometry_only_no_volume_samples(
         material: m,
         role: Role::Visible,
     });
-    g.lights.push(Light {
-        kind: LightKind::Headlight,
-        color: Vec3::ONE,
-        intensity: 1.0,
-        shadows: false,
-    });
+    g.lights.push(Light::headlight());
     g.camera = CameraDesc {
         from: Vec3::new(0.0, -100.0, 0.0),
         ..CameraDesc::default()

@@ -188,11 +188,6 @@ pub fn auto_scene(source: Arc<dyn SliceSource>) -> Result<Scene, VolumeError> {
         fov_deg: fov,
         roll_deg: 0.0,
     };
-    s.lights.push(Light {
-        kind: LightKind::Headlight,
-        color: Vec3::ONE,
-        intensity: 1.0,
-        shadows: false,
-    });
+    s.lights.push(Light::headlight());
     Ok(s)
 }

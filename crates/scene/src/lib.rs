@@ -91,6 +91,19 @@ pub struct Light {
     pub shadows: bool,
 }
 
+impl Light {
+    /// A white headlight of intensity 1 without shadows: the light used when a scene
+    /// names none.
+    pub fn headlight() -> Light {
+        Light {
+            kind: LightKind::Headlight,
+            color: Vec3::ONE,
+            intensity: 1.0,
+            shadows: false,
+        }
+    }
+}
+
 /// How pixel values are encoded on output.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
 pub enum Encoding {

@@ -124,12 +124,7 @@ impl State {
             });
         }
         if s.lights.is_empty() {
-            s.lights.push(Light {
-                kind: LightKind::Headlight,
-                color: Vec3::ONE,
-                intensity: 1.0,
-                shadows: false,
-            });
+            s.lights.push(Light::headlight());
         }
         Ok(s)
     }
