@@ -283,6 +283,21 @@ impl Footprint {
         }
     }
 
+    /// True when some pixel of `r` is inside the footprint.
+    pub fn meets(&self, r: &crate::Region) -> bool {
+        self.spans[r.y0 as usize..r.y1 as usize]
+            .iter()
+            .any(|&(a, b)| a.max(r.x0) < b.min(r.x1))
+    }
+
+    /// Pixels of `r` inside the footprint.
+    pub fn pixels_in(&self, r: &crate::Region) -> u64 {
+        self.spans[r.y0 as usize..r.y1 as usize]
+            .iter()
+            .map(|&(a, b)| b.min(r.x1).saturating_sub(a.max(r.x0)) as u64)
+            .sum()
+    }
+
     /// Merge another footprint into this one (span hull per row).
     pub fn union(&mut self, o: &Footprint) {
         for (s, &t) in self.spans.iter_mut().zip(&o.spans) {

@@ -18,7 +18,7 @@ pub mod stats;
 mod trace;
 pub mod zbuffer;
 
-pub use pipeline::{Renderer, ScanOptions};
+pub use pipeline::{region_needs, RegionNeeds, Renderer, ScanOptions};
 pub use stats::{FrameStats, StageState, STAGES};
 
 use brewster_math::{camera::CameraError, Vec3};
@@ -52,24 +52,86 @@ pub enum RenderError {
     /// Voxels could not be read while streaming.
     #[error(transparent)]
     Volume(#[from] brewster_volume::VolumeError),
+    /// A region outside the image was asked for.
+    #[error("region {region:?} is not inside the {width}×{height} image")]
+    Region {
+        /// The region.
+        region: Region,
+        /// Image width.
+        width: u32,
+        /// Image height.
+        height: u32,
+    },
     /// The worker pool could not start.
     #[error("cannot start render threads: {0}")]
     Threads(String),
 }
 
-/// A rendered frame: linear colour, coverage and depth per pixel, and its statistics.
+/// A rectangle of pixels `[x0, x1) × [y0, y1)` of a full image: the part of a frame a
+/// slave renders (Global_Relocate maps it into the full image's rays).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize)]
+pub struct Region {
+    /// First column.
+    pub x0: u32,
+    /// First row.
+    pub y0: u32,
+    /// One past the last column.
+    pub x1: u32,
+    /// One past the last row.
+    pub y1: u32,
+}
+
+impl Region {
+    /// The whole `width × height` image.
+    pub fn full(width: u32, height: u32) -> Region {
+        Region {
+            x0: 0,
+            y0: 0,
+            x1: width,
+            y1: height,
+        }
+    }
+
+    /// Columns covered.
+    pub fn width(&self) -> u32 {
+        self.x1.saturating_sub(self.x0)
+    }
+
+    /// Rows covered.
+    pub fn height(&self) -> u32 {
+        self.y1.saturating_sub(self.y0)
+    }
+
+    /// Pixels covered.
+    pub fn pixels(&self) -> u64 {
+        self.width() as u64 * self.height() as u64
+    }
+
+    /// True when the region lies inside a `width × height` image and is not empty.
+    pub fn fits(&self, width: u32, height: u32) -> bool {
+        self.x0 < self.x1 && self.y0 < self.y1 && self.x1 <= width && self.y1 <= height
+    }
+}
+
+/// A rendered frame (or a region of one): linear colour, coverage, depth and cost per
+/// pixel, and its statistics.
 #[derive(Clone, Debug)]
 pub struct Frame {
-    /// Width in pixels.
+    /// Width in pixels (of the region).
     pub width: u32,
-    /// Height in pixels.
+    /// Height in pixels (of the region).
     pub height: u32,
+    /// Where the pixels sit in the full image (the whole image for a stand-alone frame).
+    pub region: Region,
     /// Linear RGB over the background, row by row.
     pub color: Vec<Vec3>,
     /// Coverage `1 − transmittance`.
     pub alpha: Vec<f32>,
     /// Distance of the first significant hit along the ray (∞ where none).
     pub depth: Vec<f32>,
+    /// Work units each pixel cost (volume samples, object tests, block visits, weighted
+    /// by their price): the cost map the farm balances its regions with. Deterministic.
+    pub cost: Vec<u32>,
     /// What the frame cost and which stages ran.
     pub stats: FrameStats,
 }

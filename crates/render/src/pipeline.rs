@@ -11,7 +11,7 @@ use crate::bsp::{Bsp, LeafLists, CUT_ID};
 use crate::prepare::{volume_key, world_step, PreparedScene, PreparedVolume};
 use crate::stats::{Counters, FrameStats, StageState};
 use crate::trace::{advance, BlockCtx, Cursor, Scratch};
-use crate::{Frame, RenderError};
+use crate::{Frame, Region, RenderError};
 use brewster_math::{Aabb, Vec3, View};
 use brewster_scene::Scene;
 use rayon::prelude::*;
@@ -118,6 +118,33 @@ impl Renderer {
         view: &View,
         name: &str,
     ) -> Result<Frame, RenderError> {
+        let full = Region::full(view.width, view.height);
+        self.render_part(scene, view, full, false, name)
+    }
+
+    /// Render only `region` of the frame seen through `view`, as a slave does (paper
+    /// §3.1): Global_Relocate maps the region's pixels to the full image's rays,
+    /// Z_Buffer_Irrelevant leaves everything else alone, and only the blocks whose
+    /// footprint meets the region are read from the volume source. Every pixel is
+    /// bit-identical to the same pixel of [`Renderer::render_view`].
+    pub fn render_region(
+        &mut self,
+        scene: &Scene,
+        view: &View,
+        region: Region,
+        name: &str,
+    ) -> Result<Frame, RenderError> {
+        self.render_part(scene, view, region, true, name)
+    }
+
+    fn render_part(
+        &mut self,
+        scene: &Scene,
+        view: &View,
+        region: Region,
+        part: bool,
+        name: &str,
+    ) -> Result<Frame, RenderError> {
         let start = Instant::now();
         let _frame = info_span!("visualization", frame = name).entered();
         scene.validate()?;
@@ -128,18 +155,25 @@ impl Renderer {
                 image: (w, h),
             });
         }
-        let mut stats = FrameStats::new(name, w, h);
+        if !region.fits(w, h) {
+            return Err(RenderError::Region {
+                region,
+                width: w,
+                height: h,
+            });
+        }
+        let mut stats = FrameStats::new(name, region.width(), region.height());
 
         let (ps, vol) = self.global_update(scene, &mut stats);
-        let sp = self.scan_plan(scene, vol.as_deref(), w, h)?;
+        let sp = scan_plan(&self.options, scene, vol.as_deref(), w, h, part)?;
         if sp.in_core {
             self.make_full_resident(scene, vol.as_deref())?;
         } else {
             self.full = None;
         }
-        global_relocate(&mut stats);
+        global_relocate(part, &mut stats);
         global_startup(&mut stats);
-        z_buffer_irrelevant(&mut stats);
+        z_buffer_irrelevant(part, &mut stats);
         shadow_calculation(scene, &mut stats);
         let full = self.full.clone();
         let mut bsps = std::mem::take(&mut self.bsps);
@@ -162,7 +196,7 @@ impl Renderer {
                 &ps,
                 vol.as_deref(),
                 &sp,
-                view,
+                Target { view, region },
                 Cached {
                     full: full.as_deref(),
                     bsps: &mut bsps,
@@ -205,67 +239,6 @@ impl Renderer {
         (ps, self.volume.clone())
     }
 
-    /// Choose block thickness and pass rows from the memory budget.
-    fn scan_plan(
-        &self,
-        scene: &Scene,
-        vol: Option<&PreparedVolume>,
-        w: u32,
-        h: u32,
-    ) -> Result<ScanPlan, RenderError> {
-        let o = &self.options;
-        let Some(v) = vol else {
-            return Ok(ScanPlan {
-                plan: BlockPlan::single(1),
-                in_core: false,
-                rows_per_pass: o.pass_rows.unwrap_or(h).clamp(1, h),
-                bsp: false,
-            });
-        };
-        let nz = v.info.dims[2];
-        let layers = if scene.volume.as_ref().is_some_and(|l| l.labels.is_some()) {
-            2
-        } else {
-            1
-        };
-        let slice_bytes = (v.info.slice_len() * 4 * layers) as u64;
-        let zbuffer = w as u64 * h as u64 * CURSOR_BYTES;
-        let (gaps, in_core, rows) = match (o.block_slices, o.memory_budget) {
-            (Some(n), _) => {
-                let g = n.max(2) - 1;
-                (g, g + 1 >= nz, o.pass_rows.unwrap_or(h))
-            }
-            (None, None) => (nz, true, o.pass_rows.unwrap_or(h)),
-            (None, Some(budget)) if nz as u64 * slice_bytes + zbuffer <= budget => {
-                (nz, true, o.pass_rows.unwrap_or(h))
-            }
-            (None, Some(budget)) => {
-                let slices = (budget / 2 / slice_bytes.max(1)) as usize;
-                if slices < 4 {
-                    return Err(RenderError::Memory {
-                        budget,
-                        needed: 4 * slice_bytes + w as u64 * CURSOR_BYTES,
-                    });
-                }
-                let gaps = (slices - 3).min(nz);
-                let left = budget.saturating_sub((gaps as u64 + 3) * slice_bytes);
-                let rows = (left / (w as u64 * CURSOR_BYTES)).max(1) as u32;
-                (gaps, gaps + 1 >= nz, o.pass_rows.unwrap_or(rows))
-            }
-        };
-        let plan = match (in_core, o.block_slices, o.no_bsp) {
-            (true, None, false) => BlockPlan::new(nz, IN_CORE_BLOCK_SLICES - 1),
-            (true, _, _) => BlockPlan::single(nz),
-            (false, _, _) => BlockPlan::new(nz, gaps),
-        };
-        Ok(ScanPlan {
-            plan,
-            in_core,
-            rows_per_pass: rows.clamp(1, h),
-            bsp: !o.no_bsp,
-        })
-    }
-
     fn make_full_resident(
         &mut self,
         scene: &Scene,
@@ -288,11 +261,88 @@ impl Renderer {
     }
 }
 
+/// Choose block thickness and pass rows from the memory budget. A `part` (a slave's
+/// region) never keeps the whole volume resident: its blocks are read one by one, and
+/// only those its region needs.
+fn scan_plan(
+    o: &ScanOptions,
+    scene: &Scene,
+    vol: Option<&PreparedVolume>,
+    w: u32,
+    h: u32,
+    part: bool,
+) -> Result<ScanPlan, RenderError> {
+    let Some(v) = vol else {
+        return Ok(ScanPlan {
+            plan: BlockPlan::single(1),
+            in_core: false,
+            rows_per_pass: o.pass_rows.unwrap_or(h).clamp(1, h),
+            bsp: false,
+        });
+    };
+    let nz = v.info.dims[2];
+    let layers = if scene.volume.as_ref().is_some_and(|l| l.labels.is_some()) {
+        2
+    } else {
+        1
+    };
+    let slice_bytes = (v.info.slice_len() * 4 * layers) as u64;
+    let zbuffer = w as u64 * h as u64 * CURSOR_BYTES;
+    let (gaps, in_core, rows) = match (o.block_slices, o.memory_budget) {
+        (Some(n), _) => {
+            let g = n.max(2) - 1;
+            (g, g + 1 >= nz, o.pass_rows.unwrap_or(h))
+        }
+        (None, None) => (nz, true, o.pass_rows.unwrap_or(h)),
+        (None, Some(budget)) if nz as u64 * slice_bytes + zbuffer <= budget => {
+            (nz, true, o.pass_rows.unwrap_or(h))
+        }
+        (None, Some(budget)) => {
+            let slices = (budget / 2 / slice_bytes.max(1)) as usize;
+            if slices < 4 {
+                return Err(RenderError::Memory {
+                    budget,
+                    needed: 4 * slice_bytes + w as u64 * CURSOR_BYTES,
+                });
+            }
+            let gaps = (slices - 3).min(nz);
+            let left = budget.saturating_sub((gaps as u64 + 3) * slice_bytes);
+            let rows = (left / (w as u64 * CURSOR_BYTES)).max(1) as u32;
+            (gaps, gaps + 1 >= nz, o.pass_rows.unwrap_or(rows))
+        }
+    };
+    let in_core = in_core && !part;
+    let gaps = if part && o.block_slices.is_none() {
+        gaps.min(IN_CORE_BLOCK_SLICES - 1)
+    } else {
+        gaps
+    };
+    let plan = match (in_core, o.block_slices, o.no_bsp) {
+        (true, None, false) => BlockPlan::new(nz, IN_CORE_BLOCK_SLICES - 1),
+        (true, _, _) => BlockPlan::single(nz),
+        (false, _, _) => BlockPlan::new(nz, gaps),
+    };
+    Ok(ScanPlan {
+        plan,
+        in_core,
+        rows_per_pass: rows.clamp(1, h),
+        bsp: !o.no_bsp,
+    })
+}
+
 /// Global_Relocate: a slave maps its region into full-image coordinates; stand-alone
 /// renders the whole image, so nothing moves.
-fn global_relocate(stats: &mut FrameStats) {
+fn global_relocate(part: bool, stats: &mut FrameStats) {
     let _s = info_span!("global_relocate").entered();
-    stats.stage("global_relocate", StageState::Skipped);
+    stats.stage("global_relocate", state(part));
+}
+
+fn state(ran: bool) -> StageState {
+    if ran {
+        StageState::Ran
+    } else {
+        StageState::Skipped
+    }
 }
 
 /// Global_Startup: per-frame initialisation of the modules (the z-buffer is allocated
@@ -303,10 +353,11 @@ fn global_startup(stats: &mut FrameStats) {
 }
 
 /// Z_Buffer_Irrelevant: mark pixels that need no ray (interleaved scanning, logo
-/// inserts, regions outside a slave's part). No such mode is active in a plain frame.
-fn z_buffer_irrelevant(stats: &mut FrameStats) {
+/// inserts, regions outside a slave's part). A slave's z-buffer holds only its region,
+/// so everything outside it is irrelevant by construction.
+fn z_buffer_irrelevant(part: bool, stats: &mut FrameStats) {
     let _s = info_span!("z_buffer_irrelevant").entered();
-    stats.stage("z_buffer_irrelevant", StageState::Skipped);
+    stats.stage("z_buffer_irrelevant", state(part));
 }
 
 /// Shadow_Calculation: shadow maps per shadow-casting light. Without such a light the
@@ -319,6 +370,13 @@ fn shadow_calculation(scene: &Scene, stats: &mut FrameStats) {
         );
     }
     stats.stage("shadow_calculation", StageState::Skipped);
+}
+
+/// What a frame's pixels are: the view's rays, for the pixels of `region`.
+#[derive(Clone, Copy)]
+struct Target<'a> {
+    view: &'a View,
+    region: Region,
 }
 
 /// What earlier frames left resident: the whole volume (in core) and the BSP trees.
@@ -334,11 +392,12 @@ fn scan_data(
     ps: &PreparedScene,
     vol: Option<&PreparedVolume>,
     sp: &ScanPlan,
-    view: &View,
+    target: Target,
     cache: Cached,
     stats: &mut FrameStats,
 ) -> Result<Frame, RenderError> {
     let _s = info_span!("scan_data").entered();
+    let Target { view, region } = target;
     let Cached { full, bsps } = cache;
     stats.stage("scan_data", StageState::Ran);
     let hybrid = hybrid_box(ps, vol, stats);
@@ -367,21 +426,29 @@ fn scan_data(
         0
     };
 
-    let (w, h) = (view.width, view.height);
+    let (w, h) = (region.width(), region.height());
+    let n = region.pixels() as usize;
     let mut frame = Frame {
         width: w,
         height: h,
-        color: vec![Vec3::ZERO; (w * h) as usize],
-        alpha: vec![0.0; (w * h) as usize],
-        depth: vec![f32::INFINITY; (w * h) as usize],
+        region,
+        color: vec![Vec3::ZERO; n],
+        alpha: vec![0.0; n],
+        depth: vec![f32::INFINITY; n],
+        cost: vec![0; n],
         stats: FrameStats::new("", 0, 0),
     };
     let mut counters = Counters::default();
     let mut resident = Resident::default();
     let layer = scene.volume.as_ref();
-    let mut row0 = 0u32;
-    while row0 < h {
-        let rows = sp.rows_per_pass.min(h - row0);
+    let mut row0 = region.y0;
+    while row0 < region.y1 {
+        let rows = sp.rows_per_pass.min(region.y1 - row0);
+        let pass = Region {
+            y0: row0,
+            y1: row0 + rows,
+            ..region
+        };
         let mut zb = vec![Cursor::default(); (rows * w) as usize];
         stats.passes += 1;
         // Pixels whose rays miss all data need nothing (they keep the background).
@@ -391,7 +458,8 @@ fn scan_data(
             .map(|(r, row)| {
                 let y = row0 + r as u32;
                 let mut n = 0;
-                for (x, c) in row.iter_mut().enumerate() {
+                for (i, c) in row.iter_mut().enumerate() {
+                    let x = region.x0 + i as u32;
                     let ray = view.ray(x as f32 + 0.5, y as f32 + 0.5);
                     if hybrid.is_empty() || hybrid.clip(&ray).is_none_or(|(_, t1)| t1 < 0.0) {
                         c.entry.done = true;
@@ -405,6 +473,11 @@ fn scan_data(
         for &j in &order {
             if left == 0 {
                 break;
+            }
+            // A block whose footprint misses this pass's pixels changes none of them: it
+            // is not even read (a slave's region needs only the blocks it sees).
+            if !footprints[j].all.meets(&pass) {
+                continue;
             }
             let window = match (vol, full, layer) {
                 (Some(_), Some(f), _) => Some(f),
@@ -436,10 +509,7 @@ fn scan_data(
                 _ => None,
             };
             let fp = &footprints[j].all;
-            stats.footprint_pixels += fp.spans[row0 as usize..(row0 + rows) as usize]
-                .iter()
-                .map(|&(a, b)| b.saturating_sub(a) as u64)
-                .sum::<u64>();
+            stats.footprint_pixels += fp.pixels_in(&pass);
             let lists = match (&bsp, vol) {
                 (Some(t), Some(v))
                     if buckets.surfaces[j].len() + buckets.cuts[j].len() > LIST_MIN =>
@@ -459,15 +529,16 @@ fn scan_data(
                 surfaces: &buckets.surfaces[j],
                 cuts: &buckets.cuts[j],
             };
-            let c = hybrid_scanning(&blk, &footprints[j], view, row0, &mut zb);
+            let c = hybrid_scanning(&blk, &footprints[j], view, pass, &mut zb);
             left = z_buffer_terminated(left, c.ended);
             counters = counters + c;
         }
         for (i, c) in zb.iter().enumerate() {
-            let p = row0 as usize * w as usize + i;
+            let p = (row0 - region.y0) as usize * w as usize + i;
             frame.color[p] = c.entry.resolve(ps.background);
             frame.alpha[p] = 1.0 - c.entry.transmittance;
             frame.depth[p] = c.entry.depth;
+            frame.cost[p] = c.work;
         }
         row0 += rows;
     }
@@ -585,12 +656,12 @@ fn hybrid_scanning(
     blk: &BlockCtx,
     fp: &Regions,
     view: &View,
-    row0: u32,
+    pass: Region,
     zb: &mut [Cursor],
 ) -> Counters {
     let _s = info_span!("hybrid_scanning", block = blk.j).entered();
     let ps = blk.ps;
-    let width = view.width as usize;
+    let width = pass.width() as usize;
     let mask = |ids: &[u32]| {
         ids.iter()
             .fold(0u64, |m, &i| m | if i < 64 { 1 << i } else { 0 })
@@ -601,10 +672,10 @@ fn hybrid_scanning(
         .enumerate()
         .map_init(Scratch::default, |scratch, (r, row)| {
             let mut c = Counters::default();
-            let y = row0 + r as u32;
+            let y = pass.y0 + r as u32;
             let (x0, x1) = fp.all.spans[y as usize];
-            for x in x0..x1 {
-                let cur = &mut row[x as usize];
+            for x in x0.max(pass.x0)..x1.min(pass.x1) {
+                let cur = &mut row[(x - pass.x0) as usize];
                 // Region G or H: the bucket's objects may be entered here; region V: only
                 // volume, so the cheaper path that never looks at objects.
                 let in_geo = within(&fp.geo, x, y);
@@ -618,11 +689,25 @@ fn hybrid_scanning(
                     (false, _) => c.region_v += 1,
                 }
                 let ray = view.ray(x as f32 + 0.5, y as f32 + 0.5);
+                let before = c;
                 advance(blk, &ray, cur, in_geo, scratch, &mut c);
+                cur.work = cur.work.saturating_add(work_units(&before, &c));
             }
             c
         })
         .reduce(Counters::default, |a, b| a + b)
+}
+
+/// The price of what one pixel did in one block, in work units: the cost map the farm
+/// balances its regions with. The weights are the relative times the sample loop,
+/// skipped runs, bounds checks and surface tests take on this code (measured with the
+/// scan benchmark); only their ratios matter.
+fn work_units(before: &Counters, after: &Counters) -> u32 {
+    let d = |a: u64, b: u64| (b - a) as u32;
+    8 + 4 * d(before.volume_samples, after.volume_samples)
+        + d(before.samples_skipped, after.samples_skipped) / 4
+        + 2 * d(before.object_checks, after.object_checks)
+        + 8 * d(before.geometry_tests, after.geometry_tests)
 }
 
 /// Z_Buffer_Terminated: how many pixels of the pass are still live after a block in
@@ -635,4 +720,79 @@ fn z_buffer_terminated(live: usize, ended: u64) -> usize {
 fn global_cleanup(stats: &mut FrameStats) {
     let _s = info_span!("global_cleanup").entered();
     stats.stage("global_cleanup", StageState::Ran);
+}
+
+/// What a slave needs to render one region: the volume slices (of the scalar volume and,
+/// if there is one, the label volume: the same indices) and the scene's objects.
+#[derive(Clone, Debug, Default, PartialEq, Eq)]
+pub struct RegionNeeds {
+    /// Slice indices, ascending.
+    pub slices: Vec<usize>,
+    /// Indices into `scene.objects` whose bounds are seen from the region.
+    pub objects: Vec<usize>,
+}
+
+/// For each region, the data [`Renderer::render_region`] with `options` will read: the
+/// windows of the blocks whose footprint meets the region, and the objects whose bounds'
+/// footprint meets it. The master ships exactly this (minus what a slave holds), so a
+/// slave never sees data outside its part of the image.
+pub fn region_needs(
+    scene: &Scene,
+    view: &View,
+    regions: &[Region],
+    options: &ScanOptions,
+) -> Result<Vec<RegionNeeds>, RenderError> {
+    scene.validate()?;
+    let (w, h) = (scene.settings.width, scene.settings.height);
+    if (view.width, view.height) != (w, h) {
+        return Err(RenderError::ViewSize {
+            view: (view.width, view.height),
+            image: (w, h),
+        });
+    }
+    if let Some(&region) = regions.iter().find(|r| !r.fits(w, h)) {
+        return Err(RenderError::Region {
+            region,
+            width: w,
+            height: h,
+        });
+    }
+    let ps = PreparedScene::new(scene);
+    let vol = volume_key(scene, ps.step)
+        .and_then(|k| PreparedVolume::new(scene, &ps.materials, ps.step, k));
+    let vol = vol.as_ref();
+    let sp = scan_plan(options, scene, vol, w, h, true)?;
+    let plan = &sp.plan;
+    let buckets = Buckets::new(&ps, plan, vol, view.eye);
+    let footprints: Vec<Regions> = (0..plan.len())
+        .map(|j| footprint(&ps, vol, plan, &buckets, j, view))
+        .collect();
+    let objects: Vec<Footprint> = scene
+        .objects
+        .iter()
+        .map(|o| Footprint::of_box(view, &padded(&o.object.bounds())))
+        .collect();
+    Ok(regions
+        .iter()
+        .map(|r| {
+            let mut slices = Vec::new();
+            if let Some(v) = vol {
+                let nz = v.info.dims[2];
+                let mut seen = vec![false; nz];
+                for (j, f) in footprints.iter().enumerate() {
+                    if f.all.meets(r) {
+                        let (z0, z1) = plan.window(j, nz);
+                        seen[z0..=z1].iter_mut().for_each(|s| *s = true);
+                    }
+                }
+                slices = (0..nz).filter(|&z| seen[z]).collect();
+            }
+            RegionNeeds {
+                slices,
+                objects: (0..objects.len())
+                    .filter(|&i| objects[i].meets(r))
+                    .collect(),
+            }
+        })
+        .collect())
 }

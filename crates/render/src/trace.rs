@@ -88,6 +88,8 @@ pub(crate) struct Cursor {
     /// tested, or known never to be met.
     settled_surfaces: u64,
     settled_cuts: u64,
+    /// Work units spent on this pixel so far (its entry in the cost map).
+    pub work: u32,
 }
 
 /// What a block does with an object for a ray.

@@ -1,0 +1,179 @@
+//! A slave's promise (paper §3.1, DESIGN §5): a region rendered on its own, from only the
+//! data `region_needs` names, is bit-identical to the same pixels of the whole frame.
+
+use brewster_math::{CameraDesc, Vec3};
+use brewster_render::{region_needs, Frame, Region, Renderer, ScanOptions};
+use brewster_scene::{Scene, SliceSource, VolumeInfo};
+use brewster_volume::{Grid, VolumeError};
+use std::sync::atomic::{AtomicUsize, Ordering};
+use std::sync::Arc;
+
+/// A volume of which only some slices are present; reading another is an error, so a
+/// region that needs data it was not given fails loudly.
+#[derive(Debug)]
+struct Partial {
+    grid: Arc<Grid>,
+    present: Vec<bool>,
+    reads: AtomicUsize,
+}
+
+impl SliceSource for Partial {
+    fn info(&self) -> VolumeInfo {
+        self.grid.info()
+    }
+    fn read_slice(&self, k: usize, out: &mut Vec<f32>) -> Result<(), VolumeError> {
+        if !self.present[k] {
+            return Err(VolumeError::Unsupported {
+                path: "partial".into(),
+                what: format!("slice {k} was not shipped"),
+            });
+        }
+        self.reads.fetch_add(1, Ordering::Relaxed);
+        self.grid.read_slice(k, out)
+    }
+    fn in_memory(&self) -> bool {
+        true
+    }
+}
+
+fn scene(from: Vec3) -> (Scene, Arc<Grid>) {
+    let grid = Arc::new(brewster_volume::phantom::head([56, 68, 72], 3.2));
+    let mut s = brewster_scene::demo_with(grid.clone());
+    s.settings.width = 80;
+    s.settings.height = 64;
+    s.camera = CameraDesc {
+        from,
+        at: Vec3::new(0.0, -10.0, 5.0),
+        fov_deg: 40.0,
+        ..s.camera
+    };
+    (s, grid)
+}
+
+fn bits(f: &Frame, r: Region, full: &Frame) -> (Vec<u32>, Vec<u32>) {
+    let mut a = Vec::new();
+    let mut b = Vec::new();
+    for y in r.y0..r.y1 {
+        for x in r.x0..r.x1 {
+            let p = ((y - r.y0) * r.width() + (x - r.x0)) as usize;
+            let q = (y * full.width + x) as usize;
+            a.extend(f.color[p].to_array().map(f32::to_bits));
+            a.extend([f.alpha[p].to_bits(), f.depth[p].to_bits()]);
+            b.extend(full.color[q].to_array().map(f32::to_bits));
+            b.extend([full.alpha[q].to_bits(), full.depth[q].to_bits()]);
+        }
+    }
+    (a, b)
+}
+
+#[test]
+fn regions_from_only_their_needed_slices_match_the_whole_frame_bit_for_bit() {
+    // Side view (slabs stacked on screen) and a view from above (every region sees all).
+    for from in [
+        Vec3::new(-420.0, -300.0, 10.0),
+        Vec3::new(-150.0, -200.0, 450.0),
+    ] {
+        let (s, grid) = scene(from);
+        let view = s.camera.view(80, 64).unwrap();
+        let full = Renderer::new(2).unwrap().render(&s, "full").unwrap();
+        let regions = [
+            Region {
+                x0: 0,
+                y0: 0,
+                x1: 80,
+                y1: 20,
+            },
+            Region {
+                x0: 0,
+                y0: 20,
+                x1: 33,
+                y1: 64,
+            },
+            Region {
+                x0: 33,
+                y0: 20,
+                x1: 80,
+                y1: 64,
+            },
+            Region {
+                x0: 79,
+                y0: 63,
+                x1: 80,
+                y1: 64,
+            },
+        ];
+        for o in [
+            ScanOptions::default(),
+            ScanOptions {
+                block_slices: Some(5),
+                ..ScanOptions::default()
+            },
+        ] {
+            let needs = region_needs(&s, &view, &regions, &o).unwrap();
+            for (r, need) in regions.iter().zip(&needs) {
+                let mut present = vec![false; 72];
+                for &z in &need.slices {
+                    present[z] = true;
+                }
+                let partial = Arc::new(Partial {
+                    grid: grid.clone(),
+                    present,
+                    reads: AtomicUsize::new(0),
+                });
+                let mut part = s.clone();
+                part.volume.as_mut().unwrap().source = partial.clone();
+                let f = Renderer::new(1)
+                    .unwrap()
+                    .with_options(o)
+                    .render_region(&part, &view, *r, "part")
+                    .unwrap();
+                assert_eq!((f.width, f.height), (r.width(), r.height()));
+                let (a, b) = bits(&f, *r, &full);
+                assert!(
+                    a == b,
+                    "region {r:?} from {from:?} differs from the whole frame"
+                );
+                assert_eq!(
+                    f.stats.stages["global_relocate"],
+                    brewster_render::StageState::Ran
+                );
+                assert!(partial.reads.load(Ordering::Relaxed) > 0 || need.slices.is_empty());
+            }
+        }
+        // Seen from the side, a strip of rows needs only part of the volume.
+        if from.z.abs() < 100.0 {
+            let top = region_needs(&s, &view, &regions[..1], &ScanOptions::default()).unwrap();
+            assert!(top[0].slices.len() < 72, "{} slices", top[0].slices.len());
+        }
+    }
+}
+
+#[test]
+fn the_cost_map_is_deterministic_and_follows_the_work() {
+    let (s, _) = scene(Vec3::new(-420.0, -300.0, 10.0));
+    let a = Renderer::new(1).unwrap().render(&s, "a").unwrap();
+    let b = Renderer::new(2).unwrap().render(&s, "b").unwrap();
+    assert_eq!(a.cost, b.cost);
+    // Background pixels cost nothing; pixels through the head cost several block visits.
+    let corner = a.cost[0];
+    let centre = a.cost[(32 * 80 + 40) as usize];
+    assert_eq!(corner, 0);
+    assert!(centre > 40, "centre cost {centre}");
+}
+
+#[test]
+fn a_region_outside_the_image_is_an_error() {
+    let (s, _) = scene(Vec3::new(-420.0, -300.0, 10.0));
+    let view = s.camera.view(80, 64).unwrap();
+    let r = Region {
+        x0: 70,
+        y0: 0,
+        x1: 90,
+        y1: 10,
+    };
+    let e = Renderer::new(1)
+        .unwrap()
+        .render_region(&s, &view, r, "x")
+        .unwrap_err();
+    assert!(e.to_string().contains("not inside"), "{e}");
+}
