@@ -2,17 +2,20 @@
 //! turns inputs into a scene, runs the renderer and writes files; every error leaves as
 //! one line on stderr with a non-zero exit code.
 
+mod farm;
+
 use anyhow::{bail, Context, Result};
 use brewster_math::Vec3;
+use brewster_math::View;
 use brewster_output::{
     write_atomic, write_depth_png, write_mpo, write_png, write_png_rgb, write_video, Depth,
     VideoFrame,
 };
-use brewster_render::{FrameStats, Renderer, ScanOptions, StageState};
+use brewster_render::{Frame, FrameStats, Renderer, ScanOptions, StageState};
 use brewster_scene::{Encoding, Interpolation, Scene, SliceSource, StereoDesc};
 use brewster_stereo::autostereo::{self, Pattern};
 use brewster_stereo::display::{self, Glasses, Picture};
-use brewster_stereo::{Limit, StartCondition, StereoSystem};
+use brewster_stereo::{Field, Limit, StartCondition, StereoSystem};
 use brewster_volume::load::{self, FileType, LoadOptions, RawSpec};
 use clap::{Args, Parser, Subcommand};
 use std::path::{Path, PathBuf};
@@ -35,10 +38,19 @@ enum Command {
     /// Render the embedded demo, a volume file (with an automatic transfer function), or
     /// a scene.
     Render(RenderArgs),
+    /// Run a scene on a farm: listen for slaves, split every frame among them, write
+    /// the frames (skipping those a previous run finished).
+    Master(farm::MasterArgs),
+    /// Join a master and render the regions it sends.
+    Slave(farm::SlaveArgs),
+    /// Start a master and N slave processes on this machine, render, stop them all.
+    Cluster(farm::ClusterArgs),
+    /// Make a self-signed TLS certificate and key for a master.
+    TlsCert(farm::TlsCertArgs),
 }
 
-#[derive(Args)]
-struct RenderArgs {
+#[derive(Args, Clone, Debug)]
+pub(crate) struct RenderArgs {
     /// A scene script (.rhai) or a volume file (.nii, .nii.gz, .mha, .mhd, raw with
     /// --raw-dims, or a directory of slice images). Without it, the embedded demo.
     input: Option<PathBuf>,
@@ -187,6 +199,10 @@ fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
         Command::Render(args) => render(args),
+        Command::Master(args) => farm::master(args),
+        Command::Slave(args) => farm::slave(args),
+        Command::Cluster(args) => farm::cluster(args),
+        Command::TlsCert(args) => farm::tls_cert(args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,
@@ -338,9 +354,175 @@ fn apply_overrides(args: &RenderArgs, scene: &mut Scene) {
 }
 
 fn render(args: RenderArgs) -> Result<()> {
+    let renderer = Renderer::new(args.threads)?.with_options(scan_options(&args)?);
+    run(&args, &mut Local(renderer), &RunMode::default())
+}
+
+/// `--memory-mb`, `--block-slices`, `--no-bsp` as scan options.
+fn scan_options(args: &RenderArgs) -> Result<ScanOptions> {
     if args.block_slices.is_some_and(|n| n < 2) {
         bail!("--block-slices must be at least 2 (a block is two neighbouring slices or more)");
     }
+    Ok(ScanOptions {
+        memory_budget: args.memory_mb.map(|m| m.saturating_mul(1 << 20)),
+        block_slices: args.block_slices,
+        pass_rows: None,
+        no_bsp: args.no_bsp,
+    })
+}
+
+/// Whatever renders the fields of a frame: this process, or the farm.
+pub(crate) trait Fields {
+    /// Render the views `views(scene)` gives, named `names`.
+    fn render(
+        &mut self,
+        scene: &Scene,
+        views: &dyn Fn(&Scene) -> Result<Vec<View>, String>,
+        names: &[String],
+    ) -> Result<Vec<Frame>>;
+
+    /// A line about the farm for the progress display (nothing when stand-alone).
+    fn progress_note(&self) -> Option<String> {
+        None
+    }
+
+    /// Extra `--stats-json` content.
+    fn stats(&self) -> Option<serde_json::Value> {
+        None
+    }
+}
+
+/// Rendering in this process.
+struct Local(Renderer);
+
+impl Fields for Local {
+    fn render(
+        &mut self,
+        scene: &Scene,
+        views: &dyn Fn(&Scene) -> Result<Vec<View>, String>,
+        names: &[String],
+    ) -> Result<Vec<Frame>> {
+        let views = views(scene).map_err(anyhow::Error::msg)?;
+        views
+            .iter()
+            .zip(names)
+            .map(|(v, n)| Ok(self.0.render_view(scene, v, n)?))
+            .collect()
+    }
+}
+
+/// How a run treats its output directory.
+#[derive(Default)]
+pub(crate) struct RunMode {
+    /// Keep a manifest of finished frames in `--out-dir` and skip them on a restart.
+    pub resume: bool,
+}
+
+/// Which fields a frame has and how they become pictures.
+#[derive(Clone)]
+enum Plan {
+    /// One field through the scene's camera.
+    Mono,
+    /// One field, turned into a single-image stereogram from its depth.
+    Auto {
+        system: StereoSystem,
+        pattern: Pattern,
+    },
+    /// Left and right fields, combined as `mode` says.
+    Pair {
+        system: StereoSystem,
+        start: Option<StartCondition>,
+        mode: String,
+    },
+}
+
+impl Plan {
+    fn new(stereo: Option<&StereoDesc>) -> Result<Plan> {
+        let Some(st) = stereo else {
+            return Ok(Plan::Mono);
+        };
+        let system = StereoSystem {
+            eye_distance: st.eye_distance,
+            viewing_distance: st.viewing_distance,
+            screen_width: st.screen_width,
+            object_distance: st.object_distance,
+        };
+        if system.check()? == Limit::BeyondFusion {
+            tracing::warn!(
+                object_distance = system.object_distance,
+                limit = system.viewing_distance / 3.0,
+                "|object distance| exceeds viewing distance / 3 (eq. 10): the fields may not fuse"
+            );
+        }
+        if !STEREO_MODES.contains(&st.mode.as_str()) {
+            bail!(
+                "unknown stereo mode {:?} (known: {})",
+                st.mode,
+                STEREO_MODES.join(", ")
+            );
+        }
+        Ok(match st.mode.as_str() {
+            "autostereogram" => Plan::Auto {
+                system,
+                pattern: Pattern::RandomDot,
+            },
+            "autostereogram-texture" => Plan::Auto {
+                system,
+                pattern: Pattern::Texture,
+            },
+            mode => Plan::Pair {
+                system,
+                start: st
+                    .start
+                    .map(|(distance, fov_deg, readjust)| StartCondition {
+                        distance,
+                        fov_deg,
+                        readjust,
+                    }),
+                mode: mode.to_owned(),
+            },
+        })
+    }
+
+    /// The field cameras for `scene` (at the scene's image size).
+    fn views(&self, scene: &Scene) -> Result<Vec<View>, String> {
+        let s = &scene.settings;
+        let mono = scene
+            .camera
+            .view(s.width, s.height)
+            .map_err(|e| format!("camera: {e}"))?;
+        Ok(match self {
+            Plan::Mono | Plan::Auto { .. } => vec![mono],
+            Plan::Pair { system, start, .. } => [Field::Left, Field::Right]
+                .into_iter()
+                .map(|f| match start {
+                    Some(st) => system.animated_field_view(&mono, scene.camera.fov_deg, st, f),
+                    None => system.field_view(&mono, f),
+                })
+                .collect(),
+        })
+    }
+
+    fn names(&self, name: &str) -> Vec<String> {
+        match self {
+            Plan::Mono | Plan::Auto { .. } => vec![name.to_owned()],
+            Plan::Pair { .. } => vec![format!("{name}_left"), format!("{name}_right")],
+        }
+    }
+}
+
+/// What the writer needs to know of a frame.
+struct Written {
+    name: String,
+    output: PathBuf,
+    encoding: Encoding,
+    plan: Plan,
+    frames: Vec<Frame>,
+}
+
+/// Render every job of the run through `fields` and write the outputs; the files are
+/// written on a thread of their own, so the next frame starts while the last is encoded.
+pub(crate) fn run(args: &RenderArgs, fields: &mut dyn Fields, mode: &RunMode) -> Result<()> {
     if let Some(v) = &args.video {
         let gif = v.extension().is_some_and(|e| e.eq_ignore_ascii_case("gif"));
         let ffmpeg = || {
@@ -356,28 +538,42 @@ fn render(args: RenderArgs) -> Result<()> {
             );
         }
     }
-    let mut jobs = jobs(&args)?;
-    let options = ScanOptions {
-        memory_budget: args.memory_mb.map(|m| m.saturating_mul(1 << 20)),
-        block_slices: args.block_slices,
-        pass_rows: None,
-        no_bsp: args.no_bsp,
+    let mut jobs = jobs(args)?;
+    if let Some(d) = &args.out_dir {
+        std::fs::create_dir_all(d)
+            .with_context(|| format!("{}: cannot create the output directory", d.display()))?;
+    }
+    let manifest = match (&args.out_dir, mode.resume) {
+        (Some(d), true) => Some(Manifest::load(d)?),
+        _ => None,
     };
-    let mut renderer = Renderer::new(args.threads)?.with_options(options);
+    if let Some(m) = &manifest {
+        let before = jobs.len();
+        jobs.retain(|j| !m.is_done(&j.name));
+        if jobs.len() < before {
+            tracing::info!(
+                skipped = before - jobs.len(),
+                manifest = %m.path.display(),
+                "frames already complete are skipped"
+            );
+        }
+    }
     let depth = if args.png16 {
         Depth::Sixteen
     } else {
         Depth::Eight
     };
-    if let Some(d) = &args.out_dir {
-        std::fs::create_dir_all(d)
-            .with_context(|| format!("{}: cannot create the output directory", d.display()))?;
-    }
     let progress = Progress::new(jobs.len() as u64);
     let mut stats = Vec::new();
-    let mut video = Vec::new();
+    let (tx, rx) = std::sync::mpsc::sync_channel::<Written>(2);
+    let wargs = args.clone();
+    let writer = std::thread::Builder::new()
+        .name("brewster-write".into())
+        .spawn(move || write_loop(&wargs, rx, depth, manifest))
+        .context("cannot start the writer thread")?;
+    let mut failed = None;
     for job in &mut jobs {
-        apply_overrides(&args, &mut job.scene);
+        apply_overrides(args, &mut job.scene);
         let stereo = match (&args.stereo, &job.stereo) {
             (Some(mode), _) => Some(StereoDesc {
                 eye_distance: args.eye_distance,
@@ -389,34 +585,32 @@ fn render(args: RenderArgs) -> Result<()> {
             }),
             (None, s) => s.clone(),
         };
-        match stereo {
-            None => {
-                let mut frame = renderer.render(&job.scene, &job.name)?;
-                write_png(&job.output, &frame, job.scene.settings.encoding, depth)?;
-                depth_map(&args, &job.output, "depth", &frame)?;
-                frame.stats.stage("write_image", StageState::Ran);
-                if args.video.is_some() {
-                    let pic = Picture {
-                        width: frame.width,
-                        height: frame.height,
-                        color: frame.color,
-                    };
-                    video.push(video_frame(&pic, job.scene.settings.encoding));
-                }
-                stats.push(frame.stats);
-            }
-            Some(st) => {
-                let (s, pics) = render_stereo(&args, &st, job, &mut renderer, depth)?;
-                stats.extend(s);
-                if args.video.is_some() {
-                    video.extend(
-                        pics.iter()
-                            .map(|p| video_frame(p, job.scene.settings.encoding)),
-                    );
-                }
-            }
+        let plan = Plan::new(stereo.as_ref())?;
+        let names = plan.names(&job.name);
+        let mut frames = fields.render(&job.scene, &|s| plan.views(s), &names)?;
+        for f in &mut frames {
+            f.stats.stage("write_image", StageState::Ran);
+            stats.push(f.stats.clone());
         }
-        progress.frame_done(&job.output);
+        let w = Written {
+            name: job.name.clone(),
+            output: job.output.clone(),
+            encoding: job.scene.settings.encoding,
+            plan,
+            frames,
+        };
+        if tx.send(w).is_err() {
+            failed = Some(());
+            break;
+        }
+        progress.frame_done(&job.output, fields.progress_note());
+    }
+    drop(tx);
+    let video = writer
+        .join()
+        .map_err(|_| anyhow::anyhow!("the writer thread panicked"))??;
+    if failed.is_some() {
+        bail!("writing stopped early");
     }
     progress.finish();
     if let Some(v) = &args.video {
@@ -424,14 +618,156 @@ fn render(args: RenderArgs) -> Result<()> {
         tracing::info!(file = %v.display(), frames = video.len(), "video written");
     }
     if let Some(p) = &args.stats_json {
-        write_stats(p, &stats)?;
+        write_stats(p, &stats, fields.stats())?;
     }
     Ok(())
+}
+
+/// The writer thread: files of each frame, the manifest after them; returns the video
+/// pictures in order.
+fn write_loop(
+    args: &RenderArgs,
+    rx: std::sync::mpsc::Receiver<Written>,
+    depth: Depth,
+    mut manifest: Option<Manifest>,
+) -> Result<Vec<VideoFrame>> {
+    let mut video = Vec::new();
+    while let Ok(w) = rx.recv() {
+        let (pics, files) = write_frame(args, &w, depth)?;
+        if args.video.is_some() {
+            video.extend(pics.iter().map(|p| video_frame(p, w.encoding)));
+        }
+        if let Some(m) = &mut manifest {
+            m.record(&w.name, &files)?;
+        }
+    }
+    Ok(video)
+}
+
+/// Write one frame's outputs as its plan says; returns the pictures a video shows and
+/// the files written.
+fn write_frame(
+    args: &RenderArgs,
+    w: &Written,
+    depth: Depth,
+) -> Result<(Vec<Picture>, Vec<PathBuf>)> {
+    let enc = w.encoding;
+    let out = &w.output;
+    let mut files = Vec::new();
+    let pic = |f: &Frame| Picture {
+        width: f.width,
+        height: f.height,
+        color: f.color.clone(),
+    };
+    match &w.plan {
+        Plan::Mono => {
+            let f = &w.frames[0];
+            write_png(out, f, enc, depth)?;
+            files.push(out.clone());
+            files.extend(depth_map(args, out, "depth", f)?);
+            Ok((vec![pic(f)], files))
+        }
+        Plan::Auto { system, pattern } => {
+            let f = &w.frames[0];
+            let z = autostereo::normalise_depth(&f.depth);
+            let e = 2.0 * system.offset_x_pixels(f.width);
+            let p = autostereo::autostereogram(&z, f.width, f.height, e, *pattern, 0);
+            write_png_rgb(out, p.width, p.height, &p.color, enc, depth)?;
+            files.push(out.clone());
+            files.extend(depth_map(args, out, "depth", f)?);
+            Ok((vec![p], files))
+        }
+        Plan::Pair { mode, .. } => {
+            let mut fields = Vec::new();
+            for (f, suffix) in w.frames.iter().zip(["left", "right"]) {
+                files.extend(depth_map(args, out, &format!("{suffix}_depth"), f)?);
+                fields.push(pic(f));
+            }
+            let (l, r) = (&fields[0], &fields[1]);
+            let shown = match mode.as_str() {
+                "separate" | "frame-sequential" => {
+                    for (p, suffix) in [(l, "left"), (r, "right")] {
+                        let file = sibling(out, suffix);
+                        write_png_rgb(&file, p.width, p.height, &p.color, enc, depth)?;
+                        files.push(file);
+                    }
+                    if mode == "separate" {
+                        vec![l.clone()]
+                    } else {
+                        vec![l.clone(), r.clone()]
+                    }
+                }
+                "mpo" => {
+                    let f = |p: &Picture| video_frame(p, enc);
+                    let file = out.with_extension("mpo");
+                    write_mpo(&file, &f(l), &f(r), 92)?;
+                    files.push(file);
+                    vec![l.clone()]
+                }
+                m => {
+                    let c = match m {
+                        "anaglyph-gray" => display::anaglyph_gray(l, r, Glasses::RedCyan),
+                        "anaglyph-gray-rg" => display::anaglyph_gray(l, r, Glasses::RedGreen),
+                        "anaglyph-color" => display::anaglyph_color(l, r),
+                        "anaglyph-dubois" => display::anaglyph_dubois(l, r),
+                        "wide-eyed" => display::wide_eyed(l, r, args.gap),
+                        "cross-eyed" => display::cross_eyed(l, r, args.gap),
+                        "side-by-side" => display::side_by_side(l, r),
+                        _ => display::top_bottom(l, r),
+                    };
+                    write_png_rgb(out, c.width, c.height, &c.color, enc, depth)?;
+                    files.push(out.clone());
+                    vec![c]
+                }
+            };
+            Ok((shown, files))
+        }
+    }
+}
+
+/// The frames of a run already complete in its output directory
+/// (`.brewster-manifest.json`: frame name → files), so a restarted master skips them.
+pub(crate) struct Manifest {
+    path: PathBuf,
+    done: std::collections::BTreeMap<String, Vec<PathBuf>>,
+}
+
+impl Manifest {
+    fn load(dir: &Path) -> Result<Manifest> {
+        let path = dir.join(".brewster-manifest.json");
+        let done = match std::fs::read(&path) {
+            Ok(b) => serde_json::from_slice(&b).with_context(|| {
+                format!(
+                    "{}: not a Brewster manifest (delete it to render every frame again)",
+                    path.display()
+                )
+            })?,
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => Default::default(),
+            Err(e) => return Err(e).with_context(|| format!("{}: cannot read", path.display())),
+        };
+        Ok(Manifest { path, done })
+    }
+
+    /// Whether frame `name` was finished and its files are all still there.
+    fn is_done(&self, name: &str) -> bool {
+        self.done
+            .get(name)
+            .is_some_and(|files| !files.is_empty() && files.iter().all(|f| f.is_file()))
+    }
+
+    fn record(&mut self, name: &str, files: &[PathBuf]) -> Result<()> {
+        self.done.insert(name.to_owned(), files.to_vec());
+        write_atomic(&self.path, &serde_json::to_vec_pretty(&self.done)?)?;
+        Ok(())
+    }
 }
 
 /// Progress of a run: a bar on a terminal, log lines otherwise.
 struct Progress {
     bar: Option<indicatif::ProgressBar>,
+    total: u64,
+    done: std::sync::atomic::AtomicU64,
+    start: std::time::Instant,
 }
 
 impl Progress {
@@ -447,16 +783,32 @@ impl Progress {
             );
             b
         });
-        Progress { bar }
+        Progress {
+            bar,
+            total: frames,
+            done: Default::default(),
+            start: std::time::Instant::now(),
+        }
     }
 
-    fn frame_done(&self, file: &Path) {
+    fn frame_done(&self, file: &Path, note: Option<String>) {
+        let note = note.unwrap_or_default();
         match &self.bar {
             Some(b) => {
-                b.set_message(file.display().to_string());
+                b.set_message(format!("{} {note}", file.display()));
                 b.inc(1);
             }
-            None => tracing::info!(file = %file.display(), "frame written"),
+            None => {
+                let done = self.done.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1;
+                let left = self.total.saturating_sub(done);
+                let eta = self.start.elapsed().as_secs_f64() / done as f64 * left as f64;
+                tracing::info!(
+                    file = %file.display(),
+                    frames = format!("{done}/{}", self.total),
+                    eta_s = format!("{eta:.1}"),
+                    "frame rendered {note}",
+                );
+            }
         }
     }
 
@@ -483,12 +835,14 @@ fn depth_map(
     output: &Path,
     suffix: &str,
     frame: &brewster_render::Frame,
-) -> Result<()> {
-    if args.depth_maps {
-        let z = autostereo::normalise_depth(&frame.depth);
-        write_depth_png(&sibling(output, suffix), frame.width, frame.height, &z)?;
+) -> Result<Option<PathBuf>> {
+    if !args.depth_maps {
+        return Ok(None);
     }
-    Ok(())
+    let z = autostereo::normalise_depth(&frame.depth);
+    let file = sibling(output, suffix);
+    write_depth_png(&file, frame.width, frame.height, &z)?;
+    Ok(Some(file))
 }
 
 /// `file` with `_suffix` added to its stem (`head.png` → `head_depth.png`).
@@ -504,122 +858,12 @@ fn sibling(file: &Path, suffix: &str) -> PathBuf {
     file.with_file_name(format!("{stem}_{suffix}.{ext}"))
 }
 
-/// Render a stereo frame as the mode says: both fields combined (anaglyphs, pairs, MPO),
-/// written apart (separate, frame-sequential), or a single-image autostereogram from the
-/// mono camera's depth. Returns the stats and the pictures a video shows, in order.
-fn render_stereo(
-    args: &RenderArgs,
-    st: &StereoDesc,
-    job: &Job,
-    renderer: &mut Renderer,
-    depth: Depth,
-) -> Result<(Vec<FrameStats>, Vec<Picture>)> {
-    let system = StereoSystem {
-        eye_distance: st.eye_distance,
-        viewing_distance: st.viewing_distance,
-        screen_width: st.screen_width,
-        object_distance: st.object_distance,
-    };
-    if system.check()? == Limit::BeyondFusion {
-        tracing::warn!(
-            object_distance = system.object_distance,
-            limit = system.viewing_distance / 3.0,
-            "|object distance| exceeds viewing distance / 3 (eq. 10): the fields may not fuse"
-        );
-    }
-    if !STEREO_MODES.contains(&st.mode.as_str()) {
-        bail!(
-            "unknown stereo mode {:?} (known: {})",
-            st.mode,
-            STEREO_MODES.join(", ")
-        );
-    }
-    let (scene, name) = (&job.scene, &job.name);
-    let s = &scene.settings;
-    let enc = s.encoding;
-    let mut stats = Vec::new();
-    if st.mode.starts_with("autostereogram") {
-        let mut frame = renderer.render(scene, name)?;
-        let z = autostereo::normalise_depth(&frame.depth);
-        let e = 2.0 * system.offset_x_pixels(frame.width);
-        let pattern = if st.mode == "autostereogram" {
-            Pattern::RandomDot
-        } else {
-            Pattern::Texture
-        };
-        let pic = autostereo::autostereogram(&z, frame.width, frame.height, e, pattern, 0);
-        write_png_rgb(&job.output, pic.width, pic.height, &pic.color, enc, depth)?;
-        depth_map(args, &job.output, "depth", &frame)?;
-        frame.stats.stage("write_image", StageState::Ran);
-        return Ok((vec![frame.stats], vec![pic]));
-    }
-    let start = st
-        .start
-        .map(|(distance, fov_deg, readjust)| StartCondition {
-            distance,
-            fov_deg,
-            readjust,
-        });
-    let (left, right) =
-        brewster_stereo::render_fields(renderer, scene, &system, start.as_ref(), name)?;
-    let mut fields = Vec::new();
-    for (frame, suffix) in [(left, "left"), (right, "right")] {
-        depth_map(args, &job.output, &format!("{suffix}_depth"), &frame)?;
-        fields.push(Picture {
-            width: frame.width,
-            height: frame.height,
-            color: frame.color,
-        });
-        stats.push(frame.stats);
-    }
-    let (l, r) = (&fields[0], &fields[1]);
-    let shown = match st.mode.as_str() {
-        "separate" | "frame-sequential" => {
-            for (pic, suffix) in [(l, "left"), (r, "right")] {
-                write_png_rgb(
-                    &sibling(&job.output, suffix),
-                    pic.width,
-                    pic.height,
-                    &pic.color,
-                    enc,
-                    depth,
-                )?;
-            }
-            if st.mode == "separate" {
-                vec![l.clone()]
-            } else {
-                vec![l.clone(), r.clone()]
-            }
-        }
-        "mpo" => {
-            let f = |p: &Picture| video_frame(p, enc);
-            write_mpo(&job.output.with_extension("mpo"), &f(l), &f(r), 92)?;
-            vec![l.clone()]
-        }
-        mode => {
-            let out = match mode {
-                "anaglyph-gray" => display::anaglyph_gray(l, r, Glasses::RedCyan),
-                "anaglyph-gray-rg" => display::anaglyph_gray(l, r, Glasses::RedGreen),
-                "anaglyph-color" => display::anaglyph_color(l, r),
-                "anaglyph-dubois" => display::anaglyph_dubois(l, r),
-                "wide-eyed" => display::wide_eyed(l, r, args.gap),
-                "cross-eyed" => display::cross_eyed(l, r, args.gap),
-                "side-by-side" => display::side_by_side(l, r),
-                _ => display::top_bottom(l, r),
-            };
-            write_png_rgb(&job.output, out.width, out.height, &out.color, enc, depth)?;
-            vec![out]
-        }
-    };
-    for st in &mut stats {
-        st.stage("write_image", StageState::Ran);
-    }
-    Ok((stats, shown))
-}
-
 /// Write the `--stats-json` document: `{"frames": [...]}`.
-fn write_stats(path: &Path, frames: &[FrameStats]) -> Result<()> {
-    let doc = serde_json::json!({ "frames": frames });
+fn write_stats(path: &Path, frames: &[FrameStats], farm: Option<serde_json::Value>) -> Result<()> {
+    let mut doc = serde_json::json!({ "frames": frames });
+    if let Some(f) = farm {
+        doc["farm"] = f;
+    }
     let text = serde_json::to_vec_pretty(&doc)?;
     write_atomic(path, &text)?;
     Ok(())

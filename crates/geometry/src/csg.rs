@@ -8,7 +8,7 @@ use brewster_math::{Aabb, Ray};
 use std::sync::Arc;
 
 /// How two solids combine.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 pub enum CsgOp {
     /// Inside either.
     Union,
@@ -80,6 +80,14 @@ pub fn combine(op: CsgOp, a: &[(f32, f32)], b: &[(f32, f32)], out: &mut Vec<(f32
 }
 
 impl Object for Csg {
+    fn describe(&self) -> Option<crate::Shape> {
+        Some(crate::Shape::Csg {
+            op: self.op,
+            a: Box::new(self.a.describe()?),
+            b: Box::new(self.b.describe()?),
+        })
+    }
+
     fn bounds(&self) -> Aabb {
         let (a, b) = (self.a.bounds(), self.b.bounds());
         match self.op {

@@ -10,11 +10,13 @@
 mod csg;
 mod load;
 mod mesh;
+mod shape;
 mod shapes;
 
 pub use csg::{combine, Csg, CsgOp};
 pub use load::{load_mesh, MeshFileError};
 pub use mesh::{Mesh, MeshError};
+pub use shape::{Absent, Shape};
 pub use shapes::{
     intersect_triangle, Cuboid, Cylinder, Plane, Polygon, PolygonError, Sphere, Triangle,
 };
@@ -41,6 +43,12 @@ pub trait Object: Send + Sync + Debug {
     /// Append every crossing of the ray with the surface for `t` in `(t_min, t_max)`, in
     /// any order.
     fn intersect(&self, ray: &Ray, t_min: f32, t_max: f32, out: &mut Vec<SurfaceHit>);
+
+    /// The object as plain data, to ship it to a slave; `None` for object classes that
+    /// cannot be described (the farm refuses scenes holding them).
+    fn describe(&self) -> Option<Shape> {
+        None
+    }
 
     /// True for closed objects with an interior (usable as cutting objects and in CSG).
     fn is_solid(&self) -> bool {

@@ -37,7 +37,7 @@ impl std::fmt::Display for MeshError {
 
 impl std::error::Error for MeshError {}
 
-#[derive(Clone, Copy, Debug)]
+#[derive(Clone, Copy, Debug, serde::Serialize, serde::Deserialize)]
 struct Node {
     aabb: Aabb,
     /// Leaf: first triangle in `order`; inner: index of the left child (right = left + 1).
@@ -47,7 +47,7 @@ struct Node {
 }
 
 /// An indexed triangle mesh, optionally with per-vertex normals (smooth shading) and UVs.
-#[derive(Clone, Debug)]
+#[derive(Clone, Debug, serde::Serialize, serde::Deserialize)]
 pub struct Mesh {
     positions: Vec<Vec3>,
     normals: Option<Vec<Vec3>>,
@@ -231,6 +231,10 @@ impl Mesh {
 }
 
 impl Object for Mesh {
+    fn describe(&self) -> Option<crate::Shape> {
+        Some(crate::Shape::Mesh(self.clone()))
+    }
+
     fn bounds(&self) -> Aabb {
         self.nodes[0].aabb
     }

@@ -46,6 +46,10 @@ impl Sphere {
 }
 
 impl Object for Sphere {
+    fn describe(&self) -> Option<crate::Shape> {
+        Some(crate::Shape::Sphere(*self))
+    }
+
     fn bounds(&self) -> Aabb {
         Aabb::new(
             self.center - Vec3::splat(self.radius),
@@ -100,6 +104,10 @@ impl Cuboid {
 }
 
 impl Object for Cuboid {
+    fn describe(&self) -> Option<crate::Shape> {
+        Some(crate::Shape::Cuboid(*self))
+    }
+
     fn bounds(&self) -> Aabb {
         self.aabb
     }
@@ -149,6 +157,10 @@ pub struct Plane {
 }
 
 impl Object for Plane {
+    fn describe(&self) -> Option<crate::Shape> {
+        Some(crate::Shape::Plane(*self))
+    }
+
     fn bounds(&self) -> Aabb {
         Aabb::new(Vec3::splat(f32::NEG_INFINITY), Vec3::splat(f32::INFINITY))
     }
@@ -197,6 +209,10 @@ pub struct Triangle {
 }
 
 impl Object for Triangle {
+    fn describe(&self) -> Option<crate::Shape> {
+        Some(crate::Shape::Triangle(*self))
+    }
+
     fn bounds(&self) -> Aabb {
         Aabb::new(self.v[0], self.v[1]).grow(self.v[2])
     }
@@ -447,6 +463,10 @@ impl Cylinder {
 }
 
 impl Object for Cylinder {
+    fn describe(&self) -> Option<crate::Shape> {
+        Some(crate::Shape::Cylinder(*self))
+    }
+
     fn bounds(&self) -> Aabb {
         let r = Vec3::splat(self.radius);
         Aabb::new(self.a.min(self.b) - r, self.a.max(self.b) + r)
@@ -502,7 +522,7 @@ impl std::error::Error for PolygonError {}
 
 /// A planar polygon, convex or concave (even–odd rule), one-sided geometry with two-sided
 /// shading.
-#[derive(Clone, Debug, PartialEq)]
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Polygon {
     points: Vec<Vec3>,
     normal: Vec3,
@@ -570,6 +590,10 @@ impl Polygon {
 }
 
 impl Object for Polygon {
+    fn describe(&self) -> Option<crate::Shape> {
+        Some(crate::Shape::Polygon(self.clone()))
+    }
+
     fn bounds(&self) -> Aabb {
         self.points.iter().fold(Aabb::EMPTY, |b, &p| b.grow(p))
     }

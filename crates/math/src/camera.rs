@@ -75,7 +75,7 @@ impl std::fmt::Display for CameraError {
 impl std::error::Error for CameraError {}
 
 /// A camera ready to cast rays for an image of `width × height` pixels.
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 pub struct View {
     /// World → screen (`M_ws`, eq. 5).
     pub world_to_screen: Mat4,

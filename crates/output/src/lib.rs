@@ -137,6 +137,16 @@ fn encode_png(path: &Path, img: image::DynamicImage) -> Result<Vec<u8>, OutputEr
 
 /// Write `bytes` to `path` through a temporary file in the same directory and a rename.
 pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), OutputError> {
+    write_with_mode(path, bytes, 0o644)
+}
+
+/// [`write_atomic`] for secrets (tokens, private keys): the file stays readable by its
+/// owner only (0600).
+pub fn write_private(path: &Path, bytes: &[u8]) -> Result<(), OutputError> {
+    write_with_mode(path, bytes, 0o600)
+}
+
+fn write_with_mode(path: &Path, bytes: &[u8], mode: u32) -> Result<(), OutputError> {
     let io = |source| OutputError::Io {
         path: path.to_owned(),
         source,
@@ -154,12 +164,14 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), OutputError> {
         .suffix(".tmp")
         .tempfile_in(dir)
         .map_err(io)?;
-    // Temporary files are created private (0600); the result is an ordinary file.
+    // Temporary files are created private (0600); the result gets the mode asked for.
     #[cfg(unix)]
     {
         use std::os::unix::fs::PermissionsExt;
-        std::fs::set_permissions(tmp.path(), std::fs::Permissions::from_mode(0o644)).map_err(io)?;
+        std::fs::set_permissions(tmp.path(), std::fs::Permissions::from_mode(mode)).map_err(io)?;
     }
+    #[cfg(not(unix))]
+    let _ = mode;
     tmp.write_all(bytes).map_err(io)?;
     tmp.as_file().sync_all().map_err(io)?;
     tmp.persist(path).map_err(|e| io(e.error))?;

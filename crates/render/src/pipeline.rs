@@ -98,6 +98,11 @@ impl Renderer {
         self
     }
 
+    /// Change the options (a slave renders each job with the job's).
+    pub fn set_options(&mut self, options: ScanOptions) {
+        self.options = options;
+    }
+
     /// Worker threads in use.
     pub fn threads(&self) -> usize {
         self.pool.current_num_threads()

@@ -36,7 +36,7 @@ pub struct VolumeLayer {
 }
 
 /// What an object does in the scene.
-#[derive(Clone, Debug, PartialEq)]
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub enum Role {
     /// A visible surface with the object's material.
     Visible,

@@ -8,7 +8,7 @@ use brewster_math::{Aabb, Vec3};
 use std::fmt::Debug;
 
 /// The geometry of a volume: voxel counts, spacing and origin.
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct VolumeInfo {
     /// Voxel counts along x, y, z.
     pub dims: [usize; 3],
