@@ -96,6 +96,11 @@ pub struct FieldReport {
     pub wall_s: f64,
     /// Voxel bytes shipped for this field.
     pub volume_bytes: u64,
+    /// Work units of the field (its cost map's total).
+    pub units: f64,
+    /// Total work ÷ the summed throughput the slaves showed on this field: the frame
+    /// time of a perfect split (a field's share of it when several are rendered at once).
+    pub ideal_s: f64,
 }
 
 /// Everything `--stats-json` reports about the farm.
@@ -193,6 +198,13 @@ pub struct Master {
     stamp: u64,
     costs: HashMap<usize, CostMap>,
     report: FarmReport,
+    /// (field, slave, units, seconds) of every tile used in the current run.
+    tiles: Vec<(usize, u32, f64, f64)>,
+    /// Renders the low-resolution calibration frames.
+    calibrator: Option<brewster_render::Renderer>,
+    /// Work units per second per thread the calibration render showed: the speed a
+    /// slave is assumed to have per thread until it has been measured.
+    calib_speed: Option<f64>,
 }
 
 /// Allow plain TCP only where it cannot leave the machine.
@@ -261,6 +273,9 @@ impl Master {
             stamp: 0,
             costs: HashMap::new(),
             report: FarmReport::default(),
+            tiles: Vec::new(),
+            calibrator: None,
+            calib_speed: None,
         })
     }
 
@@ -343,7 +358,13 @@ impl Master {
         views: &dyn Fn(&Scene) -> Result<Vec<View>, String>,
         names: &[String],
     ) -> Result<Vec<Frame>, FarmError> {
-        self.wait_for_slaves(self.cfg.min_slaves.max(1))?;
+        // --min-slaves holds the first frame only; later frames go on with whoever is left.
+        let want = if self.report.fields.is_empty() {
+            self.cfg.min_slaves.max(1)
+        } else {
+            1
+        };
+        self.wait_for_slaves(want)?;
         let (w, h) = (scene.settings.width, scene.settings.height);
         let full_views = views(scene).map_err(FarmError::Views)?;
         // Calibration: fields with no cost map of this size are first rendered at a
@@ -357,21 +378,36 @@ impl Master {
             })
             .collect();
         if !need_cal.is_empty() {
+            // Rendered here, from the master's own copy of the data: no voxel crosses the
+            // network for it, and the first real split already follows the cost.
+            let t = Instant::now();
             let mut small = scene.clone();
             small.settings.width = w.div_ceil(4).max(1);
             small.settings.height = h.div_ceil(4).max(1);
             let small_views = views(&small).map_err(FarmError::Views)?;
-            let fields: Vec<usize> = need_cal.clone();
-            let names_cal: Vec<String> = fields
-                .iter()
-                .map(|&f| format!("{}_calibration", names[f]))
-                .collect();
-            let sv: Vec<View> = fields.iter().map(|&f| small_views[f]).collect();
-            let frames = self.run(&small, &sv, &names_cal, &fields, true)?;
-            for (&f, fr) in fields.iter().zip(&frames) {
+            let calibrator = self.calibrator.get_or_insert_with(|| {
+                brewster_render::Renderer::new(0).expect("a thread pool for calibration")
+            });
+            for &f in &need_cal {
+                let name = format!("{}_calibration", names[f]);
+                let fr = calibrator.render_view(&small, &small_views[f], &name)?;
+                let units: f64 = fr.cost.iter().map(|&c| c as f64 + BASE_COST as f64).sum();
+                if fr.stats.wall_s > 0.0 {
+                    let per_thread = units / fr.stats.wall_s / calibrator.threads().max(1) as f64;
+                    self.calib_speed.get_or_insert(per_thread);
+                }
                 let mut m = CostMap::uniform(fr.width, fr.height);
                 m.paste(&Region::full(fr.width, fr.height), &fr.cost);
                 self.costs.insert(f, m.upsample(w, h));
+                self.report.fields.push(FieldReport {
+                    name,
+                    calibration: true,
+                    regions: Vec::new(),
+                    wall_s: t.elapsed().as_secs_f64(),
+                    volume_bytes: 0,
+                    units,
+                    ideal_s: 0.0,
+                });
             }
         }
         let fields: Vec<usize> = (0..full_views.len()).collect();
@@ -454,10 +490,30 @@ impl Master {
                 regions: live,
                 wall_s: 0.0,
                 volume_bytes: 0,
+                units: 0.0,
+                ideal_s: 0.0,
             });
         }
-        let shipped_before: u64 = self.slaves.values().map(|s| s.report.volume_bytes).sum();
+        let shipped_before: u64 = self
+            .slaves
+            .values()
+            .map(|s| s.report.volume_bytes)
+            .sum::<u64>()
+            + self.gone.iter().map(|s| s.volume_bytes).sum::<u64>();
+        self.tiles.clear();
         self.schedule(&mut work, &mut tasks)?;
+        // Each slave's throughput on this run, and each field's ideal time from it.
+        let mut per_slave: HashMap<u32, (f64, f64)> = HashMap::new();
+        for &(_, s, u, t) in &self.tiles {
+            let e = per_slave.entry(s).or_default();
+            e.0 += u;
+            e.1 += t;
+        }
+        let throughput: f64 = per_slave
+            .values()
+            .filter(|(_, t)| *t > 0.0)
+            .map(|(u, t)| u / t)
+            .sum();
         let shipped: u64 = self
             .slaves
             .values()
@@ -466,9 +522,15 @@ impl Master {
             + self.gone.iter().map(|s| s.volume_bytes).sum::<u64>();
         let wall = start.elapsed().as_secs_f64();
         let per_field = shipped.saturating_sub(shipped_before) / field_reports.len().max(1) as u64;
-        for mut r in field_reports {
+        for (k, mut r) in field_reports.into_iter().enumerate() {
             r.wall_s = wall;
             r.volume_bytes = per_field;
+            r.units = self.tiles.iter().filter(|t| t.0 == k).map(|t| t.2).sum();
+            r.ideal_s = if throughput > 0.0 {
+                r.units / throughput
+            } else {
+                0.0
+            };
             self.report.fields.push(r);
         }
         // The measured costs become the next frame's prediction.
@@ -495,16 +557,8 @@ impl Master {
         let deadline_check = Duration::from_millis(50);
         loop {
             if tasks.iter().all(|t| t.done) {
-                // Attempts still running (cancelled duplicates) finish on their own; the
-                // slave stays busy until it reports, which `handle_outside` sees.
-                for (id, a) in attempts.drain() {
-                    if let Some(s) = self.slaves.get_mut(&a.slave) {
-                        if s.busy == Some(id) {
-                            s.busy = None;
-                            self.cancel(a.slave, id);
-                        }
-                    }
-                }
+                // Copies still running were cancelled when their task completed; each
+                // slave stays busy until it reports them, and then gets new work.
                 return Ok(());
             }
             self.dispatch_idle(work, tasks, &mut attempts)?;
@@ -578,7 +632,7 @@ impl Master {
                         let el = a.started.elapsed().as_secs_f64();
                         (a.task, tasks[a.task].predicted - el, el)
                     })
-                    .filter(|&(t, left, el)| left > 0.2 || el > 2.0 * tasks[t].predicted.max(0.05))
+                    .filter(|&(t, _, el)| el > 1.5 * tasks[t].predicted + 0.05)
                     .max_by(|a, b| a.1.total_cmp(&b.1))
                     .map(|(t, _, _)| t)
             };
@@ -647,7 +701,7 @@ impl Master {
                 let mut bytes = 0;
                 for &l in &layers {
                     let p = self.registry.slice(v.id, l, z)?;
-                    bytes += p.bytes() as u64;
+                    bytes += p.held;
                     packed.push((l, z, p));
                 }
                 add += bytes;
@@ -694,10 +748,9 @@ impl Master {
             for &l in &layers {
                 let mut chunk = Vec::new();
                 let mut bytes = 0;
-                for (pl, z, p) in packed.iter().filter(|(pl, _, _)| *pl == l) {
-                    let _ = pl;
-                    bytes += p.bytes();
-                    chunk.push((*z, (**p).clone()));
+                for (_, z, p) in packed.iter().filter(|(pl, _, _)| *pl == l) {
+                    bytes += p.wire.data.len();
+                    chunk.push((*z, p.wire.clone()));
                     if bytes >= CHUNK_BYTES {
                         out.push((
                             Message::Slices {
@@ -1016,6 +1069,7 @@ impl Master {
         f.stats.blocks_loaded += stats.blocks_loaded;
         f.stats.slices_read += stats.slices_read;
         let units: f64 = a.cost.iter().map(|&c| c as f64 + BASE_COST as f64).sum();
+        self.tiles.push((task.field, a.slave, units, stats.wall_s));
         if let Some(s) = self.slaves.get_mut(&a.slave) {
             s.report.tiles += 1;
             s.report.busy_s += stats.wall_s;

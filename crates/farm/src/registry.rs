@@ -4,7 +4,7 @@
 
 use crate::FarmError;
 use brewster_geometry::Shape;
-use brewster_protocol::{ObjectWire, SceneWire, VolumeWire, Voxels};
+use brewster_protocol::{Compressed, ObjectWire, SceneWire, VolumeWire, Voxels};
 use brewster_scene::{Scene, SliceSource};
 use std::collections::{HashMap, VecDeque};
 use std::hash::{Hash, Hasher};
@@ -83,8 +83,9 @@ impl Registry {
         })
     }
 
-    /// Slice `z` of layer `layer` of volume `id`, packed.
-    pub fn slice(&mut self, id: u64, layer: u8, z: u32) -> Result<Arc<Voxels>, FarmError> {
+    /// Slice `z` of layer `layer` of volume `id`, packed and compressed, with its
+    /// packed size (what the slave will hold).
+    pub fn slice(&mut self, id: u64, layer: u8, z: u32) -> Result<Arc<Slice>, FarmError> {
         if let Some(v) = self.cache.get(&(id, layer, z)) {
             return Ok(v);
         }
@@ -101,15 +102,27 @@ impl Registry {
         };
         let mut buf = Vec::with_capacity(src.info().slice_len());
         src.read_slice(z as usize, &mut buf)?;
-        let v = Arc::new(Voxels::pack(&buf));
+        let packed = Voxels::pack(&buf);
+        let v = Arc::new(Slice {
+            held: packed.bytes() as u64,
+            wire: Compressed::new(&packed),
+        });
         self.cache.put((id, layer, z), v.clone());
         Ok(v)
     }
 }
 
+/// A slice ready to ship.
+pub(crate) struct Slice {
+    /// Bytes the slave holds once it has it (packed, uncompressed).
+    pub held: u64,
+    /// What crosses the wire.
+    pub wire: Compressed,
+}
+
 /// Packed slices recently read, oldest dropped beyond a byte bound.
 struct SliceCache {
-    map: HashMap<(u64, u8, u32), Arc<Voxels>>,
+    map: HashMap<(u64, u8, u32), Arc<Slice>>,
     order: VecDeque<(u64, u8, u32)>,
     bytes: u64,
     limit: u64,
@@ -127,12 +140,12 @@ impl Default for SliceCache {
 }
 
 impl SliceCache {
-    fn get(&self, k: &(u64, u8, u32)) -> Option<Arc<Voxels>> {
+    fn get(&self, k: &(u64, u8, u32)) -> Option<Arc<Slice>> {
         self.map.get(k).cloned()
     }
 
-    fn put(&mut self, k: (u64, u8, u32), v: Arc<Voxels>) {
-        self.bytes += v.bytes() as u64;
+    fn put(&mut self, k: (u64, u8, u32), v: Arc<Slice>) {
+        self.bytes += v.wire.data.len() as u64;
         self.map.insert(k, v);
         self.order.push_back(k);
         while self.bytes > self.limit {
@@ -140,7 +153,7 @@ impl SliceCache {
                 break;
             };
             if let Some(v) = self.map.remove(&old) {
-                self.bytes -= v.bytes() as u64;
+                self.bytes -= v.wire.data.len() as u64;
             }
         }
     }

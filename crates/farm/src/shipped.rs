@@ -3,7 +3,7 @@
 //! did not ship cannot be read: the render fails and says so, it never guesses.
 
 use brewster_geometry::{Absent, Object, Shape};
-use brewster_protocol::{SceneWire, Voxels};
+use brewster_protocol::{Compressed, SceneWire, Voxels};
 use brewster_scene::{Scene, SceneObject, SliceSource, VolumeInfo, VolumeLayer};
 use brewster_volume::VolumeError;
 use std::collections::HashMap;
@@ -124,7 +124,7 @@ impl Store {
         &mut self,
         volume: u64,
         layer: u8,
-        slices: Vec<(u32, Voxels)>,
+        slices: Vec<(u32, Compressed)>,
     ) -> Result<(), StoreError> {
         let v = self
             .volumes
@@ -142,17 +142,19 @@ impl Store {
             volume,
             why: "store poisoned".into(),
         })?;
-        for (k, vox) in slices {
-            if k as usize >= info.dims[2] || vox.len() != info.slice_len() {
+        for (k, c) in slices {
+            if k as usize >= info.dims[2] {
                 return Err(StoreError::BadSlices {
                     volume,
-                    why: format!(
-                        "slice {k} of {} voxels does not fit {:?}",
-                        vox.len(),
-                        info.dims
-                    ),
+                    why: format!("slice {k} is outside the volume's {} slices", info.dims[2]),
                 });
             }
+            let vox = c
+                .decompress(info.slice_len())
+                .map_err(|why| StoreError::BadSlices {
+                    volume,
+                    why: format!("slice {k}: {why}"),
+                })?;
             map.insert(k, Arc::new(vox));
         }
         Ok(())

@@ -305,12 +305,20 @@ fn render_loop(mut renderer: Renderer, jobs: mpsc::Receiver<Work>, slowdown: f64
         let _span = tracing::info_span!("send_image", job = id).entered();
         let t = Instant::now();
         renderer.set_options(w.job.options.into());
-        let frame = renderer.render_region(&w.scene, &w.job.view, w.job.region, &w.job.name);
+        // A bug must cost the job, not the slave: a panic becomes a failed job the master
+        // re-issues elsewhere.
+        let frame = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+            renderer.render_region(&w.scene, &w.job.view, w.job.region, &w.job.name)
+        }));
         let compute = t.elapsed();
         let frame = match frame {
-            Ok(f) => f,
-            Err(e) => {
+            Ok(Ok(f)) => f,
+            Ok(Err(e)) => {
                 send_failed(&w.out, id, e.to_string());
+                continue;
+            }
+            Err(_) => {
+                send_failed(&w.out, id, "the renderer panicked on this region".into());
                 continue;
             }
         };

@@ -11,7 +11,7 @@ mod voxels;
 mod wire;
 
 pub use conn::{decode, encode, Conn, Io, Receiver, Sender};
-pub use voxels::Voxels;
+pub use voxels::{Compressed, Voxels};
 pub use wire::{ObjectWire, SceneWire, VolumeWire};
 
 use brewster_geometry::Shape;
@@ -152,7 +152,7 @@ pub enum Message {
         /// Layer.
         layer: u8,
         /// Slice index and voxels.
-        slices: Vec<(u32, Voxels)>,
+        slices: Vec<(u32, Compressed)>,
     },
     /// Master → slave: forget these slices (both layers) to stay in the memory budget.
     Drop {

@@ -77,6 +77,70 @@ impl Voxels {
     }
 }
 
+/// A packed slice, LZ4-compressed for the wire: scans are mostly air, and the master's
+/// link is the farm's bottleneck. Decompression is bounded by the slice size the
+/// receiver expects, never by a length the sender claims.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Compressed {
+    /// 0: u8, 1: i16, 2: u16, 3: f32.
+    pub kind: u8,
+    /// LZ4 block of the voxels' little-endian bytes.
+    pub data: Vec<u8>,
+}
+
+impl Compressed {
+    /// Compress packed voxels.
+    pub fn new(v: &Voxels) -> Compressed {
+        let (kind, raw): (u8, Vec<u8>) = match v {
+            Voxels::U8(x) => (0, x.clone()),
+            Voxels::I16(x) => (1, x.iter().flat_map(|v| v.to_le_bytes()).collect()),
+            Voxels::U16(x) => (2, x.iter().flat_map(|v| v.to_le_bytes()).collect()),
+            Voxels::F32(x) => (3, x.iter().flat_map(|v| v.to_le_bytes()).collect()),
+        };
+        Compressed {
+            kind,
+            data: lz4_flex::block::compress(&raw),
+        }
+    }
+
+    /// The voxels, which must be exactly `count` of them.
+    pub fn decompress(&self, count: usize) -> Result<Voxels, String> {
+        let width = match self.kind {
+            0 => 1,
+            1 | 2 => 2,
+            3 => 4,
+            k => return Err(format!("unknown voxel kind {k}")),
+        };
+        let raw = lz4_flex::block::decompress(&self.data, count * width)
+            .map_err(|e| format!("corrupt slice: {e}"))?;
+        if raw.len() != count * width {
+            return Err(format!(
+                "slice holds {} bytes, expected {}",
+                raw.len(),
+                count * width
+            ));
+        }
+        Ok(match self.kind {
+            0 => Voxels::U8(raw),
+            1 => Voxels::I16(
+                raw.chunks_exact(2)
+                    .map(|b| i16::from_le_bytes([b[0], b[1]]))
+                    .collect(),
+            ),
+            2 => Voxels::U16(
+                raw.chunks_exact(2)
+                    .map(|b| u16::from_le_bytes([b[0], b[1]]))
+                    .collect(),
+            ),
+            _ => Voxels::F32(
+                raw.chunks_exact(4)
+                    .map(|b| f32::from_le_bytes([b[0], b[1], b[2], b[3]]))
+                    .collect(),
+            ),
+        })
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -89,6 +153,25 @@ mod tests {
         assert!(matches!(Voxels::pack(&[0.0, 65535.0]), Voxels::U16(_)));
         assert!(matches!(Voxels::pack(&[0.5]), Voxels::F32(_)));
         assert!(matches!(Voxels::pack(&[-0.0]), Voxels::F32(_)));
+    }
+
+    #[test]
+    fn compression_round_trips_and_refuses_the_wrong_size() {
+        for v in [
+            Voxels::U8(vec![0, 0, 0, 7, 255]),
+            Voxels::I16(vec![-1024, 0, 3071]),
+            Voxels::U16(vec![0, 65535]),
+            Voxels::F32(vec![0.5, -1.25]),
+        ] {
+            let c = Compressed::new(&v);
+            assert_eq!(c.decompress(v.len()).unwrap(), v);
+            assert!(c.decompress(v.len() + 1).is_err());
+        }
+        let junk = Compressed {
+            kind: 0,
+            data: vec![0xff; 40],
+        };
+        assert!(junk.decompress(1 << 20).is_err());
     }
 
     proptest! {

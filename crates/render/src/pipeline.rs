@@ -37,6 +37,11 @@ pub struct ScanOptions {
 /// find empty space, thick enough that the per-block overhead stays small.
 const IN_CORE_BLOCK_SLICES: usize = 16;
 
+/// Slices per block of a slave's region: thinner than in core, because a region's
+/// blocks are shipped over the network and a thinner block wastes less at the region's
+/// edges.
+const PART_BLOCK_SLICES: usize = 4;
+
 /// Renders frames; keeps what Global_Update built so later frames can reuse it.
 pub struct Renderer {
     pool: rayon::ThreadPool,
@@ -318,7 +323,7 @@ fn scan_plan(
     };
     let in_core = in_core && !part;
     let gaps = if part && o.block_slices.is_none() {
-        gaps.min(IN_CORE_BLOCK_SLICES - 1)
+        gaps.min(PART_BLOCK_SLICES - 1)
     } else {
         gaps
     };
@@ -484,9 +489,11 @@ fn scan_data(
             if !footprints[j].all.meets(&pass) {
                 continue;
             }
+            // Voxels are read only where the block's slab of the volume is seen; where
+            // the pass sees only its bucket's objects the block runs without them.
             let window = match (vol, full, layer) {
                 (Some(_), Some(f), _) => Some(f),
-                (Some(v), None, Some(l)) => {
+                (Some(v), None, Some(l)) if footprints[j].vol.meets(&pass) => {
                     let (z0, z1) = plan.window(j, v.info.dims[2]);
                     resident.load(l.source.as_ref(), l.labels.as_deref(), z0, z1)?;
                     Some(&resident.window)
@@ -785,7 +792,7 @@ pub fn region_needs(
                 let nz = v.info.dims[2];
                 let mut seen = vec![false; nz];
                 for (j, f) in footprints.iter().enumerate() {
-                    if f.all.meets(r) {
+                    if f.vol.meets(r) {
                         let (z0, z1) = plan.window(j, nz);
                         seen[z0..=z1].iter_mut().for_each(|s| *s = true);
                     }

@@ -16,7 +16,7 @@ pub enum StageState {
 }
 
 /// Every stage name of DESIGN §2, in pipeline order (snake_case, as in the stats).
-pub const STAGES: [&str; 13] = [
+pub const STAGES: [&str; 14] = [
     "global_update",
     "global_relocate",
     "global_startup",
@@ -28,6 +28,7 @@ pub const STAGES: [&str; 13] = [
     "block_and_bucket_management",
     "hybrid_scanning",
     "z_buffer_terminated",
+    "send_image",
     "write_image",
     "global_cleanup",
 ];

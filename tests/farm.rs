@@ -1,0 +1,425 @@
+//! The farm end to end, with real processes on loopback (DESIGN §5): farm renders are
+//! byte-identical to `brewster render`; a slave killed mid-animation and a master killed
+//! and restarted lose no frame and change no byte; a slave without the token is refused;
+//! hostile frames close only their own connection. Every wait is for an event (a line,
+//! a file, an exit) with a deadline.
+
+use std::io::{BufRead, BufReader, Read, Write};
+use std::net::{SocketAddr, TcpStream};
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Output, Stdio};
+use std::sync::mpsc;
+use std::time::{Duration, Instant};
+
+const EXE: &str = env!("CARGO_BIN_EXE_brewster");
+
+fn root() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../..")
+}
+
+fn orbit() -> String {
+    root()
+        .join("scenes/orbit.rhai")
+        .to_string_lossy()
+        .into_owned()
+}
+
+fn run(args: &[&str]) -> Output {
+    let o = Command::new(EXE).args(args).output().expect("run brewster");
+    assert!(
+        o.status.success(),
+        "brewster {args:?} failed: {}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    o
+}
+
+/// A child process killed when the test ends, whatever happens.
+struct Proc {
+    child: Child,
+    lines: mpsc::Receiver<String>,
+}
+
+impl Drop for Proc {
+    fn drop(&mut self) {
+        let _ = self.child.kill();
+        let _ = self.child.wait();
+    }
+}
+
+fn spawn(args: &[&str]) -> Proc {
+    let mut child = Command::new(EXE)
+        .args(args)
+        .env("BREWSTER_LOG", "info")
+        .stdin(Stdio::null())
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("start brewster");
+    let err = child.stderr.take().expect("stderr");
+    let (tx, rx) = mpsc::channel();
+    std::thread::spawn(move || {
+        for line in BufReader::new(err).lines().map_while(Result::ok) {
+            if tx.send(line).is_err() {
+                break;
+            }
+        }
+    });
+    Proc { child, lines: rx }
+}
+
+impl Proc {
+    /// Wait for a stderr line containing `pat`; returns it.
+    fn line(&self, pat: &str, limit: Duration) -> String {
+        let deadline = Instant::now() + limit;
+        loop {
+            let left = deadline.saturating_duration_since(Instant::now());
+            match self.lines.recv_timeout(left) {
+                Ok(l) if l.contains(pat) => return l,
+                Ok(_) => {}
+                Err(_) => panic!("no line with {pat:?} within {limit:?}"),
+            }
+        }
+    }
+
+    /// Wait for the process to exit; returns its status and the rest of its stderr.
+    fn exit(&mut self, limit: Duration) -> (std::process::ExitStatus, String) {
+        let deadline = Instant::now() + limit;
+        let mut text = String::new();
+        loop {
+            while let Ok(l) = self.lines.try_recv() {
+                text.push_str(&l);
+                text.push('\n');
+            }
+            if let Some(s) = self.child.try_wait().expect("wait") {
+                // Collect what is left of stderr.
+                while let Ok(l) = self.lines.recv_timeout(Duration::from_millis(200)) {
+                    text.push_str(&l);
+                    text.push('\n');
+                }
+                return (s, text);
+            }
+            assert!(
+                Instant::now() < deadline,
+                "process still running after {limit:?}:\n{text}"
+            );
+            // Polling a child's exit status: there is no portable blocking wait with a
+            // timeout.
+            std::thread::sleep(Duration::from_millis(20));
+        }
+    }
+}
+
+/// Start a master on an ephemeral loopback port; returns it and its address.
+fn master(args: &[&str]) -> (Proc, SocketAddr) {
+    let mut all = vec!["master", "--listen", "127.0.0.1:0"];
+    all.extend_from_slice(args);
+    let p = spawn(&all);
+    let line = p.line("master listening on", Duration::from_secs(30));
+    let addr = line.rsplit(' ').next().unwrap().parse().expect("address");
+    (p, addr)
+}
+
+fn slave(addr: SocketAddr, extra: &[&str]) -> Proc {
+    let a = addr.to_string();
+    let mut all = vec!["slave", "--connect", a.as_str(), "--threads", "1"];
+    all.extend_from_slice(extra);
+    spawn(&all)
+}
+
+/// Wait for a file to appear.
+fn wait_file(p: &Path, limit: Duration) {
+    let deadline = Instant::now() + limit;
+    while !p.exists() {
+        assert!(
+            Instant::now() < deadline,
+            "{} did not appear within {limit:?}",
+            p.display()
+        );
+        std::thread::sleep(Duration::from_millis(10)); // polling for the file
+    }
+}
+
+fn same_files(a: &Path, b: &Path, names: &[String]) {
+    for n in names {
+        let x = std::fs::read(a.join(n)).unwrap_or_else(|e| panic!("{}: {e}", a.join(n).display()));
+        let y = std::fs::read(b.join(n)).unwrap_or_else(|e| panic!("{}: {e}", b.join(n).display()));
+        assert!(
+            x == y,
+            "{n} differs between {} and {}",
+            a.display(),
+            b.display()
+        );
+    }
+}
+
+fn frames(a: usize, b: usize) -> Vec<String> {
+    (a..=b).map(|i| format!("orbit-{i:02}.png")).collect()
+}
+
+fn token_file(dir: &Path, name: &str, text: &str) -> String {
+    let p = dir.join(name);
+    std::fs::write(&p, text).unwrap();
+    p.to_string_lossy().into_owned()
+}
+
+#[test]
+fn farm_renders_with_one_two_and_three_slaves_are_byte_identical_mono_and_stereo() {
+    let t = tempfile::tempdir().unwrap();
+    let o = orbit();
+    let size = ["--width", "96", "--height", "72", "--frames", "0..2"];
+    for (tag, extra) in [
+        ("mono", vec![]),
+        ("stereo", vec!["--stereo", "side-by-side"]),
+        ("separate", vec!["--stereo", "separate"]),
+    ] {
+        let reference = t.path().join(format!("ref-{tag}"));
+        let r = reference.to_string_lossy().into_owned();
+        let mut args = vec!["render", o.as_str(), "--out-dir", r.as_str()];
+        args.extend_from_slice(&size);
+        args.extend(extra.iter().copied());
+        run(&args);
+        let names: Vec<String> = if tag == "separate" {
+            (0..=2)
+                .flat_map(|i| {
+                    [
+                        format!("orbit-{i:02}_left.png"),
+                        format!("orbit-{i:02}_right.png"),
+                    ]
+                })
+                .collect()
+        } else {
+            frames(0, 2)
+        };
+        for n in [1, 2, 3] {
+            let out = t.path().join(format!("{tag}-{n}"));
+            let ns = n.to_string();
+            let od = out.to_string_lossy().into_owned();
+            let stats = t.path().join(format!("{tag}-{n}.json"));
+            let st = stats.to_string_lossy().into_owned();
+            let mut args = vec![
+                "cluster",
+                "--slaves",
+                ns.as_str(),
+                "--slave-threads",
+                "1",
+                o.as_str(),
+                "--out-dir",
+                od.as_str(),
+                "--stats-json",
+                st.as_str(),
+            ];
+            args.extend_from_slice(&size);
+            args.extend(extra.iter().copied());
+            run(&args);
+            same_files(&reference, &out, &names);
+            let doc: serde_json::Value =
+                serde_json::from_slice(&std::fs::read(&stats).unwrap()).unwrap();
+            let slaves = doc["farm"]["slaves"].as_array().unwrap();
+            assert_eq!(slaves.len(), n, "{doc}");
+            for s in slaves {
+                for key in ["bytes_received", "tiles", "busy_s"] {
+                    assert!(s[key].is_number(), "{key} missing: {s}");
+                }
+            }
+            // Each field of each frame lists the region every slave got.
+            let fields = doc["farm"]["fields"].as_array().unwrap();
+            let real: Vec<_> = fields
+                .iter()
+                .filter(|f| f["calibration"] == false)
+                .collect();
+            let per_frame = if tag == "mono" { 1 } else { 2 };
+            assert_eq!(real.len(), 3 * per_frame, "{doc}");
+            assert!(real
+                .iter()
+                .all(|f| f["regions"].as_array().unwrap().len() == n));
+        }
+    }
+}
+
+#[test]
+fn a_slave_killed_mid_animation_loses_no_frame_and_changes_no_byte() {
+    let t = tempfile::tempdir().unwrap();
+    let o = orbit();
+    let size = ["--width", "128", "--height", "96", "--frames", "0..11"];
+    let reference = t.path().join("ref");
+    let r = reference.to_string_lossy().into_owned();
+    let mut args = vec!["render", o.as_str(), "--out-dir", r.as_str()];
+    args.extend_from_slice(&size);
+    run(&args);
+
+    let out = t.path().join("farm");
+    let od = out.to_string_lossy().into_owned();
+    let stats = t.path().join("farm.json");
+    let st = stats.to_string_lossy().into_owned();
+    let mut margs = vec![
+        o.as_str(),
+        "--out-dir",
+        od.as_str(),
+        "--min-slaves",
+        "2",
+        "--heartbeat-timeout",
+        "3",
+        "--stats-json",
+        st.as_str(),
+    ];
+    margs.extend_from_slice(&size);
+    let (mut m, addr) = master(&margs);
+    // Slowed down so the animation is still running when one of them dies.
+    let mut victim = slave(addr, &["--slowdown", "4"]);
+    let _survivor = slave(addr, &["--slowdown", "4"]);
+    wait_file(&out.join("orbit-02.png"), Duration::from_secs(120));
+    victim.child.kill().unwrap();
+    let _ = victim.child.wait();
+    let (status, log) = m.exit(Duration::from_secs(300));
+    assert!(status.success(), "master failed:\n{log}");
+    same_files(&reference, &out, &frames(0, 11));
+    assert!(!out
+        .join("orbit-11.png")
+        .metadata()
+        .unwrap()
+        .permissions()
+        .readonly());
+    let doc: serde_json::Value = serde_json::from_slice(&std::fs::read(&stats).unwrap()).unwrap();
+    let lost = doc["farm"]["slaves"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .filter(|s| s["connected"] == false)
+        .count();
+    assert_eq!(lost, 1, "{doc}");
+    assert!(log.contains("slave lost"), "{log}");
+}
+
+#[test]
+fn a_restarted_master_skips_the_frames_it_finished() {
+    let t = tempfile::tempdir().unwrap();
+    let o = orbit();
+    let size = ["--width", "128", "--height", "96", "--frames", "0..9"];
+    let reference = t.path().join("ref");
+    let r = reference.to_string_lossy().into_owned();
+    let mut args = vec!["render", o.as_str(), "--out-dir", r.as_str()];
+    args.extend_from_slice(&size);
+    run(&args);
+
+    let out = t.path().join("farm");
+    let od = out.to_string_lossy().into_owned();
+    let mut margs = vec![o.as_str(), "--out-dir", od.as_str()];
+    margs.extend_from_slice(&size);
+    let (mut m, addr) = master(&margs);
+    let _s = slave(addr, &["--slowdown", "4", "--max-attempts", "100"]);
+    wait_file(&out.join("orbit-03.png"), Duration::from_secs(120));
+    m.child.kill().unwrap();
+    let _ = m.child.wait();
+    let manifest: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(out.join(".brewster-manifest.json")).unwrap())
+            .unwrap();
+    let done: Vec<String> = manifest.as_object().unwrap().keys().cloned().collect();
+    assert!(done.len() >= 3 && done.len() < 10, "{done:?}");
+    let stamp = |n: &str| {
+        out.join(format!("{n}.png"))
+            .metadata()
+            .unwrap()
+            .modified()
+            .unwrap()
+    };
+    let before: Vec<_> = done.iter().map(|n| stamp(n)).collect();
+
+    // The same command again, on the same port: the slave reconnects by itself.
+    let stats = t.path().join("second.json");
+    let st = stats.to_string_lossy().into_owned();
+    let a = addr.to_string();
+    let mut again = vec![
+        "master",
+        "--listen",
+        a.as_str(),
+        "--stats-json",
+        st.as_str(),
+    ];
+    again.extend_from_slice(&margs);
+    let mut m2 = spawn(&again);
+    let (status, log) = m2.exit(Duration::from_secs(300));
+    assert!(status.success(), "second master failed:\n{log}");
+    same_files(&reference, &out, &frames(0, 9));
+    let after: Vec<_> = done.iter().map(|n| stamp(n)).collect();
+    assert_eq!(before, after, "finished frames were rewritten");
+    let doc: serde_json::Value = serde_json::from_slice(&std::fs::read(&stats).unwrap()).unwrap();
+    let rendered: Vec<&str> = doc["frames"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|f| f["name"].as_str().unwrap())
+        .collect();
+    assert!(
+        rendered.iter().all(|n| !done.iter().any(|d| d == n)),
+        "{rendered:?} re-renders {done:?}"
+    );
+    assert_eq!(rendered.len() + done.len(), 10);
+}
+
+#[test]
+fn a_slave_without_the_token_is_refused_and_hostile_frames_close_only_their_connection() {
+    let t = tempfile::tempdir().unwrap();
+    let o = orbit();
+    let good = token_file(t.path(), "good", "correct horse battery staple\n");
+    let bad = token_file(t.path(), "bad", "guess");
+    let size = ["--width", "64", "--height", "48", "--frames", "0..1"];
+    let reference = t.path().join("ref");
+    let r = reference.to_string_lossy().into_owned();
+    let mut args = vec!["render", o.as_str(), "--out-dir", r.as_str()];
+    args.extend_from_slice(&size);
+    run(&args);
+
+    let out = t.path().join("farm");
+    let od = out.to_string_lossy().into_owned();
+    let mut margs = vec![
+        o.as_str(),
+        "--out-dir",
+        od.as_str(),
+        "--token-file",
+        good.as_str(),
+    ];
+    margs.extend_from_slice(&size);
+    let (mut m, addr) = master(&margs);
+
+    // Wrong token: refused, non-zero exit, and it says why.
+    let mut intruder = slave(addr, &["--token-file", bad.as_str(), "--max-attempts", "1"]);
+    let (status, log) = intruder.exit(Duration::from_secs(60));
+    assert!(!status.success());
+    assert!(log.contains("token"), "{log}");
+    // No token at all: refused too.
+    let mut anon = slave(addr, &["--max-attempts", "1"]);
+    let (status, _) = anon.exit(Duration::from_secs(60));
+    assert!(!status.success());
+
+    // A huge length, then a garbled body: each connection is closed, the master stays.
+    let closed = |bytes: &[u8]| {
+        let mut s = TcpStream::connect(addr).unwrap();
+        s.set_read_timeout(Some(Duration::from_secs(30))).unwrap();
+        s.write_all(bytes).unwrap();
+        let mut buf = [0u8; 64];
+        loop {
+            match s.read(&mut buf) {
+                Ok(0) => return true,
+                Ok(_) => continue, // e.g. a Refused message first
+                Err(e) if e.kind() == std::io::ErrorKind::ConnectionReset => return true,
+                Err(e) => panic!("connection not closed: {e}"),
+            }
+        }
+    };
+    assert!(closed(&u32::MAX.to_be_bytes()));
+    let mut junk = 12u32.to_be_bytes().to_vec();
+    junk.extend_from_slice(b"not bincode!");
+    assert!(closed(&junk));
+    // A connection that sends nothing stays open meanwhile; it does not hold anyone up.
+    let _silent = TcpStream::connect(addr).unwrap();
+
+    let _s = slave(addr, &["--token-file", good.as_str()]);
+    let (status, log) = m.exit(Duration::from_secs(120));
+    assert!(status.success(), "master failed:\n{log}");
+    same_files(&reference, &out, &frames(0, 1));
+    assert!(
+        log.contains("authentication failed") || log.contains("refused"),
+        "{log}"
+    );
+}
