@@ -423,3 +423,31 @@ fn a_slave_without_the_token_is_refused_and_hostile_frames_close_only_their_conn
         "{log}"
     );
 }
+
+#[test]
+fn four_slaves_are_shipped_about_one_volume_not_four() {
+    let t = tempfile::tempdir().unwrap();
+    let scene = root().join("scenes/side.rhai").to_string_lossy().into_owned();
+    let out = t.path().join("out");
+    let od = out.to_string_lossy().into_owned();
+    let stats = t.path().join("s.json");
+    let st = stats.to_string_lossy().into_owned();
+    run(&[
+        "cluster", "--slaves", "4", "--slave-threads", "1", scene.as_str(), "--out-dir", od.as_str(),
+        "--stats-json", st.as_str(), "--width", "160", "--height", "160",
+    ]);
+    let reference = t.path().join("ref.png");
+    run(&["render", scene.as_str(), "-o", reference.to_str().unwrap(), "--width", "160", "--height", "160"]);
+    assert_eq!(std::fs::read(&reference).unwrap(), std::fs::read(out.join("side.png")).unwrap());
+    let doc: serde_json::Value = serde_json::from_slice(&std::fs::read(&stats).unwrap()).unwrap();
+    let slaves = doc["farm"]["slaves"].as_array().unwrap();
+    assert_eq!(slaves.len(), 4);
+    // The phantom: 96 × 118 × 124 float voxels.
+    let (nz, bytes) = (124.0, 96.0 * 118.0 * 124.0 * 4.0);
+    let slices: f64 = slaves.iter().map(|s| s["distinct_slices"].as_f64().unwrap()).sum();
+    let wire: f64 = slaves.iter().map(|s| s["volume_bytes"].as_f64().unwrap()).sum();
+    assert!(slices < 1.5 * nz, "{slices} slices shipped for {nz}: {doc}");
+    assert!(wire < 1.5 * bytes, "{wire} bytes shipped for a {bytes}-byte volume");
+    // Every slave got a part of the volume, none all of it.
+    assert!(slaves.iter().all(|s| s["distinct_slices"].as_f64().unwrap() < nz));
+}
