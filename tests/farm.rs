@@ -427,27 +427,160 @@ fn a_slave_without_the_token_is_refused_and_hostile_frames_close_only_their_conn
 #[test]
 fn four_slaves_are_shipped_about_one_volume_not_four() {
     let t = tempfile::tempdir().unwrap();
-    let scene = root().join("scenes/side.rhai").to_string_lossy().into_owned();
+    let scene = root()
+        .join("scenes/side.rhai")
+        .to_string_lossy()
+        .into_owned();
     let out = t.path().join("out");
     let od = out.to_string_lossy().into_owned();
     let stats = t.path().join("s.json");
     let st = stats.to_string_lossy().into_owned();
     run(&[
-        "cluster", "--slaves", "4", "--slave-threads", "1", scene.as_str(), "--out-dir", od.as_str(),
-        "--stats-json", st.as_str(), "--width", "160", "--height", "160",
+        "cluster",
+        "--slaves",
+        "4",
+        "--slave-threads",
+        "1",
+        scene.as_str(),
+        "--out-dir",
+        od.as_str(),
+        "--stats-json",
+        st.as_str(),
+        "--width",
+        "160",
+        "--height",
+        "160",
     ]);
     let reference = t.path().join("ref.png");
-    run(&["render", scene.as_str(), "-o", reference.to_str().unwrap(), "--width", "160", "--height", "160"]);
-    assert_eq!(std::fs::read(&reference).unwrap(), std::fs::read(out.join("side.png")).unwrap());
+    run(&[
+        "render",
+        scene.as_str(),
+        "-o",
+        reference.to_str().unwrap(),
+        "--width",
+        "160",
+        "--height",
+        "160",
+    ]);
+    assert_eq!(
+        std::fs::read(&reference).unwrap(),
+        std::fs::read(out.join("side.png")).unwrap()
+    );
     let doc: serde_json::Value = serde_json::from_slice(&std::fs::read(&stats).unwrap()).unwrap();
     let slaves = doc["farm"]["slaves"].as_array().unwrap();
     assert_eq!(slaves.len(), 4);
     // The phantom: 96 × 118 × 124 float voxels.
     let (nz, bytes) = (124.0, 96.0 * 118.0 * 124.0 * 4.0);
-    let slices: f64 = slaves.iter().map(|s| s["distinct_slices"].as_f64().unwrap()).sum();
-    let wire: f64 = slaves.iter().map(|s| s["volume_bytes"].as_f64().unwrap()).sum();
+    let slices: f64 = slaves
+        .iter()
+        .map(|s| s["distinct_slices"].as_f64().unwrap())
+        .sum();
+    let wire: f64 = slaves
+        .iter()
+        .map(|s| s["volume_bytes"].as_f64().unwrap())
+        .sum();
     assert!(slices < 1.5 * nz, "{slices} slices shipped for {nz}: {doc}");
-    assert!(wire < 1.5 * bytes, "{wire} bytes shipped for a {bytes}-byte volume");
+    assert!(
+        wire < 1.5 * bytes,
+        "{wire} bytes shipped for a {bytes}-byte volume"
+    );
     // Every slave got a part of the volume, none all of it.
-    assert!(slaves.iter().all(|s| s["distinct_slices"].as_f64().unwrap() < nz));
+    assert!(slaves
+        .iter()
+        .all(|s| s["distinct_slices"].as_f64().unwrap() < nz));
+}
+
+#[test]
+fn tls_farm_renders_identically_and_unsafe_binds_are_refused() {
+    let t = tempfile::tempdir().unwrap();
+    let o = orbit();
+    let certs = t.path().join("certs");
+    let cd = certs.to_string_lossy().into_owned();
+    run(&[
+        "tls-cert",
+        "--out-dir",
+        cd.as_str(),
+        "--name",
+        "localhost",
+        "--name",
+        "127.0.0.1",
+    ]);
+    let (cert, key) = (certs.join("cert.pem"), certs.join("key.pem"));
+    #[cfg(unix)]
+    {
+        use std::os::unix::fs::PermissionsExt;
+        assert_eq!(key.metadata().unwrap().permissions().mode() & 0o777, 0o600);
+    }
+    let size = ["--width", "64", "--height", "48", "--frames", "0..1"];
+    let reference = t.path().join("ref");
+    let r = reference.to_string_lossy().into_owned();
+    let mut args = vec!["render", o.as_str(), "--out-dir", r.as_str()];
+    args.extend_from_slice(&size);
+    run(&args);
+
+    let out = t.path().join("tls");
+    let od = out.to_string_lossy().into_owned();
+    let (c, k) = (
+        cert.to_string_lossy().into_owned(),
+        key.to_string_lossy().into_owned(),
+    );
+    let mut margs = vec![
+        o.as_str(),
+        "--out-dir",
+        od.as_str(),
+        "--tls-cert",
+        c.as_str(),
+        "--tls-key",
+        k.as_str(),
+    ];
+    margs.extend_from_slice(&size);
+    let (mut m, addr) = master(&margs);
+    // A plain-TCP client cannot talk to a TLS master.
+    let mut plain = slave(addr, &["--max-attempts", "1", "--heartbeat-timeout", "2"]);
+    let (status, _) = plain.exit(Duration::from_secs(60));
+    assert!(!status.success());
+    let port = addr.port().to_string();
+    let host = format!("localhost:{port}");
+    let _s = spawn(&[
+        "slave",
+        "--connect",
+        host.as_str(),
+        "--tls-ca",
+        c.as_str(),
+        "--threads",
+        "1",
+    ]);
+    let (status, log) = m.exit(Duration::from_secs(120));
+    assert!(status.success(), "TLS master failed:\n{log}");
+    same_files(&reference, &out, &frames(0, 1));
+
+    // Off loopback: no token → refused; a token but neither TLS nor --insecure → refused.
+    let e = Command::new(EXE)
+        .args(["master", "--listen", "0.0.0.0:0", o.as_str()])
+        .output()
+        .unwrap();
+    assert!(!e.status.success());
+    assert!(
+        String::from_utf8_lossy(&e.stderr).contains("without a token"),
+        "{}",
+        String::from_utf8_lossy(&e.stderr)
+    );
+    let tok = token_file(t.path(), "tok", "s3cret");
+    let e = Command::new(EXE)
+        .args([
+            "master",
+            "--listen",
+            "0.0.0.0:0",
+            "--token-file",
+            tok.as_str(),
+            o.as_str(),
+        ])
+        .output()
+        .unwrap();
+    assert!(!e.status.success());
+    assert!(
+        String::from_utf8_lossy(&e.stderr).contains("plain TCP"),
+        "{}",
+        String::from_utf8_lossy(&e.stderr)
+    );
 }

@@ -2,6 +2,7 @@
 //! turns inputs into a scene, runs the renderer and writes files; every error leaves as
 //! one line on stderr with a non-zero exit code.
 
+mod config;
 mod farm;
 
 use anyhow::{bail, Context, Result};
@@ -26,6 +27,7 @@ use std::sync::Arc;
 #[command(
     name = "brewster",
     version,
+    args_override_self = true,
     about = "Hybrid volume + geometry ray caster and render farm"
 )]
 struct Cli {
@@ -196,7 +198,18 @@ fn main() -> ExitCode {
         .with_writer(std::io::stderr)
         .with_target(false)
         .init();
-    let cli = Cli::parse();
+    let args = match config::expand(std::env::args_os().collect()) {
+        Ok(a) => a,
+        Err(e) => {
+            eprintln!("brewster: error: {e:#}");
+            return ExitCode::FAILURE;
+        }
+    };
+    let cli = Cli::parse_from(args);
+    // Deployment files are checked by parsing their command lines (tests/deploy.rs).
+    if std::env::var_os("BREWSTER_PARSE_ONLY").is_some() {
+        return ExitCode::SUCCESS;
+    }
     let result = match cli.command {
         Command::Render(args) => render(args),
         Command::Master(args) => farm::master(args),

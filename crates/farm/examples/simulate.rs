@@ -64,7 +64,13 @@ fn main() {
                 let r = brewster_farm::partition::partition(&map, &ones, Axis::Rows);
                 r.iter()
                     .zip(speeds.iter().zip(&lat))
-                    .map(|(r, (&v, &l))| if r.pixels() == 0 { 0.0 } else { l + map.sum(r) / v })
+                    .map(|(r, (&v, &l))| {
+                        if r.pixels() == 0 {
+                            0.0
+                        } else {
+                            l + map.sum(r) / v
+                        }
+                    })
                     .fold(0.0, f64::max)
             };
             // Partition with speeds known only within ±20 %, run at the true speeds.
@@ -77,7 +83,13 @@ fn main() {
                 let r = brewster_farm::partition::partition(&map, &est, Axis::Rows);
                 r.iter()
                     .zip(speeds.iter().zip(&lat))
-                    .map(|(r, (&v, &l))| if r.pixels() == 0 { 0.0 } else { l + map.sum(r) / v })
+                    .map(|(r, (&v, &l))| {
+                        if r.pixels() == 0 {
+                            0.0
+                        } else {
+                            l + map.sum(r) / v
+                        }
+                    })
                     .fold(0.0, f64::max)
             };
             println!(
