@@ -946,10 +946,8 @@ impl Master {
             Message::Rows {
                 job,
                 y0,
-                color,
-                alpha,
-                depth,
-                cost,
+                rows,
+                data,
             } => {
                 let Some(a) = attempts.get_mut(&job).filter(|a| a.slave == id) else {
                     if s.busy == Some(job) {
@@ -964,29 +962,34 @@ impl Master {
                 }
                 let r = tasks[a.task].region;
                 let wpx = r.width() as usize;
-                let n = color.len();
-                let rows = n / wpx.max(1);
-                let ok = n % wpx == 0
-                    && rows > 0
-                    && alpha.len() == n
-                    && depth.len() == n
-                    && cost.len() == n
-                    && (y0 as usize + rows) <= r.height() as usize
-                    && a.rows[y0 as usize..y0 as usize + rows].iter().all(|x| !x);
-                if !ok {
+                let (y0, rows) = (y0 as usize, rows as usize);
+                let fits = rows > 0
+                    && y0 + rows <= r.height() as usize
+                    && a.rows[y0..y0 + rows].iter().all(|x| !x);
+                let n = rows * wpx;
+                let unpacked = if fits {
+                    brewster_protocol::rows::unpack_rows(&data, n).ok()
+                } else {
+                    None
+                };
+                let Some(brewster_protocol::rows::Rows {
+                    color,
+                    alpha,
+                    depth,
+                    cost,
+                }) = unpacked
+                else {
                     self.fail(job, "malformed rows", tasks, attempts);
                     return Ok(());
-                }
-                let at = y0 as usize * wpx;
+                };
+                let at = y0 * wpx;
                 for (i, c) in color.iter().enumerate() {
                     a.color[at + i] = Vec3::from_array(*c);
                 }
                 a.alpha[at..at + n].copy_from_slice(&alpha);
                 a.depth[at..at + n].copy_from_slice(&depth);
                 a.cost[at..at + n].copy_from_slice(&cost);
-                a.rows[y0 as usize..y0 as usize + rows]
-                    .iter_mut()
-                    .for_each(|x| *x = true);
+                a.rows[y0..y0 + rows].iter_mut().for_each(|x| *x = true);
             }
             Message::Done { job, stats } => {
                 if s.busy == Some(job) {

@@ -344,15 +344,19 @@ fn render_loop(mut renderer: Renderer, jobs: mpsc::Receiver<Work>, slowdown: f64
         while y < frame.height as usize {
             let n = rows_per.min(frame.height as usize - y);
             let (a, b) = (y * width, (y + n) * width);
+            let color: Vec<[f32; 3]> = frame.color[a..b].iter().map(|c| c.to_array()).collect();
             send(
                 &w.out,
                 &Message::Rows {
                     job: id,
                     y0: y as u32,
-                    color: frame.color[a..b].iter().map(|c| c.to_array()).collect(),
-                    alpha: frame.alpha[a..b].to_vec(),
-                    depth: frame.depth[a..b].to_vec(),
-                    cost: frame.cost[a..b].to_vec(),
+                    rows: n as u32,
+                    data: brewster_protocol::rows::pack_rows(
+                        &color,
+                        &frame.alpha[a..b],
+                        &frame.depth[a..b],
+                        &frame.cost[a..b],
+                    ),
                 },
             );
             y += n;

@@ -6,6 +6,7 @@
 
 mod conn;
 pub mod handshake;
+pub mod rows;
 pub mod tls;
 mod voxels;
 mod wire;
@@ -177,20 +178,17 @@ pub enum Message {
     },
     /// Master → slave: the render is over; exit.
     Shutdown,
-    /// Slave → master: rendered rows of a job's region, from its row `y0` (relative).
+    /// Slave → master: rendered rows of a job's region, from its row `y0` (relative),
+    /// packed by [`rows::pack_rows`].
     Rows {
         /// The job.
         job: u64,
         /// First row of this chunk, relative to the region.
         y0: u32,
-        /// Linear RGB per pixel.
-        color: Vec<[f32; 3]>,
-        /// Coverage.
-        alpha: Vec<f32>,
-        /// Depth.
-        depth: Vec<f32>,
-        /// Work units (the cost map).
-        cost: Vec<u32>,
+        /// Rows in this chunk.
+        rows: u32,
+        /// Colour, coverage, depth and cost, compressed.
+        data: Vec<u8>,
     },
     /// Slave → master: all rows of a job were sent.
     Done {

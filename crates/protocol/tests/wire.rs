@@ -32,13 +32,17 @@ fn pair() -> (Conn, Conn) {
 fn messages_round_trip_through_frames() {
     rt().block_on(async {
         let (mut a, mut b) = pair();
+        let data = brewster_protocol::rows::pack_rows(
+            &[[0.25, 0.5, 1.0]; 10],
+            &[0.5; 10],
+            &[f32::INFINITY; 10],
+            &[9; 10],
+        );
         let m = Message::Rows {
             job: 7,
             y0: 3,
-            color: vec![[0.25, 0.5, 1.0]; 10],
-            alpha: vec![0.5; 10],
-            depth: vec![f32::INFINITY; 10],
-            cost: vec![9; 10],
+            rows: 2,
+            data,
         };
         let sent = a.send(&m).await.unwrap();
         let (got, n) = b.recv().await.unwrap();
@@ -47,13 +51,13 @@ fn messages_round_trip_through_frames() {
             Message::Rows {
                 job,
                 y0,
-                color,
-                depth,
-                ..
+                rows,
+                data,
             } => {
+                let r = brewster_protocol::rows::unpack_rows(&data, 10).unwrap();
                 assert_eq!(
-                    (job, y0, color[9], depth[0]),
-                    (7, 3, [0.25, 0.5, 1.0], f32::INFINITY)
+                    (job, y0, rows, r.color[9], r.depth[0]),
+                    (7, 3, 2, [0.25, 0.5, 1.0], f32::INFINITY)
                 );
             }
             m => panic!("got {}", m.kind()),
@@ -104,10 +108,8 @@ fn messages_above_the_frame_limit_are_refused_on_send() {
     let m = Message::Rows {
         job: 1,
         y0: 0,
-        color: vec![],
-        alpha: vec![],
-        depth: vec![],
-        cost: vec![0; MAX_FRAME / 4 + 1],
+        rows: 1,
+        data: vec![0; MAX_FRAME + 1],
     };
     assert!(matches!(encode(&m), Err(WireError::TooBig(_))));
 }
