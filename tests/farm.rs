@@ -584,3 +584,72 @@ fn tls_farm_renders_identically_and_unsafe_binds_are_refused() {
         String::from_utf8_lossy(&e.stderr)
     );
 }
+
+#[test]
+fn a_peer_flooding_results_it_was_never_given_is_dropped_and_the_render_goes_on() {
+    use brewster_protocol::{handshake, Conn, Message, SlaveInfo};
+    let t = tempfile::tempdir().unwrap();
+    let o = orbit();
+    let good = token_file(t.path(), "good", "a shared secret");
+    let size = ["--width", "64", "--height", "48", "--frames", "0..1"];
+    let reference = t.path().join("ref");
+    let r = reference.to_string_lossy().into_owned();
+    let mut args = vec!["render", o.as_str(), "--out-dir", r.as_str()];
+    args.extend_from_slice(&size);
+    run(&args);
+    let out = t.path().join("farm");
+    let od = out.to_string_lossy().into_owned();
+    let mut margs = vec![
+        o.as_str(),
+        "--out-dir",
+        od.as_str(),
+        "--token-file",
+        good.as_str(),
+    ];
+    margs.extend_from_slice(&size);
+    let (mut m, addr) = master(&margs);
+
+    // A peer that knows the token, then floods results for jobs it never got.
+    let rt = tokio::runtime::Builder::new_current_thread()
+        .enable_all()
+        .build()
+        .unwrap();
+    let closed = rt.block_on(async {
+        let sock = tokio::net::TcpStream::connect(addr).await.unwrap();
+        let mut c = Conn::new(Box::new(sock));
+        let info = SlaveInfo {
+            host: "rogue".into(),
+            threads: 1,
+            memory_bytes: 1 << 20,
+        };
+        handshake::join(&mut c, b"a shared secret", info)
+            .await
+            .unwrap();
+        for i in 0..200u64 {
+            let m = Message::Rows {
+                job: 1_000_000 + i,
+                y0: 0,
+                rows: 1,
+                data: vec![0; 16],
+            };
+            if c.send(&m).await.is_err() {
+                return true; // already cut off
+            }
+        }
+        // The master hangs up on it (whatever it sent before, e.g. a job).
+        let deadline = std::time::Duration::from_secs(30);
+        loop {
+            match tokio::time::timeout(deadline, c.recv()).await {
+                Ok(Ok(_)) => continue,
+                Ok(Err(_)) => return true,
+                Err(_) => return false,
+            }
+        }
+    });
+    assert!(closed, "the flooding peer was not disconnected");
+    let _s = slave(addr, &["--token-file", good.as_str()]);
+    let (status, log) = m.exit(Duration::from_secs(120));
+    assert!(status.success(), "master failed:\n{log}");
+    same_files(&reference, &out, &frames(0, 1));
+    assert!(log.contains("protocol violation"), "{log}");
+}

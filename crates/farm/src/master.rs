@@ -857,13 +857,18 @@ impl Master {
                 s.last_seen = Instant::now();
                 match msg {
                     Message::Heartbeat => {}
+                    // The report of a copy cancelled when its region finished elsewhere.
                     Message::Done { job, .. } | Message::Failed { job, .. }
                         if s.busy == Some(job) =>
                     {
                         s.busy = None
                     }
-                    // Rows of a job already finished elsewhere.
-                    Message::Rows { .. } | Message::Done { .. } | Message::Failed { .. } => {}
+                    Message::Rows { job, .. } if s.busy == Some(job) => {}
+                    Message::Rows { job, .. }
+                    | Message::Done { job, .. }
+                    | Message::Failed { job, .. } => {
+                        self.violation(id, &format!("results for job {job}, which it is not doing"))
+                    }
                     m => self.violation(id, &format!("unexpected {} between frames", m.kind())),
                 }
             }
@@ -992,12 +997,13 @@ impl Master {
                 a.rows[y0..y0 + rows].iter_mut().for_each(|x| *x = true);
             }
             Message::Done { job, stats } => {
-                if s.busy == Some(job) {
+                let was_busy = s.busy == Some(job);
+                if was_busy {
                     s.busy = None;
                 }
                 let Some(a) = attempts.get(&job).filter(|a| a.slave == id) else {
-                    if !attempts.contains_key(&job) && job < self.next_job {
-                        return Ok(()); // an old cancelled copy
+                    if was_busy {
+                        return Ok(()); // a copy cancelled in an earlier field
                     }
                     self.violation(
                         id,
@@ -1020,7 +1026,8 @@ impl Master {
                 self.complete(a, stats, work, tasks, attempts);
             }
             Message::Failed { job, message } => {
-                if s.busy == Some(job) {
+                let was_busy = s.busy == Some(job);
+                if was_busy {
                     s.busy = None;
                 }
                 match attempts.get(&job) {
@@ -1028,7 +1035,14 @@ impl Master {
                         attempts.remove(&job);
                     }
                     Some(a) if a.slave == id => self.fail(job, &message, tasks, attempts),
-                    _ => {}
+                    _ if was_busy => {}
+                    _ => {
+                        self.violation(
+                            id,
+                            &format!("a failure of job {job}, which it was never given"),
+                        );
+                        self.orphan(id, tasks, attempts);
+                    }
                 }
             }
             m => {
@@ -1312,17 +1326,28 @@ async fn serve(
             }
         }
     });
-    let reason = loop {
-        match recv.recv().await {
-            Ok((msg, _)) => {
-                if events.send(Event::Msg { id, msg }).is_err() {
-                    break "master stopped".to_string();
+    let reader = async {
+        loop {
+            match recv.recv().await {
+                Ok((msg, _)) => {
+                    if events.send(Event::Msg { id, msg }).is_err() {
+                        break "master stopped".to_string();
+                    }
                 }
+                Err(e) => break e.to_string(),
             }
-            Err(e) => break e.to_string(),
         }
     };
-    writer.abort();
+    // The writer ends when the scheduler drops the slave (lost, or a protocol
+    // violation): then the reader is dropped too, and the socket closes.
+    let mut writer = writer;
+    let reason = tokio::select! {
+        r = reader => {
+            writer.abort();
+            r
+        }
+        _ = &mut writer => "dropped by the master".to_string(),
+    };
     let _ = events.send(Event::Lost { id, reason });
     Ok(())
 }

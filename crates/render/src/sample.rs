@@ -71,15 +71,17 @@ impl PreparedVolume {
         (v, c)
     }
 
-    /// World-space gradient of the scalar field at `q` (central differences of the
-    /// trilinear reconstruction, one voxel either side).
+    /// Gradient of the scalar field at `q` per voxel step along each axis (central
+    /// differences of the trilinear reconstruction, one voxel either side). Index space,
+    /// so that "flat" means the same at every world scale; the world-space direction is
+    /// this times `inv_spacing`.
     #[inline]
     pub fn gradient(&self, w: &Window, q: Vec3) -> Vec3 {
         let (d, z0) = (&w.data[..], w.z0);
         let gx = self.trilinear(d, z0, q + Vec3::X) - self.trilinear(d, z0, q - Vec3::X);
         let gy = self.trilinear(d, z0, q + Vec3::Y) - self.trilinear(d, z0, q - Vec3::Y);
         let gz = self.trilinear(d, z0, q + Vec3::Z) - self.trilinear(d, z0, q - Vec3::Z);
-        Vec3::new(gx, gy, gz) * self.inv_spacing * 0.5
+        Vec3::new(gx, gy, gz) * 0.5
     }
 
     /// True when the label volume, not the scalar, decides the material (boundaries

@@ -47,9 +47,16 @@ pub(crate) fn shade(
     c
 }
 
-/// A unit normal from a gradient, or `None` where the field is flat.
+/// A unit normal from an index-space gradient (value change per voxel step) and the
+/// volume's inverse spacing, or `None` where the field is flat. Flatness is judged per
+/// voxel, so the same data is lit the same at every world scale.
 #[inline]
-pub(crate) fn normal_from_gradient(g: Vec3) -> Option<Vec3> {
+pub(crate) fn normal_from_gradient(g: Vec3, inv_spacing: Vec3) -> Option<Vec3> {
     let len = g.length();
-    (len > MIN_GRADIENT && len.is_finite()).then(|| -g / len)
+    if !(len > MIN_GRADIENT && len.is_finite()) {
+        return None;
+    }
+    // Scale before normalising so that neither huge nor tiny spacings over/underflow.
+    let world = (g / len) * (inv_spacing / inv_spacing.max_element());
+    world.try_normalize().map(|n| -n)
 }

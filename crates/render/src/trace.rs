@@ -613,7 +613,7 @@ impl Tracer<'_> {
             && self.ps.materials[ci.material as usize].phong
             && !self.ps.lights.is_empty();
         let normal = if lit {
-            normal_from_gradient(vol.gradient(w, q))
+            normal_from_gradient(vol.gradient(w, q), vol.inv_spacing)
         } else {
             None
         };
