@@ -85,7 +85,7 @@ pub(crate) struct RenderArgs {
     #[arg(long, value_name = "PATH")]
     stats_json: Option<PathBuf>,
     /// Volume sample distance in voxels (overrides the scene).
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true)]
     step: Option<f32>,
     /// Reconstruction between voxels: "trilinear" (scalar, then classify) or "nearest".
     #[arg(long, value_parser = ["trilinear", "nearest"])]
@@ -130,7 +130,7 @@ pub(crate) struct RenderArgs {
     #[arg(long)]
     linear: bool,
     /// Voxel spacing "X,Y,Z" replacing the file's.
-    #[arg(long, value_parser = parse_vec3)]
+    #[arg(long, value_parser = parse_spacing)]
     spacing: Option<Vec3>,
     /// Dimensions "X,Y,Z" of a headerless raw volume.
     #[arg(long, value_parser = parse_dims)]
@@ -183,6 +183,14 @@ fn parse_triple<T: std::str::FromStr + Copy>(s: &str, what: &str) -> Result<[T; 
 
 fn parse_vec3(s: &str) -> Result<Vec3, String> {
     parse_triple::<f32>(s, "a number").map(Vec3::from_array)
+}
+
+fn parse_spacing(s: &str) -> Result<Vec3, String> {
+    let v = parse_vec3(s)?;
+    if !(v.is_finite() && v.min_element() > 0.0) {
+        return Err(format!("spacing {s:?} must be three positive numbers"));
+    }
+    Ok(v)
 }
 
 fn parse_dims(s: &str) -> Result<[usize; 3], String> {

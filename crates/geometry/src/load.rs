@@ -36,11 +36,14 @@ type MeshParts = (Vec<Vec3>, Vec<[u32; 3]>, Option<Vec<Vec3>>);
 /// index lists (polygons are split into triangle fans).
 fn read_ply(path: &Path) -> Result<MeshParts, MeshFileError> {
     use ply_rs::ply::Property;
-    let f = std::fs::File::open(path).map_err(|e| err(path, e))?;
-    let mut r = std::io::BufReader::new(f);
+    let bytes = std::fs::read(path).map_err(|e| err(path, e))?;
+    check_ply_numbers(&bytes).map_err(|m| err(path, m))?;
+    let mut r = std::io::Cursor::new(bytes);
     let parser = ply_rs::parser::Parser::<ply_rs::ply::DefaultElement>::new();
-    let ply = parser
-        .read_ply(&mut r)
+    // ply-rs panics on some malformed headers (an integer overflow in the version line,
+    // found by fuzzing); no other PLY crate is as complete, so its panics become errors.
+    let ply = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| parser.read_ply(&mut r)))
+        .map_err(|_| err(path, "cannot read PLY: malformed header"))?
         .map_err(|e| err(path, format!("cannot read PLY: {e}")))?;
     let scalar = |p: Option<&Property>| -> Option<f32> {
         Some(match p? {
@@ -102,6 +105,26 @@ fn read_ply(path: &Path) -> Result<MeshParts, MeshFileError> {
     }
     let normals = (normals.len() == positions.len() && !normals.is_empty()).then_some(normals);
     Ok((positions, triangles, normals))
+}
+
+/// ply-rs parses every number of the header as a u64 with `unwrap` (it panics on
+/// longer digit runs); refuse those first, with an error instead.
+fn check_ply_numbers(bytes: &[u8]) -> Result<(), String> {
+    let end = bytes
+        .windows(10)
+        .position(|w| w == b"end_header")
+        .unwrap_or(bytes.len().min(1 << 16));
+    for run in bytes[..end].split(|b| !b.is_ascii_digit()) {
+        if !run.is_empty()
+            && std::str::from_utf8(run)
+                .ok()
+                .and_then(|s| s.parse::<u64>().ok())
+                .is_none()
+        {
+            return Err("cannot read PLY: a number in the header is too large".into());
+        }
+    }
+    Ok(())
 }
 
 /// Load an `.obj`, `.ply` or `.stl` file (all of its parts, one mesh).

@@ -44,6 +44,8 @@ struct State {
     frames: Vec<FrameDesc>,
     base: PathBuf,
     max_frames: usize,
+    /// Voxels the script may still make (phantoms), so a loop cannot exhaust memory.
+    voxels_left: u64,
 }
 
 type Shared = Rc<RefCell<State>>;
@@ -146,6 +148,7 @@ pub(crate) fn run(
         frames: Vec::new(),
         base: base.to_owned(),
         max_frames: limits.max_frames,
+        voxels_left: limits.max_voxels,
     }));
     let mut engine = Engine::new();
     engine
@@ -386,10 +389,24 @@ fn register_scene(e: &mut Engine, st: &Shared) {
             }
         };
         let spacing = o.num("spacing")?.unwrap_or(1.25);
-        if spacing <= 0.0 {
-            return Err(fail("phantom_head option 'spacing' must be positive"));
+        if !(spacing > 0.0 && spacing.is_finite()) {
+            return Err(fail(
+                "phantom_head option 'spacing' must be a positive number",
+            ));
         }
         o.finish()?;
+        let n = (dims[0] * dims[1] * dims[2]) as u64;
+        {
+            let mut st = s.borrow_mut();
+            if n > st.voxels_left {
+                return Err(fail(format!(
+                    "phantom_head: {n} more voxels exceed the script's voxel budget \
+                     ({} left of the limit)",
+                    st.voxels_left
+                )));
+            }
+            st.voxels_left -= n;
+        }
         let g = phantom::head(dims, spacing);
         let mut st = s.borrow_mut();
         st.volumes.push(Arc::new(g));

@@ -61,16 +61,19 @@ pub struct Limits {
     pub max_call_levels: usize,
     /// Most frames a script may emit.
     pub max_frames: usize,
+    /// Most voxels a script may generate (phantoms), all calls together.
+    pub max_voxels: u64,
 }
 
 impl Default for Limits {
     fn default() -> Self {
         Limits {
-            max_operations: 200_000_000,
-            max_collection: 1_000_000,
+            max_operations: 50_000_000,
+            max_collection: 100_000,
             max_string: 1 << 20,
             max_call_levels: 64,
             max_frames: 1_000_000,
+            max_voxels: 1 << 29,
         }
     }
 }

@@ -3,13 +3,14 @@ use std::path::PathBuf;
 /// Why a volume could not be loaded or built. Every variant names the file.
 #[derive(Debug, thiserror::Error)]
 pub enum VolumeError {
-    /// The file could not be opened or read.
-    #[error("{path}: {source}")]
+    /// The file could not be opened or read. (The OS error is part of the message, not
+    /// a chained source, so error reports do not print it twice.)
+    #[error("{path}: {error}")]
     Io {
         /// The file.
         path: PathBuf,
         /// The operating-system error.
-        source: std::io::Error,
+        error: std::io::Error,
     },
     /// The header is malformed or inconsistent.
     #[error("{path}: {message}")]
@@ -49,7 +50,7 @@ impl VolumeError {
     pub(crate) fn io(path: impl Into<PathBuf>, source: std::io::Error) -> Self {
         VolumeError::Io {
             path: path.into(),
-            source,
+            error: source,
         }
     }
 }

@@ -167,6 +167,12 @@ pub fn metaimage_layout(path: &Path) -> Result<Layout, VolumeError> {
         });
     }
     let p = path.parent().unwrap_or(Path::new(".")).join(data_file);
+    if data_file != "LOCAL" && !p.is_file() {
+        return Err(VolumeError::format(
+            path,
+            format!("ElementDataFile {} does not exist", p.display()),
+        ));
+    }
     let header_size = nums("headersize")?
         .and_then(|v| v.first().copied())
         .unwrap_or(0.0);

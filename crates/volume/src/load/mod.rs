@@ -148,10 +148,10 @@ impl Layout {
 pub fn read_layout(l: &Layout) -> Result<Grid, VolumeError> {
     let bytes =
         read_voxels(l.reader()?, l.data_bytes(), &l.file).map_err(|e| match (e, l.packing) {
-            (VolumeError::Io { path, source }, Packing::Zlib | Packing::Gzip) => {
+            (VolumeError::Io { path, error }, Packing::Zlib | Packing::Gzip) => {
                 VolumeError::format(
                     path,
-                    format!("compressed voxel data cannot be inflated: {source}"),
+                    format!("compressed voxel data cannot be inflated: {error}"),
                 )
             }
             (e, _) => e,

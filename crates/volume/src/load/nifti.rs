@@ -34,6 +34,15 @@ pub fn nifti_layout(path: &Path) -> Result<Layout, VolumeError> {
     };
     let header = ::nifti::NiftiHeader::from_reader(&mut stream)
         .map_err(|e| VolumeError::format(path, format!("bad NIfTI header: {e}")))?;
+    if header.sizeof_hdr != 348 {
+        return Err(VolumeError::format(
+            path,
+            format!(
+                "not a NIfTI-1 header: sizeof_hdr is {}, not 348",
+                header.sizeof_hdr
+            ),
+        ));
+    }
     if &header.magic != b"n+1\0" {
         return Err(VolumeError::Unsupported {
             path: path.to_owned(),
@@ -49,7 +58,15 @@ pub fn nifti_layout(path: &Path) -> Result<Layout, VolumeError> {
     }
     let mut dims = [1usize; 3];
     for (a, d) in dims.iter_mut().enumerate().take(ndim.min(3)) {
-        *d = header.dim[a + 1] as usize;
+        // The crate reads dim as u16; the format says i16.
+        let v = header.dim[a + 1] as i16;
+        if v < 1 {
+            return Err(VolumeError::format(
+                path,
+                format!("dim[{}] = {v}: every dimension must be at least 1", a + 1),
+            ));
+        }
+        *d = v as usize;
     }
     let ty = match header.datatype {
         2 => FileType::U8,
