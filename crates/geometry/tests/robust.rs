@@ -5,8 +5,17 @@ use brewster_geometry::{combine, CsgOp, Object, Sphere};
 use brewster_math::{Ray, Vec3};
 use proptest::prelude::*;
 
+/// Cases per property: 512 in CI, `PROPTEST_CASES` for long runs
+/// (`scripts/proptest-long.sh`).
+fn cases() -> u32 {
+    std::env::var("PROPTEST_CASES")
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(512)
+}
+
 proptest! {
-    #![proptest_config(ProptestConfig::with_cases(512))]
+    #![proptest_config(ProptestConfig::with_cases(cases()))]
 
     /// Every reported crossing lies on the sphere, for tiny to huge radii, far origins and
     /// origins on the surface.

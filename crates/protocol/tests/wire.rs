@@ -184,3 +184,17 @@ fn a_silent_peer_times_out_of_the_handshake() {
         assert!(matches!(e, WireError::Timeout(_)), "{e}");
     });
 }
+
+#[test]
+fn half_a_frame_then_silence_times_out_of_the_handshake() {
+    rt().block_on(async {
+        tokio::time::pause();
+        let (mut raw, m) = tokio::io::duplex(1 << 16);
+        let mut m = Conn::new(Box::new(m));
+        // Two bytes of a four-byte length, then nothing.
+        raw.write_all(&[0, 0]).await.unwrap();
+        let e = handshake::admit(&mut m, b"secret").await.unwrap_err();
+        assert!(matches!(e, WireError::Timeout(_)), "{e}");
+        drop(raw);
+    });
+}

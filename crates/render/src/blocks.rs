@@ -399,6 +399,32 @@ fn convex_hull(mut p: Vec<Vec2>) -> Vec<Vec2> {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use proptest::prelude::*;
+
+    proptest! {
+        /// Brewster samples at global indices along each ray instead of stepping a voxel
+        /// DDA; what must hold instead is that every sample height, on slice planes,
+        /// between them, beyond the ends, for axis-aligned and nearly axis-aligned rays
+        /// (dz = 0 or tiny), belongs to exactly one block, the one `owner` names, and
+        /// that ownership along a ray is monotone.
+        #[test]
+        fn every_sample_height_has_exactly_one_owning_block(
+            nz in 2usize..200, gaps in 1usize..40,
+            z0 in -50.0f32..250.0, dz in prop_oneof![Just(0.0f32), -1e-6f32..1e-6, -3.0f32..3.0],
+            k in 0u32..400, on_plane in any::<bool>(),
+        ) {
+            let plan = BlockPlan::new(nz, gaps);
+            let mut qz = z0 + dz * k as f32;
+            if on_plane {
+                qz = plan.planes[k as usize % plan.planes.len()] as f32;
+            }
+            let owners: Vec<usize> = (0..plan.len()).filter(|&j| plan.owns(j, qz)).collect();
+            prop_assert_eq!(owners.len(), 1, "qz {} owned by {:?}", qz, owners);
+            prop_assert_eq!(owners[0], plan.owner(qz));
+            let next = qz + dz.abs();
+            prop_assert!(plan.owner(next) >= plan.owner(qz));
+        }
+    }
 
     #[test]
     fn plan_covers_slices_with_two_slice_blocks_and_owner_is_half_open() {
