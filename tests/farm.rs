@@ -140,6 +140,16 @@ fn wait_file(p: &Path, limit: Duration) {
     }
 }
 
+/// `brewster render SCENE FLAGS` into `DIR/ref`: what the farm must reproduce.
+fn render_reference(dir: &Path, scene: &str, flags: &[&str]) -> PathBuf {
+    let reference = dir.join("ref");
+    let r = reference.to_string_lossy().into_owned();
+    let mut args = vec!["render", scene, "--out-dir", r.as_str()];
+    args.extend_from_slice(flags);
+    run(&args);
+    reference
+}
+
 fn same_files(a: &Path, b: &Path, names: &[String]) {
     for n in names {
         let x = std::fs::read(a.join(n)).unwrap_or_else(|e| panic!("{}: {e}", a.join(n).display()));
@@ -242,11 +252,7 @@ fn a_slave_killed_mid_animation_loses_no_frame_and_changes_no_byte() {
     let t = tempfile::tempdir().unwrap();
     let o = orbit();
     let size = ["--width", "128", "--height", "96", "--frames", "0..11"];
-    let reference = t.path().join("ref");
-    let r = reference.to_string_lossy().into_owned();
-    let mut args = vec!["render", o.as_str(), "--out-dir", r.as_str()];
-    args.extend_from_slice(&size);
-    run(&args);
+    let reference = render_reference(t.path(), &o, &size);
 
     let out = t.path().join("farm");
     let od = out.to_string_lossy().into_owned();
@@ -296,11 +302,7 @@ fn a_restarted_master_skips_the_frames_it_finished() {
     let t = tempfile::tempdir().unwrap();
     let o = orbit();
     let size = ["--width", "128", "--height", "96", "--frames", "0..9"];
-    let reference = t.path().join("ref");
-    let r = reference.to_string_lossy().into_owned();
-    let mut args = vec!["render", o.as_str(), "--out-dir", r.as_str()];
-    args.extend_from_slice(&size);
-    run(&args);
+    let reference = render_reference(t.path(), &o, &size);
 
     let out = t.path().join("farm");
     let od = out.to_string_lossy().into_owned();
@@ -364,11 +366,7 @@ fn a_slave_without_the_token_is_refused_and_hostile_frames_close_only_their_conn
     let good = token_file(t.path(), "good", "correct horse battery staple\n");
     let bad = token_file(t.path(), "bad", "guess");
     let size = ["--width", "64", "--height", "48", "--frames", "0..1"];
-    let reference = t.path().join("ref");
-    let r = reference.to_string_lossy().into_owned();
-    let mut args = vec!["render", o.as_str(), "--out-dir", r.as_str()];
-    args.extend_from_slice(&size);
-    run(&args);
+    let reference = render_reference(t.path(), &o, &size);
 
     let out = t.path().join("farm");
     let od = out.to_string_lossy().into_owned();
@@ -512,11 +510,7 @@ fn tls_farm_renders_identically_and_unsafe_binds_are_refused() {
         assert_eq!(key.metadata().unwrap().permissions().mode() & 0o777, 0o600);
     }
     let size = ["--width", "64", "--height", "48", "--frames", "0..1"];
-    let reference = t.path().join("ref");
-    let r = reference.to_string_lossy().into_owned();
-    let mut args = vec!["render", o.as_str(), "--out-dir", r.as_str()];
-    args.extend_from_slice(&size);
-    run(&args);
+    let reference = render_reference(t.path(), &o, &size);
 
     let out = t.path().join("tls");
     let od = out.to_string_lossy().into_owned();
@@ -592,11 +586,7 @@ fn a_peer_flooding_results_it_was_never_given_is_dropped_and_the_render_goes_on(
     let o = orbit();
     let good = token_file(t.path(), "good", "a shared secret");
     let size = ["--width", "64", "--height", "48", "--frames", "0..1"];
-    let reference = t.path().join("ref");
-    let r = reference.to_string_lossy().into_owned();
-    let mut args = vec!["render", o.as_str(), "--out-dir", r.as_str()];
-    args.extend_from_slice(&size);
-    run(&args);
+    let reference = render_reference(t.path(), &o, &size);
     let out = t.path().join("farm");
     let od = out.to_string_lossy().into_owned();
     let mut margs = vec![

@@ -134,9 +134,7 @@ fn token(path: Option<&Path>) -> Result<Vec<u8>> {
 }
 
 fn master_config(listen: SocketAddr, farm: &FarmArgs, render: &RenderArgs) -> Result<MasterConfig> {
-    if render.block_slices.is_some_and(|n| n < 2) {
-        bail!("--block-slices must be at least 2 (a block is two neighbouring slices or more)");
-    }
+    crate::check_block_slices(render)?;
     Ok(MasterConfig {
         listen,
         token: token(farm.token_file.as_deref())?,

@@ -381,15 +381,21 @@ fn render(args: RenderArgs) -> Result<()> {
 
 /// `--memory-mb`, `--block-slices`, `--no-bsp` as scan options.
 fn scan_options(args: &RenderArgs) -> Result<ScanOptions> {
-    if args.block_slices.is_some_and(|n| n < 2) {
-        bail!("--block-slices must be at least 2 (a block is two neighbouring slices or more)");
-    }
+    check_block_slices(args)?;
     Ok(ScanOptions {
         memory_budget: args.memory_mb.map(|m| m.saturating_mul(1 << 20)),
         block_slices: args.block_slices,
         pass_rows: None,
         no_bsp: args.no_bsp,
     })
+}
+
+/// `--block-slices` names at least two slices.
+pub(crate) fn check_block_slices(args: &RenderArgs) -> Result<()> {
+    if args.block_slices.is_some_and(|n| n < 2) {
+        bail!("--block-slices must be at least 2 (a block is two neighbouring slices or more)");
+    }
+    Ok(())
 }
 
 /// Whatever renders the fields of a frame: this process, or the farm.

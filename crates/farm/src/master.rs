@@ -1203,21 +1203,11 @@ fn validate(a: &Attempt) -> Result<(), String> {
 fn empty_frame(name: &str, w: u32, h: u32) -> Frame {
     let n = w as usize * h as usize;
     let mut stats = FrameStats::new(name, w, h);
-    for s in [
-        "global_update",
-        "global_relocate",
-        "global_startup",
-        "z_buffer_irrelevant",
-        "scan_data",
-        "hybrid_box",
-        "loading_direction",
-        "block_and_bucket_management",
-        "hybrid_scanning",
-        "z_buffer_terminated",
-        "send_image",
-        "global_cleanup",
-    ] {
-        stats.stage(s, StageState::Ran);
+    // Every stage ran on some slave, except those the scene did not call for.
+    for s in brewster_render::STAGES {
+        if !matches!(s, "shadow_calculation" | "write_image") {
+            stats.stage(s, StageState::Ran);
+        }
     }
     Frame {
         width: w,

@@ -157,21 +157,8 @@ impl Renderer {
     ) -> Result<Frame, RenderError> {
         let start = Instant::now();
         let _frame = info_span!("visualization", frame = name).entered();
-        scene.validate()?;
+        check_target(scene, view, &[region])?;
         let (w, h) = (scene.settings.width, scene.settings.height);
-        if (view.width, view.height) != (w, h) {
-            return Err(RenderError::ViewSize {
-                view: (view.width, view.height),
-                image: (w, h),
-            });
-        }
-        if !region.fits(w, h) {
-            return Err(RenderError::Region {
-                region,
-                width: w,
-                height: h,
-            });
-        }
         let mut stats = FrameStats::new(name, region.width(), region.height());
 
         let (ps, vol) = self.global_update(scene, &mut stats);
@@ -734,6 +721,26 @@ fn global_cleanup(stats: &mut FrameStats) {
     stats.stage("global_cleanup", StageState::Ran);
 }
 
+/// A valid scene, a view of the scene's image size, and regions inside that image.
+fn check_target(scene: &Scene, view: &View, regions: &[Region]) -> Result<(), RenderError> {
+    scene.validate()?;
+    let (w, h) = (scene.settings.width, scene.settings.height);
+    if (view.width, view.height) != (w, h) {
+        return Err(RenderError::ViewSize {
+            view: (view.width, view.height),
+            image: (w, h),
+        });
+    }
+    match regions.iter().find(|r| !r.fits(w, h)) {
+        Some(&region) => Err(RenderError::Region {
+            region,
+            width: w,
+            height: h,
+        }),
+        None => Ok(()),
+    }
+}
+
 /// What a slave needs to render one region: the volume slices (of the scalar volume and,
 /// if there is one, the label volume: the same indices) and the scene's objects.
 #[derive(Clone, Debug, Default, PartialEq, Eq)]
@@ -754,21 +761,8 @@ pub fn region_needs(
     regions: &[Region],
     options: &ScanOptions,
 ) -> Result<Vec<RegionNeeds>, RenderError> {
-    scene.validate()?;
+    check_target(scene, view, regions)?;
     let (w, h) = (scene.settings.width, scene.settings.height);
-    if (view.width, view.height) != (w, h) {
-        return Err(RenderError::ViewSize {
-            view: (view.width, view.height),
-            image: (w, h),
-        });
-    }
-    if let Some(&region) = regions.iter().find(|r| !r.fits(w, h)) {
-        return Err(RenderError::Region {
-            region,
-            width: w,
-            height: h,
-        });
-    }
     let ps = PreparedScene::new(scene);
     let vol = volume_key(scene, ps.step)
         .and_then(|k| PreparedVolume::new(scene, &ps.materials, ps.step, k));
