@@ -643,3 +643,44 @@ fn a_peer_flooding_results_it_was_never_given_is_dropped_and_the_render_goes_on(
     same_files(&reference, &out, &frames(0, 1));
     assert!(log.contains("protocol violation"), "{log}");
 }
+
+#[test]
+fn an_idle_slave_duplicates_a_straggler_and_the_first_result_wins() {
+    let t = tempfile::tempdir().unwrap();
+    let o = orbit();
+    let size = ["--width", "96", "--height", "72", "--frames", "0"];
+    let reference = render_reference(t.path(), &o, &size);
+    let out = t.path().join("farm");
+    let od = out.to_string_lossy().into_owned();
+    let stats = t.path().join("s.json");
+    let st = stats.to_string_lossy().into_owned();
+    // The second slave is 30 times slower than the split assumes.
+    let mut args = vec![
+        "cluster",
+        "--slaves",
+        "2",
+        "--slave-threads",
+        "1",
+        "--slowdown",
+        "1,30",
+        o.as_str(),
+        "--out-dir",
+        od.as_str(),
+        "--stats-json",
+        st.as_str(),
+    ];
+    args.extend_from_slice(&size);
+    run(&args);
+    same_files(&reference, &out, &frames(0, 0));
+    let doc: serde_json::Value = serde_json::from_slice(&std::fs::read(&stats).unwrap()).unwrap();
+    let farm = &doc["farm"];
+    assert!(farm["duplicated"].as_u64().unwrap() >= 1, "{farm}");
+    // The fast slave's copy won: it delivered both regions.
+    let tiles: Vec<u64> = farm["slaves"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|s| s["tiles"].as_u64().unwrap())
+        .collect();
+    assert!(tiles.contains(&2) && tiles.contains(&0), "{tiles:?}");
+}

@@ -158,6 +158,8 @@ struct Task {
     needs: RegionNeeds,
     planned: Option<u32>,
     predicted: f64,
+    /// Predicted work units.
+    units: f64,
     done: bool,
     failures: HashMap<u32, u32>,
     excluded: HashSet<u32>,
@@ -478,6 +480,7 @@ impl Master {
                     needs,
                     planned: Some(*slave),
                     predicted: map.sum(region) / sp.max(1e-9),
+                    units: map.sum(region),
                     done: false,
                     failures: HashMap::new(),
                     excluded: HashSet::new(),
@@ -620,9 +623,21 @@ impl Master {
                         .is_some_and(|p| slaves.get(&p).is_some_and(|s| s.busy.is_some()))
                 })
             };
+            // What a region should take on a slave, from what is known now: its own
+            // measured speed, else the mean of those measured (the plan's guess for an
+            // unmeasured slave can be far off), else the plan's prediction.
+            let measured: Vec<f64> = slaves.values().filter_map(|s| s.speed).collect();
+            let mean = (!measured.is_empty())
+                .then(|| measured.iter().sum::<f64>() / measured.len() as f64);
+            let expected = |t: usize, on: u32| match slaves.get(&on).and_then(|s| s.speed).or(mean)
+            {
+                Some(v) if v > 0.0 => tasks[t].units / v,
+                _ => tasks[t].predicted,
+            };
             let duplicate = || {
-                // Near the end of the field: copy the running region whose predicted
-                // finish is latest, if it is worth a copy; the first result wins.
+                // Near the end of the field: copy the running region whose expected
+                // finish is latest, once it runs well past what it should take; the
+                // first result wins.
                 attempts
                     .values()
                     .filter(|a| !a.cancelled && !tasks[a.task].done && a.slave != slave)
@@ -630,11 +645,12 @@ impl Master {
                     .filter(|a| running(a.task, attempts) < 2)
                     .map(|a| {
                         let el = a.started.elapsed().as_secs_f64();
-                        (a.task, tasks[a.task].predicted - el, el)
+                        let due = expected(a.task, a.slave);
+                        (a.task, due - el, el, due)
                     })
-                    .filter(|&(t, _, el)| el > 1.5 * tasks[t].predicted + 0.05)
+                    .filter(|&(_, _, el, due)| el > 1.5 * due + 0.05)
                     .max_by(|a, b| a.1.total_cmp(&b.1))
-                    .map(|(t, _, _)| t)
+                    .map(|(t, _, _, _)| t)
             };
             let (pick, dup) = match own.or_else(orphan).or_else(steal) {
                 Some(t) => (Some(t), false),
