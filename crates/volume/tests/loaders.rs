@@ -186,7 +186,7 @@ fn nifti_with_bad_datatype_or_garbage_is_an_error() {
     assert_names_file(&load_nifti(&p).unwrap_err(), &p);
     let p = write(dir.path(), "junk.nii.gz", &[0x1f, 0x8b, 8, 0, 1, 2, 3]);
     assert_names_file(&load_nifti(&p).unwrap_err(), &p);
-    let huge = nifti_header([65535, 65535, 65535], 16, 32);
+    let huge = nifti_header([32767, 32767, 32767], 16, 32);
     let p = write(dir.path(), "huge.nii", &huge);
     assert!(matches!(
         load_nifti(&p).unwrap_err(),
