@@ -58,40 +58,29 @@ fn main() {
                 .collect();
             let lat: Vec<f64> = (0..n).map(|i| 0.001 + 0.019 * u(i as u64, 2)).collect();
             let aware = simulate(&map, &speeds, &lat, Axis::Rows);
+            // The makespan of a split planned with `planned` speeds, run at the true ones.
+            let run_at_true_speeds = |planned: &[f64]| {
+                let r = brewster_farm::partition::partition(&map, planned, Axis::Rows);
+                r.iter()
+                    .zip(speeds.iter().zip(&lat))
+                    .map(|(r, (&v, &l))| {
+                        if r.pixels() == 0 {
+                            0.0
+                        } else {
+                            l + map.sum(r) / v
+                        }
+                    })
+                    .fold(0.0, f64::max)
+            };
             // The baseline: every slave the same share, whatever its speed.
-            let ones = vec![1.0; n];
-            let equal = {
-                let r = brewster_farm::partition::partition(&map, &ones, Axis::Rows);
-                r.iter()
-                    .zip(speeds.iter().zip(&lat))
-                    .map(|(r, (&v, &l))| {
-                        if r.pixels() == 0 {
-                            0.0
-                        } else {
-                            l + map.sum(r) / v
-                        }
-                    })
-                    .fold(0.0, f64::max)
-            };
-            // Partition with speeds known only within ±20 %, run at the true speeds.
-            let noisy = {
-                let est: Vec<f64> = speeds
-                    .iter()
-                    .enumerate()
-                    .map(|(i, v)| v * (0.8 + 0.4 * u(i as u64, 3)))
-                    .collect();
-                let r = brewster_farm::partition::partition(&map, &est, Axis::Rows);
-                r.iter()
-                    .zip(speeds.iter().zip(&lat))
-                    .map(|(r, (&v, &l))| {
-                        if r.pixels() == 0 {
-                            0.0
-                        } else {
-                            l + map.sum(r) / v
-                        }
-                    })
-                    .fold(0.0, f64::max)
-            };
+            let equal = run_at_true_speeds(&vec![1.0; n]);
+            // Speeds known only within ±20 %.
+            let est: Vec<f64> = speeds
+                .iter()
+                .enumerate()
+                .map(|(i, v)| v * (0.8 + 0.4 * u(i as u64, 3)))
+                .collect();
+            let noisy = run_at_true_speeds(&est);
             println!(
                 "| {n} | {label} | 1–20 ms | {:.3} | {:.3} | {:.0} % | {:.3} | {:.0} % | {:.3} |",
                 aware.ideal,
