@@ -120,6 +120,21 @@ fn master(args: &[&str]) -> (Proc, SocketAddr) {
     (p, addr)
 }
 
+/// A master on SCENE writing to `DIR/farm`, admitting only holders of the token file.
+fn token_master(
+    dir: &Path,
+    scene: &str,
+    token: &str,
+    flags: &[&str],
+) -> (Proc, SocketAddr, PathBuf) {
+    let out = dir.join("farm");
+    let od = out.to_string_lossy().into_owned();
+    let mut args = vec![scene, "--out-dir", od.as_str(), "--token-file", token];
+    args.extend_from_slice(flags);
+    let (m, addr) = master(&args);
+    (m, addr, out)
+}
+
 fn slave(addr: SocketAddr, extra: &[&str]) -> Proc {
     let a = addr.to_string();
     let mut all = vec!["slave", "--connect", a.as_str(), "--threads", "1"];
@@ -368,17 +383,7 @@ fn a_slave_without_the_token_is_refused_and_hostile_frames_close_only_their_conn
     let size = ["--width", "64", "--height", "48", "--frames", "0..1"];
     let reference = render_reference(t.path(), &o, &size);
 
-    let out = t.path().join("farm");
-    let od = out.to_string_lossy().into_owned();
-    let mut margs = vec![
-        o.as_str(),
-        "--out-dir",
-        od.as_str(),
-        "--token-file",
-        good.as_str(),
-    ];
-    margs.extend_from_slice(&size);
-    let (mut m, addr) = master(&margs);
+    let (mut m, addr, out) = token_master(t.path(), &o, &good, &size);
 
     // Wrong token: refused, non-zero exit, and it says why.
     let mut intruder = slave(addr, &["--token-file", bad.as_str(), "--max-attempts", "1"]);
@@ -587,17 +592,7 @@ fn a_peer_flooding_results_it_was_never_given_is_dropped_and_the_render_goes_on(
     let good = token_file(t.path(), "good", "a shared secret");
     let size = ["--width", "64", "--height", "48", "--frames", "0..1"];
     let reference = render_reference(t.path(), &o, &size);
-    let out = t.path().join("farm");
-    let od = out.to_string_lossy().into_owned();
-    let mut margs = vec![
-        o.as_str(),
-        "--out-dir",
-        od.as_str(),
-        "--token-file",
-        good.as_str(),
-    ];
-    margs.extend_from_slice(&size);
-    let (mut m, addr) = master(&margs);
+    let (mut m, addr, out) = token_master(t.path(), &o, &good, &size);
 
     // A peer that knows the token, then floods results for jobs it never got.
     let rt = tokio::runtime::Builder::new_current_thread()
