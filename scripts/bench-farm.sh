@@ -26,15 +26,15 @@ $B cluster --slaves 2 --slave-threads 1 --slowdown 1,2 scenes/orbit.rhai --frame
 python3 - "$T/lb.json" <<'PY'
 import json, sys
 d = json.load(open(sys.argv[1]))["farm"]
-print("| frame | frame time (s) | ideal (s) | time ÷ ideal | rows to the full-speed slave |")
+print("| frame | frame time (s) | ideal (s) | time ÷ ideal | rows of slave 1 |")
 print("|---|---:|---:|---:|---:|")
 ratios = []
 for f in d["fields"]:
     if f["calibration"]:
         continue
     r = {s: reg for s, reg in f["regions"]}
-    full = min(r)  # the first slave has no slowdown
-    rows = r[full]["y1"] - r[full]["y0"]
+    first = min(r)  # the first slave to join (either may be the throttled one)
+    rows = r[first]["y1"] - r[first]["y0"]
     ratio = f["wall_s"] / f["ideal_s"] if f["ideal_s"] else float("nan")
     ratios.append(ratio)
     print(f"| {f['name']} | {f['wall_s']:.3f} | {f['ideal_s']:.3f} | {ratio:.2f} | {rows} of 320 |")
