@@ -387,9 +387,10 @@ impl Master {
             small.settings.width = w.div_ceil(4).max(1);
             small.settings.height = h.div_ceil(4).max(1);
             let small_views = views(&small).map_err(FarmError::Views)?;
-            let calibrator = self.calibrator.get_or_insert_with(|| {
-                brewster_render::Renderer::new(0).expect("a thread pool for calibration")
-            });
+            let calibrator = match &mut self.calibrator {
+                Some(c) => c,
+                None => self.calibrator.insert(brewster_render::Renderer::new(0)?),
+            };
             for &f in &need_cal {
                 let name = format!("{}_calibration", names[f]);
                 let fr = calibrator.render_view(&small, &small_views[f], &name)?;
