@@ -13,7 +13,7 @@ SECS=${1:-600}
 JOBS=${2:-2}
 shift $(( $# > 2 ? 2 : $# )) || true
 TARGETS=("$@")
-[ ${#TARGETS[@]} -eq 0 ] && TARGETS=(wire nifti metaimage dicom mesh script)
+[ ${#TARGETS[@]} -eq 0 ] && TARGETS=(wire nifti metaimage dicom mesh slices script)
 command -v cargo-fuzz >/dev/null || cargo install cargo-fuzz --locked
 export RUSTC_BOOTSTRAP=1
 (cd fuzz && cargo fuzz build -O "${TARGETS[@]/#/}" >/dev/null 2>&1 || for t in "${TARGETS[@]}"; do cargo fuzz build -O "$t"; done)
