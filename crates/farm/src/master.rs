@@ -1358,9 +1358,3 @@ async fn serve(
     let _ = events.send(Event::Lost { id, reason });
     Ok(())
 }
-
-/// Where a region's predicted cost went, for tests of the scheduler.
-#[doc(hidden)]
-pub fn predicted(map: &CostMap, r: &Region) -> f64 {
-    map.sum(r)
-}
