@@ -165,6 +165,13 @@ fn render_reference(dir: &Path, scene: &str, flags: &[&str]) -> PathBuf {
     reference
 }
 
+/// A JSON file the farm wrote (stats, manifest).
+fn read_json(path: impl AsRef<Path>) -> serde_json::Value {
+    let p = path.as_ref();
+    let bytes = std::fs::read(p).unwrap_or_else(|e| panic!("{}: {e}", p.display()));
+    serde_json::from_slice(&bytes).unwrap_or_else(|e| panic!("{}: {e}", p.display()))
+}
+
 fn same_files(a: &Path, b: &Path, names: &[String]) {
     for n in names {
         let x = std::fs::read(a.join(n)).unwrap_or_else(|e| panic!("{}: {e}", a.join(n).display()));
@@ -238,8 +245,7 @@ fn farm_renders_with_one_two_and_three_slaves_are_byte_identical_mono_and_stereo
             args.extend(extra.iter().copied());
             run(&args);
             same_files(&reference, &out, &names);
-            let doc: serde_json::Value =
-                serde_json::from_slice(&std::fs::read(&stats).unwrap()).unwrap();
+            let doc: serde_json::Value = read_json(&stats);
             let slaves = doc["farm"]["slaves"].as_array().unwrap();
             assert_eq!(slaves.len(), n, "{doc}");
             for s in slaves {
@@ -301,7 +307,7 @@ fn a_slave_killed_mid_animation_loses_no_frame_and_changes_no_byte() {
         .unwrap()
         .permissions()
         .readonly());
-    let doc: serde_json::Value = serde_json::from_slice(&std::fs::read(&stats).unwrap()).unwrap();
+    let doc: serde_json::Value = read_json(&stats);
     let lost = doc["farm"]["slaves"]
         .as_array()
         .unwrap()
@@ -328,9 +334,7 @@ fn a_restarted_master_skips_the_frames_it_finished() {
     wait_file(&out.join("orbit-03.png"), Duration::from_secs(120));
     m.child.kill().unwrap();
     let _ = m.child.wait();
-    let manifest: serde_json::Value =
-        serde_json::from_slice(&std::fs::read(out.join(".brewster-manifest.json")).unwrap())
-            .unwrap();
+    let manifest = read_json(out.join(".brewster-manifest.json"));
     let done: Vec<String> = manifest.as_object().unwrap().keys().cloned().collect();
     assert!(done.len() >= 3 && done.len() < 10, "{done:?}");
     let stamp = |n: &str| {
@@ -360,7 +364,7 @@ fn a_restarted_master_skips_the_frames_it_finished() {
     same_files(&reference, &out, &frames(0, 9));
     let after: Vec<_> = done.iter().map(|n| stamp(n)).collect();
     assert_eq!(before, after, "finished frames were rewritten");
-    let doc: serde_json::Value = serde_json::from_slice(&std::fs::read(&stats).unwrap()).unwrap();
+    let doc: serde_json::Value = read_json(&stats);
     let rendered: Vec<&str> = doc["frames"]
         .as_array()
         .unwrap()
@@ -469,7 +473,7 @@ fn four_slaves_are_shipped_about_one_volume_not_four() {
         std::fs::read(&reference).unwrap(),
         std::fs::read(out.join("side.png")).unwrap()
     );
-    let doc: serde_json::Value = serde_json::from_slice(&std::fs::read(&stats).unwrap()).unwrap();
+    let doc: serde_json::Value = read_json(&stats);
     let slaves = doc["farm"]["slaves"].as_array().unwrap();
     assert_eq!(slaves.len(), 4);
     // The phantom: 96 × 118 × 124 float voxels.
@@ -667,7 +671,7 @@ fn an_idle_slave_duplicates_a_straggler_and_the_first_result_wins() {
     args.extend_from_slice(&size);
     run(&args);
     same_files(&reference, &out, &frames(0, 0));
-    let doc: serde_json::Value = serde_json::from_slice(&std::fs::read(&stats).unwrap()).unwrap();
+    let doc: serde_json::Value = read_json(&stats);
     let farm = &doc["farm"];
     assert!(farm["duplicated"].as_u64().unwrap() >= 1, "{farm}");
     // The fast slave's copy won: it delivered both regions.

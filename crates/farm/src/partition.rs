@@ -139,23 +139,7 @@ fn bisect(map: &CostMap, speeds: &[f64], r: Region, ids: &[usize], axis: Axis, o
         return;
     }
     // Cost per line across the cut direction.
-    let lines: Vec<f64> = (0..n)
-        .map(|k| {
-            let l = match ax {
-                Axis::Rows => Region {
-                    y0: r.y0 + k,
-                    y1: r.y0 + k + 1,
-                    ..r
-                },
-                Axis::Columns => Region {
-                    x0: r.x0 + k,
-                    x1: r.x0 + k + 1,
-                    ..r
-                },
-            };
-            map.sum(&l)
-        })
-        .collect();
+    let lines: Vec<f64> = (0..n).map(|k| map.sum(&band(&r, ax, k, k + 1))).collect();
     let total: f64 = lines.iter().sum();
     let target = share * total;
     let mut acc = 0.0;
@@ -171,30 +155,26 @@ fn bisect(map: &CostMap, speeds: &[f64], r: Region, ids: &[usize], axis: Axis, o
     let lo = (a.len() as u32).min(n - 1).max(1);
     let hi = n.saturating_sub(b.len() as u32).max(lo);
     let cut = cut.clamp(lo, hi);
-    let (ra, rb) = match ax {
-        Axis::Rows => (
-            Region {
-                y1: r.y0 + cut,
-                ..r
-            },
-            Region {
-                y0: r.y0 + cut,
-                ..r
-            },
-        ),
-        Axis::Columns => (
-            Region {
-                x1: r.x0 + cut,
-                ..r
-            },
-            Region {
-                x0: r.x0 + cut,
-                ..r
-            },
-        ),
-    };
+    let (ra, rb) = (band(&r, ax, 0, cut), band(&r, ax, cut, n));
     bisect(map, speeds, ra, a, axis, out);
     bisect(map, speeds, rb, b, axis, out);
+}
+
+/// Lines `from..to` of `r` across `ax` (rows for `Rows`, columns for `Columns`),
+/// counted from the region's start.
+fn band(r: &Region, ax: Axis, from: u32, to: u32) -> Region {
+    match ax {
+        Axis::Rows => Region {
+            y0: r.y0 + from,
+            y1: r.y0 + to,
+            ..*r
+        },
+        Axis::Columns => Region {
+            x0: r.x0 + from,
+            x1: r.x0 + to,
+            ..*r
+        },
+    }
 }
 
 /// What a partition costs in wall time, given per-slave speeds and per-job latencies.
