@@ -13,7 +13,9 @@ mod bsp;
 mod pipeline;
 mod prepare;
 mod sample;
+mod sampling;
 mod shade;
+pub mod shadow;
 pub mod stats;
 mod trace;
 pub mod zbuffer;
@@ -62,6 +64,11 @@ pub enum RenderError {
         /// Image height.
         height: u32,
     },
+    /// Exact shadow rays need every slice at hand.
+    #[error(
+        "exact shadow rays need the whole volume resident: raise --memory-mb, or use shadow maps"
+    )]
+    ShadowRays,
     /// The worker pool could not start.
     #[error("cannot start render threads: {0}")]
     Threads(String),

@@ -8,12 +8,17 @@
 
 use crate::blocks::{loading_order, padded, BlockPlan, Buckets, Footprint, Resident, Window};
 use crate::bsp::{Bsp, LeafLists, CUT_ID};
+use crate::prepare::LightShadow;
 use crate::prepare::{volume_key, world_step, PreparedScene, PreparedVolume};
+use crate::sampling::{logo_mask, sample_frame, traced_region, Pattern, Samples, Scan};
+
+use crate::shadow::{quantise, ExactShadows, ShadowMap};
 use crate::stats::{Counters, FrameStats, StageState};
 use crate::trace::{advance, BlockCtx, Cursor, Scratch};
 use crate::{Frame, Region, RenderError};
-use brewster_math::{Aabb, Vec3, View};
+use brewster_math::{Aabb, View};
 use brewster_scene::Scene;
+use brewster_scene::ShadowMethod;
 use rayon::prelude::*;
 use std::sync::Arc;
 use std::time::Instant;
@@ -54,11 +59,13 @@ pub struct Renderer {
     /// The blocks' BSP trees, built when a block is first resident, for this volume and
     /// block plan.
     bsps: BspCache,
+    /// Shadow maps of earlier frames.
+    shadows: ShadowCache,
 }
 
 /// BSP trees per block, valid for one prepared volume and one block plan.
 #[derive(Default)]
-struct BspCache {
+pub(crate) struct BspCache {
     volume: usize,
     planes: Vec<usize>,
     trees: Vec<Option<Arc<Bsp>>>,
@@ -72,7 +79,7 @@ struct BspCache {
 const CURSOR_BYTES: u64 = std::mem::size_of::<Cursor>() as u64 + 64;
 
 /// How a frame is cut into blocks and passes.
-struct ScanPlan {
+pub(crate) struct ScanPlan {
     plan: BlockPlan,
     in_core: bool,
     rows_per_pass: u32,
@@ -94,6 +101,7 @@ impl Renderer {
             full: None,
             full_read: 0,
             bsps: BspCache::default(),
+            shadows: ShadowCache::default(),
         })
     }
 
@@ -161,7 +169,7 @@ impl Renderer {
         let (w, h) = (scene.settings.width, scene.settings.height);
         let mut stats = FrameStats::new(name, region.width(), region.height());
 
-        let (ps, vol) = self.global_update(scene, &mut stats);
+        let (mut ps, vol) = self.global_update(scene, &mut stats);
         let sp = scan_plan(&self.options, scene, vol.as_deref(), w, h, part)?;
         if sp.in_core {
             self.make_full_resident(scene, vol.as_deref())?;
@@ -170,8 +178,7 @@ impl Renderer {
         }
         global_relocate(part, &mut stats);
         global_startup(&mut stats);
-        z_buffer_irrelevant(part, &mut stats);
-        shadow_calculation(scene, &mut stats);
+        let logo = z_buffer_irrelevant(scene, part, &mut stats);
         let full = self.full.clone();
         let mut bsps = std::mem::take(&mut self.bsps);
         let vol_id = vol.as_ref().map_or(0, |v| Arc::as_ptr(v) as usize);
@@ -187,22 +194,32 @@ impl Renderer {
                 },
             };
         }
+        let shadows = &mut self.shadows;
         let frame = self.pool.install(|| {
-            scan_data(
+            let mut ctx = ScanCtx {
                 scene,
-                &ps,
-                vol.as_deref(),
-                &sp,
-                Target { view, region },
-                Cached {
-                    full: full.as_deref(),
-                    bsps: &mut bsps,
-                },
+                vol: vol.as_deref(),
+                sp: &sp,
+                full: full.as_deref(),
+                bsps: &mut bsps,
+            };
+            shadow_calculation(shadows, &mut ctx, &mut ps, &mut stats)?;
+            let ps = &ps;
+            let mut scan = |sc: &Scan, st: &mut FrameStats| ctx.scan(ps, view, sc, st);
+            sample_frame(
+                &scene.settings,
+                view,
+                region,
+                logo.as_deref(),
+                &mut scan,
                 &mut stats,
             )
         });
         self.bsps = bsps;
         let frame = frame?;
+        if let Some(x) = &ps.exact {
+            stats.shadow_rays += x.rays.load(std::sync::atomic::Ordering::Relaxed);
+        }
         stats.slices_read += std::mem::take(&mut self.full_read);
         global_cleanup(&mut stats);
         stats.wall_s = start.elapsed().as_secs_f64();
@@ -351,50 +368,324 @@ fn global_startup(stats: &mut FrameStats) {
 
 /// Z_Buffer_Irrelevant: mark pixels that need no ray (interleaved scanning, logo
 /// inserts, regions outside a slave's part). A slave's z-buffer holds only its region,
-/// so everything outside it is irrelevant by construction.
-fn z_buffer_irrelevant(part: bool, stats: &mut FrameStats) {
+/// so everything outside it is irrelevant by construction; the logo's opaque texels are
+/// returned as a mask; interleaving marks its lattice when it scans.
+fn z_buffer_irrelevant(scene: &Scene, part: bool, stats: &mut FrameStats) -> Option<Vec<bool>> {
     let _s = info_span!("z_buffer_irrelevant").entered();
-    stats.stage("z_buffer_irrelevant", state(part));
+    let s = &scene.settings;
+    let logo = logo_mask(s.logo.as_ref(), s.width, s.height);
+    let ran = part || logo.is_some() || s.interleave.is_some();
+    stats.stage("z_buffer_irrelevant", state(ran));
+    logo
 }
 
-/// Shadow_Calculation: shadow maps per shadow-casting light. Without such a light the
-/// stage is skipped and costs nothing.
-fn shadow_calculation(scene: &Scene, stats: &mut FrameStats) {
-    let _s = info_span!("shadow_calculation").entered();
-    if scene.lights.iter().any(|l| l.shadows) {
-        tracing::warn!(
-            "shadow-casting lights are lit without shadows: shadow maps are not built yet"
-        );
+/// What a scan of the current frame reads: the scene, its prepared volume, the memory
+/// plan, the resident volume and the BSP trees.
+pub(crate) struct ScanCtx<'a> {
+    pub scene: &'a Scene,
+    pub vol: Option<&'a PreparedVolume>,
+    pub sp: &'a ScanPlan,
+    pub full: Option<&'a Window>,
+    pub bsps: &'a mut BspCache,
+}
+
+impl ScanCtx<'_> {
+    /// Run Scan_Data once for `scan`'s rays of `view`.
+    pub fn scan(
+        &mut self,
+        ps: &PreparedScene,
+        view: &View,
+        scan: &Scan,
+        stats: &mut FrameStats,
+    ) -> Result<Samples, RenderError> {
+        scan_data(
+            self.scene,
+            ps,
+            self.vol,
+            self.sp,
+            Target { view },
+            Cached {
+                full: self.full,
+                bsps: self.bsps,
+            },
+            scan,
+            stats,
+        )
     }
-    stats.stage("shadow_calculation", StageState::Skipped);
 }
 
-/// What a frame's pixels are: the view's rays, for the pixels of `region`.
+/// Deep shadow maps kept across frames, per light, with what they were built from.
+#[derive(Default)]
+pub(crate) struct ShadowCache {
+    maps: Vec<(ShadowKey, Arc<ShadowMap>)>,
+}
+
+/// Everything a light's shadow map depends on.
+#[derive(Clone, Debug)]
+struct ShadowKey {
+    light: brewster_scene::LightKind,
+    settings: brewster_scene::ShadowSettings,
+    volume: Option<crate::prepare::VolumeKey>,
+    /// Step, transparency limit, boundary emphasis (and the gradient it reads).
+    integration: (u32, u32, Option<(u32, u32)>, brewster_scene::Gradient),
+    /// Per object: pointer, a fingerprint of its shape (not for meshes), material, role.
+    objects: Vec<(
+        usize,
+        Option<String>,
+        brewster_scene::MaterialId,
+        brewster_scene::Role,
+    )>,
+    /// Per material: what makes it absorb.
+    materials: Vec<(u32, u32)>,
+}
+
+impl ShadowKey {
+    fn new(scene: &Scene, light: brewster_scene::LightKind) -> ShadowKey {
+        let s = &scene.settings;
+        ShadowKey {
+            light,
+            settings: s.shadows,
+            volume: volume_key(scene, world_step(scene)),
+            integration: (
+                s.step.to_bits(),
+                s.min_transmittance.to_bits(),
+                s.boundary
+                    .map(|b| (b.strength.to_bits(), b.reference.to_bits())),
+                if s.boundary.is_some() {
+                    s.gradient
+                } else {
+                    brewster_scene::Gradient::Central
+                },
+            ),
+            objects: scene
+                .objects
+                .iter()
+                .map(|o| {
+                    let shape = o
+                        .object
+                        .describe()
+                        .filter(|d| !matches!(d, brewster_geometry::Shape::Mesh(_)))
+                        .map(|d| format!("{d:?}"));
+                    (
+                        Arc::as_ptr(&o.object) as *const () as usize,
+                        shape,
+                        o.material,
+                        o.role.clone(),
+                    )
+                })
+                .collect(),
+            materials: scene
+                .materials
+                .iter()
+                .map(|m| (m.opacity.to_bits(), m.unit_distance.to_bits()))
+                .collect(),
+        }
+    }
+
+    /// The same inputs: equal settings, and each object the same one or an equal shape.
+    fn same(&self, o: &ShadowKey) -> bool {
+        self.light == o.light
+            && self.settings == o.settings
+            && self.volume == o.volume
+            && self.integration == o.integration
+            && self.materials == o.materials
+            && self.objects.len() == o.objects.len()
+            && self.objects.iter().zip(&o.objects).all(|(a, b)| {
+                (a.0 == b.0 || (a.1.is_some() && a.1 == b.1)) && a.2 == b.2 && a.3 == b.3
+            })
+    }
+}
+
+/// Shadow_Calculation: a deep shadow map per shadow-casting light, built from the
+/// light's view by the same scan in probe mode, or kept from an earlier frame when
+/// nothing it depends on changed (`reused`); exact shadow rays when asked for. Without a
+/// shadow-casting light the stage is skipped and costs nothing.
+fn shadow_calculation(
+    cache: &mut ShadowCache,
+    ctx: &mut ScanCtx,
+    ps: &mut PreparedScene,
+    stats: &mut FrameStats,
+) -> Result<(), RenderError> {
+    let _s = info_span!("shadow_calculation").entered();
+    let scene = ctx.scene;
+    let wanted: Vec<usize> = (0..ps.lights.len())
+        .filter(|&i| ps.lights[i].wants_shadows)
+        .collect();
+    if wanted.is_empty() {
+        cache.maps.clear();
+        stats.stage("shadow_calculation", StageState::Skipped);
+        return Ok(());
+    }
+    let settings = scene.settings.shadows;
+    let exact_ok = ctx.vol.is_none() || ctx.full.is_some();
+    let vol = ctx.vol;
+    let rays = |ps: &mut PreparedScene, i: usize| -> Result<(), RenderError> {
+        if !exact_ok {
+            return Err(RenderError::ShadowRays);
+        }
+        if ps.exact.is_none() {
+            ps.exact = Some(Arc::new(ExactShadows::new(ps, vol)));
+        }
+        ps.lights[i].shadow = LightShadow::Rays;
+        Ok(())
+    };
+    if settings.method == ShadowMethod::Rays {
+        for &i in &wanted {
+            rays(ps, i)?;
+        }
+        stats.stage("shadow_calculation", StageState::Ran);
+        return Ok(());
+    }
+    let hybrid = {
+        let mut b = ctx.vol.map_or(Aabb::EMPTY, |v| v.bounds);
+        for o in &ps.surfaces {
+            b = b.union(&o.bounds);
+        }
+        b
+    };
+    let mut kept = Vec::new();
+    let mut built = 0;
+    let shadow_lights: Vec<&brewster_scene::Light> = scene
+        .lights
+        .iter()
+        .filter(|l| l.shadows && l.kind != brewster_scene::LightKind::Headlight)
+        .collect();
+    for (n, &i) in wanted.iter().enumerate() {
+        let light = shadow_lights[n];
+        let key = ShadowKey::new(scene, light.kind);
+        let old = cache
+            .maps
+            .iter()
+            .position(|(k, _)| k.same(&key))
+            .map(|p| cache.maps.swap_remove(p).1);
+        let map = match old {
+            Some(m) => Some(m),
+            None => {
+                let _b = info_span!("build_shadow_map", light = i).entered();
+                let m = build_shadow_map(ctx, ps, &light.kind, &hybrid, settings, stats)?;
+                built += usize::from(m.is_some());
+                m.map(Arc::new)
+            }
+        };
+        match map {
+            Some(m) => {
+                ps.lights[i].shadow = LightShadow::Map(m.clone());
+                kept.push((key, m));
+            }
+            None if exact_ok => {
+                tracing::warn!("light {i} sits inside the data: no single shadow map sees it all, using exact shadow rays");
+                rays(ps, i)?;
+            }
+            None => {
+                tracing::warn!("light {i} sits inside the data and the volume is streamed: it casts no shadows");
+            }
+        }
+    }
+    cache.maps = kept;
+    stats.shadow_maps_built += built as u64;
+    let state = if built > 0 || ps.exact.is_some() {
+        StageState::Ran
+    } else {
+        StageState::Reused
+    };
+    stats.stage("shadow_calculation", state);
+    Ok(())
+}
+
+/// Render a light's deep shadow map: the scan in probe mode from the light's view.
+fn build_shadow_map(
+    ctx: &mut ScanCtx,
+    ps: &PreparedScene,
+    kind: &brewster_scene::LightKind,
+    hybrid: &Aabb,
+    settings: brewster_scene::ShadowSettings,
+    stats: &mut FrameStats,
+) -> Result<Option<ShadowMap>, RenderError> {
+    let res = settings.resolution;
+    let Some((view, bins)) = ShadowMap::layout(kind, hybrid, res, settings.depth_bins) else {
+        return Ok(None);
+    };
+    let probe = ps.probe(Some(bins));
+    let region = Region::full(res, res);
+    let mut st = FrameStats::new("shadow_map", res, res);
+    // The map's z-buffer gets the same share of memory as the image's.
+    let width = ctx.scene.settings.width as u64;
+    let sp = ScanPlan {
+        plan: ctx.sp.plan.clone(),
+        in_core: ctx.sp.in_core,
+        rows_per_pass: ((ctx.sp.rows_per_pass as u64 * width) / res as u64).clamp(1, res as u64)
+            as u32,
+        bsp: ctx.sp.bsp,
+    };
+    let s = scan_data(
+        ctx.scene,
+        &probe,
+        ctx.vol,
+        &sp,
+        Target { view: &view },
+        Cached {
+            full: ctx.full,
+            bsps: ctx.bsps,
+        },
+        &Scan {
+            region,
+            pattern: Pattern::Centre,
+            mask: None,
+        },
+        &mut st,
+    )?;
+    let mut data = Vec::with_capacity(s.deep.len());
+    for y in 0..res {
+        for x in 0..res {
+            let i = s.index(x, y).expect("every texel is traced");
+            data.extend_from_slice(s.deep_of(i));
+        }
+    }
+    stats.shadow_texel_rays += st.rays;
+    stats.shadow_samples += st.volume_samples;
+    stats.slices_read += st.slices_read;
+    Ok(Some(ShadowMap { view, bins, data }))
+}
+
+/// The camera a scan's rays come from.
 #[derive(Clone, Copy)]
-struct Target<'a> {
-    view: &'a View,
-    region: Region,
+pub(crate) struct Target<'a> {
+    pub view: &'a View,
 }
 
 /// What earlier frames left resident: the whole volume (in core) and the BSP trees.
-struct Cached<'a> {
-    full: Option<&'a Window>,
-    bsps: &'a mut BspCache,
+pub(crate) struct Cached<'a> {
+    pub full: Option<&'a Window>,
+    pub bsps: &'a mut BspCache,
+}
+
+/// One image row of a pass's z-buffer: the traced pixels' columns and their rays'
+/// cursors (`per` consecutive cursors per pixel).
+struct ZRow {
+    y: u32,
+    xs: Vec<u32>,
+    cur: Vec<Cursor>,
 }
 
 /// Scan_Data (figure 9): Hybrid_Box, Loading_Direction, then for each z-buffer pass the
-/// block-and-bucket loop in loading order, stopping when every pixel has ended.
-fn scan_data(
+/// block-and-bucket loop in loading order, stopping when every ray has ended. The
+/// z-buffer holds only the pixels `scan` traces (Z_Buffer_Irrelevant's marks), each
+/// with the rays of its pattern; passes are cut so that they hold no more rays than the
+/// memory plan allows.
+#[allow(clippy::too_many_arguments)]
+pub(crate) fn scan_data(
     scene: &Scene,
     ps: &PreparedScene,
     vol: Option<&PreparedVolume>,
     sp: &ScanPlan,
     target: Target,
     cache: Cached,
+    scan: &Scan,
     stats: &mut FrameStats,
-) -> Result<Frame, RenderError> {
+) -> Result<Samples, RenderError> {
     let _s = info_span!("scan_data").entered();
-    let Target { view, region } = target;
+    let view = target.view;
+    let region = scan.region;
     let Cached { full, bsps } = cache;
     stats.stage("scan_data", StageState::Ran);
     let hybrid = hybrid_box(ps, vol, stats);
@@ -423,50 +714,65 @@ fn scan_data(
         0
     };
 
-    let (w, h) = (region.width(), region.height());
-    let n = region.pixels() as usize;
-    let mut frame = Frame {
-        width: w,
-        height: h,
-        region,
-        color: vec![Vec3::ZERO; n],
-        alpha: vec![0.0; n],
-        depth: vec![f32::INFINITY; n],
-        cost: vec![0; n],
-        stats: FrameStats::new("", 0, 0),
-    };
+    let per = scan.pattern.count();
+    let w = region.width();
+    let mut out = Samples::new(region, per, ps.probe.map_or(0, |b| b.n as usize + 1));
     let mut counters = Counters::default();
     let mut resident = Resident::default();
     let layer = scene.volume.as_ref();
-    let mut row0 = region.y0;
-    while row0 < region.y1 {
-        let rows = sp.rows_per_pass.min(region.y1 - row0);
+    // The traced columns of every row (Z_Buffer_Irrelevant's marks).
+    let traced = |y: u32| -> Vec<u32> {
+        (region.x0..region.x1)
+            .filter(|&x| scan.mask.is_none_or(|m| m[(y * view.width + x) as usize]))
+            .collect()
+    };
+    let limit = (sp.rows_per_pass as usize * w as usize).max(1);
+    let mut y = region.y0;
+    while y < region.y1 {
+        // A pass: rows while they fit the plan's ray budget (at least one row).
+        let mut rows = Vec::new();
+        let mut rays = 0usize;
+        while y < region.y1 {
+            let xs = traced(y);
+            let n = xs.len() * per;
+            if !rows.is_empty() && rays + n > limit {
+                break;
+            }
+            rays += n;
+            rows.push(ZRow {
+                y,
+                xs,
+                cur: vec![Cursor::default(); n],
+            });
+            y += 1;
+        }
+        if rays == 0 {
+            continue;
+        }
         let pass = Region {
-            y0: row0,
-            y1: row0 + rows,
+            y0: rows[0].y,
+            y1: rows[rows.len() - 1].y + 1,
             ..region
         };
-        let mut zb = vec![Cursor::default(); (rows * w) as usize];
         stats.passes += 1;
-        // Pixels whose rays miss all data need nothing (they keep the background).
-        let missed: usize = zb
-            .par_chunks_mut(w as usize)
-            .enumerate()
-            .map(|(r, row)| {
-                let y = row0 + r as u32;
+        // Rays that miss all data need nothing (they keep the background).
+        let missed: usize = rows
+            .par_iter_mut()
+            .map(|row| {
                 let mut n = 0;
-                for (i, c) in row.iter_mut().enumerate() {
-                    let x = region.x0 + i as u32;
-                    let ray = view.ray(x as f32 + 0.5, y as f32 + 0.5);
-                    if hybrid.is_empty() || hybrid.clip(&ray).is_none_or(|(_, t1)| t1 < 0.0) {
-                        c.entry.done = true;
-                        n += 1;
+                for (i, &x) in row.xs.iter().enumerate() {
+                    for k in 0..per {
+                        let ray = scan.pattern.ray(view, x, row.y, k);
+                        if hybrid.is_empty() || hybrid.clip(&ray).is_none_or(|(_, t1)| t1 < 0.0) {
+                            row.cur[i * per + k].entry.done = true;
+                            n += 1;
+                        }
                     }
                 }
                 n
             })
             .sum();
-        let mut left = zb.len() - missed;
+        let mut left = rays - missed;
         for &j in &order {
             if left == 0 {
                 break;
@@ -528,30 +834,58 @@ fn scan_data(
                 surfaces: &buckets.surfaces[j],
                 cuts: &buckets.cuts[j],
             };
-            let c = hybrid_scanning(&blk, &footprints[j], view, pass, &mut zb);
+            let c = hybrid_scanning(&blk, &footprints[j], view, &scan.pattern, &mut rows);
             left = z_buffer_terminated(left, c.ended);
             counters = counters + c;
         }
-        for (i, c) in zb.iter().enumerate() {
-            let p = (row0 - region.y0) as usize * w as usize + i;
-            frame.color[p] = c.entry.resolve(ps.background);
-            frame.alpha[p] = 1.0 - c.entry.transmittance;
-            frame.depth[p] = c.entry.depth;
-            frame.cost[p] = c.work;
+        for row in &mut rows {
+            out.take_row(row, ps);
         }
-        row0 += rows;
     }
     stats.stage("hybrid_scanning", StageState::Ran);
     stats.stage("z_buffer_terminated", StageState::Ran);
-    stats.peak_resident_slices = full.map_or(resident.peak_slices, |f| f.slices());
-    stats.slices_read = resident.slices_read;
-    stats.rays = counters.rays;
-    stats.volume_samples = counters.volume_samples;
-    stats.samples_skipped = counters.samples_skipped;
-    stats.object_checks = counters.object_checks;
-    stats.region_pixels = [counters.region_v, counters.region_g, counters.region_h];
-    stats.geometry_tests = counters.geometry_tests;
-    Ok(frame)
+    stats.peak_resident_slices = stats
+        .peak_resident_slices
+        .max(full.map_or(resident.peak_slices, |f| f.slices()));
+    stats.slices_read += resident.slices_read;
+    stats.rays += counters.rays;
+    stats.volume_samples += counters.volume_samples;
+    stats.samples_skipped += counters.samples_skipped;
+    stats.object_checks += counters.object_checks;
+    for (a, b) in stats.region_pixels.iter_mut().zip([
+        counters.region_v,
+        counters.region_g,
+        counters.region_h,
+    ]) {
+        *a += b;
+    }
+    stats.geometry_tests += counters.geometry_tests;
+    Ok(out)
+}
+
+impl Samples {
+    /// Move a finished z-buffer row's results into the scan's output.
+    fn take_row(&mut self, row: &mut ZRow, ps: &PreparedScene) {
+        let per = self.per;
+        let r = self.region;
+        for (i, &x) in row.xs.iter().enumerate() {
+            let p = ((row.y - r.y0) * r.width() + (x - r.x0)) as usize;
+            let first = self.color.len();
+            self.slot[p] = (first / per) as u32;
+            let mut work = 0u32;
+            for c in &mut row.cur[i * per..(i + 1) * per] {
+                self.color.push(c.entry.resolve(ps.background));
+                self.alpha.push(1.0 - c.entry.transmittance);
+                self.depth.push(c.entry.depth);
+                work = work.saturating_add(c.work);
+                if let Some(b) = ps.probe {
+                    b.finish(&mut c.deep, c.entry.transmittance);
+                    self.deep.extend(c.deep.iter().map(|&t| quantise(t)));
+                }
+            }
+            self.cost.push(work);
+        }
+    }
 }
 
 /// Buckets with more objects than this use the BSP's object lists.
@@ -649,48 +983,55 @@ fn within(f: &Footprint, x: u32, y: u32) -> bool {
     x >= a && x < b
 }
 
-/// Hybrid_Scanning: advance every live pixel in the block's footprint, rows in parallel;
-/// a pixel's result does not depend on which thread traced it.
+/// Hybrid_Scanning: advance every live ray of the pass's pixels in the block's
+/// footprint, rows in parallel; a ray's result does not depend on which thread traced it.
 fn hybrid_scanning(
     blk: &BlockCtx,
     fp: &Regions,
     view: &View,
-    pass: Region,
-    zb: &mut [Cursor],
+    pattern: &Pattern,
+    rows: &mut [ZRow],
 ) -> Counters {
     let _s = info_span!("hybrid_scanning", block = blk.j).entered();
     let ps = blk.ps;
-    let width = pass.width() as usize;
+    let per = pattern.count();
     let mask = |ids: &[u32]| {
         ids.iter()
             .fold(0u64, |m, &i| m | if i < 64 { 1 << i } else { 0 })
     };
     let overflow = blk.surfaces.iter().chain(blk.cuts).any(|&i| i >= 64);
     let bucket = (mask(blk.surfaces), mask(blk.cuts), overflow);
-    zb.par_chunks_mut(width)
-        .enumerate()
-        .map_init(Scratch::default, |scratch, (r, row)| {
+    rows.par_iter_mut()
+        .map_init(Scratch::default, |scratch, row| {
             let mut c = Counters::default();
-            let y = pass.y0 + r as u32;
+            let y = row.y;
             let (x0, x1) = fp.all.spans[y as usize];
-            for x in x0.max(pass.x0)..x1.min(pass.x1) {
-                let cur = &mut row[(x - pass.x0) as usize];
+            let first = row.xs.partition_point(|&x| x < x0);
+            for i in first..row.xs.len() {
+                let x = row.xs[i];
+                if x >= x1 {
+                    break;
+                }
                 // Region G or H: the bucket's objects may be entered here; region V: only
                 // volume, so the cheaper path that never looks at objects.
                 let in_geo = within(&fp.geo, x, y);
                 let objects = if in_geo { bucket } else { (0, 0, false) };
-                if cur.entry.done || cur.idle_in(blk.j, blk.plan, objects, ps.step) {
-                    continue;
+                let in_vol = within(&fp.vol, x, y);
+                for k in 0..per {
+                    let cur = &mut row.cur[i * per + k];
+                    if cur.entry.done || cur.idle_in(blk.j, blk.plan, objects, ps.step) {
+                        continue;
+                    }
+                    match (in_geo, in_vol) {
+                        (true, true) => c.region_h += 1,
+                        (true, false) => c.region_g += 1,
+                        (false, _) => c.region_v += 1,
+                    }
+                    let ray = pattern.ray(view, x, y, k);
+                    let before = c;
+                    advance(blk, &ray, cur, in_geo, scratch, &mut c);
+                    cur.work = cur.work.saturating_add(work_units(&before, &c));
                 }
-                match (in_geo, within(&fp.vol, x, y)) {
-                    (true, true) => c.region_h += 1,
-                    (true, false) => c.region_g += 1,
-                    (false, _) => c.region_v += 1,
-                }
-                let ray = view.ray(x as f32 + 0.5, y as f32 + 0.5);
-                let before = c;
-                advance(blk, &ray, cur, in_geo, scratch, &mut c);
-                cur.work = cur.work.saturating_add(work_units(&before, &c));
             }
             c
         })
@@ -781,6 +1122,8 @@ pub fn region_needs(
     Ok(regions
         .iter()
         .map(|r| {
+            // Adaptive oversampling and interleaving also trace an apron around it.
+            let r = &traced_region(&scene.settings, *r);
             let mut slices = Vec::new();
             if let Some(v) = vol {
                 let nz = v.info.dims[2];

@@ -1,10 +1,12 @@
 //! Global_Update's products: the scene turned into what the trace reads directly —
 //! float voxels, cell and material tables, lights and objects with their roles.
 
+use crate::shadow::{DeepBins, ExactShadows, ShadowMap};
 use brewster_geometry::Object;
 use brewster_math::{Aabb, Vec3};
 use brewster_scene::{
-    Classification, Interpolation, LightKind, MaterialId, Role, Scene, Shading, VolumeInfo,
+    BoundaryEmphasis, Classification, DepthCue, Gradient, Interpolation, LightKind, MaterialId,
+    Role, Scene, Shading, Texture, VolumeInfo,
 };
 use std::sync::Arc;
 
@@ -134,11 +136,33 @@ pub(crate) enum LightDir {
     Head,
 }
 
+/// Where a light's shadows come from (set by Shadow_Calculation).
+#[derive(Clone, Debug)]
+pub(crate) enum LightShadow {
+    /// The light casts none.
+    None,
+    /// Its deep shadow map.
+    Map(Arc<ShadowMap>),
+    /// Exact shadow rays through the resident volume.
+    Rays,
+}
+
 /// A light with its colour scaled by intensity.
-#[derive(Clone, Copy, Debug)]
+#[derive(Clone, Debug)]
 pub(crate) struct PreparedLight {
     pub dir: LightDir,
     pub color: Vec3,
+    /// The scene asked for its shadows.
+    pub wants_shadows: bool,
+    pub shadow: LightShadow,
+}
+
+impl PreparedLight {
+    /// True when the light's contribution is scaled by a visibility.
+    #[inline]
+    pub fn casts_shadows(&self) -> bool {
+        !matches!(self.shadow, LightShadow::None)
+    }
 }
 
 /// An object as the trace needs it.
@@ -176,6 +200,18 @@ pub(crate) struct PreparedScene {
     pub all_surfaces: u64,
     pub all_cuts: u64,
     pub many_objects: bool,
+    /// Gradient estimator for volume normals.
+    pub gradient: Gradient,
+    pub depth_cue: Option<DepthCue>,
+    pub boundary: Option<BoundaryEmphasis>,
+    /// Surface textures by material id.
+    pub textures: Vec<Option<Texture>>,
+    /// Shadow_Calculation's probe mode: record each ray's transmittance at these depths
+    /// instead of producing a picture.
+    pub probe: Option<DeepBins>,
+    /// What exact shadow rays trace with (set by Shadow_Calculation when a light uses
+    /// them).
+    pub exact: Option<Arc<ExactShadows>>,
 }
 
 /// A mask of the lowest `n` bits (all 64 for `n ≥ 64`).
@@ -224,6 +260,8 @@ impl PreparedScene {
                     LightKind::Headlight => LightDir::Head,
                 },
                 color: l.color * l.intensity,
+                wants_shadows: l.shadows && l.kind != LightKind::Headlight,
+                shadow: LightShadow::None,
             })
             .collect();
         let nmat = materials.len();
@@ -278,6 +316,35 @@ impl PreparedScene {
             all_surfaces: low_bits(n_surfaces),
             all_cuts: low_bits(n_cuts),
             many_objects: n_surfaces > 64 || n_cuts > 64,
+            gradient: scene.settings.gradient,
+            depth_cue: scene.settings.depth_cue,
+            boundary: scene.settings.boundary,
+            textures: scene.materials.iter().map(|m| m.texture.clone()).collect(),
+            probe: None,
+            exact: None,
+        }
+    }
+
+    /// The same scene as Shadow_Calculation sees it: no lights (transmittance needs no
+    /// shading), no depth cue, recording at `probe`'s depths if given.
+    pub fn probe(&self, probe: Option<DeepBins>) -> PreparedScene {
+        PreparedScene {
+            materials: self.materials.clone(),
+            lights: Vec::new(),
+            surfaces: self.surfaces.clone(),
+            cuts: self.cuts.clone(),
+            background: Vec3::ZERO,
+            min_transmittance: self.min_transmittance,
+            step: self.step,
+            all_surfaces: self.all_surfaces,
+            all_cuts: self.all_cuts,
+            many_objects: self.many_objects,
+            gradient: self.gradient,
+            depth_cue: None,
+            boundary: self.boundary,
+            textures: vec![None; self.materials.len()],
+            probe,
+            exact: None,
         }
     }
 

@@ -1,12 +1,53 @@
 //! Point queries on the resident window of the volume: reconstruction (nearest,
-//! trilinear), the cell of a position, and gradients by central differences. Index-space
-//! z is absolute; the window holds slices `z0 ..= z1`, and a query must stay within it
-//! (a block's samples with their gradients need one slice beyond each end).
+//! trilinear, cubic B-spline), the cell of a position, and gradients (central
+//! differences, Sobel, the B-spline's derivative). Index-space z is absolute; the window
+//! holds slices `z0 ..= z1`, and a query must stay within it (a block's samples with
+//! their gradients need one slice beyond each end: every stencil here reaches from
+//! `floor(q) − 1` to `floor(q) + 2`).
 
 use crate::blocks::Window;
 use crate::prepare::PreparedVolume;
 use brewster_math::Vec3;
-use brewster_scene::Interpolation;
+use brewster_scene::{Gradient, Interpolation};
+
+/// Cubic B-spline weights of the four voxels `i − 1 ..= i + 2` at fraction `f`.
+#[inline(always)]
+fn bspline(f: f32) -> [f32; 4] {
+    let g = 1.0 - f;
+    let f2 = f * f;
+    let f3 = f2 * f;
+    [
+        g * g * g * (1.0 / 6.0),
+        (3.0 * f3 - 6.0 * f2 + 4.0) * (1.0 / 6.0),
+        (-3.0 * f3 + 3.0 * f2 + 3.0 * f + 1.0) * (1.0 / 6.0),
+        f3 * (1.0 / 6.0),
+    ]
+}
+
+/// Derivatives of the B-spline weights with respect to `f`.
+#[inline(always)]
+fn bspline_d(f: f32) -> [f32; 4] {
+    let g = 1.0 - f;
+    [
+        -0.5 * g * g,
+        1.5 * f * f - 2.0 * f,
+        -1.5 * f * f + f + 0.5,
+        0.5 * f * f,
+    ]
+}
+
+/// The four clamped voxel indices `i − 1 ..= i + 2` and the fraction of `x` along an
+/// axis of `n` voxels.
+#[inline(always)]
+fn stencil(x: f32, n: usize) -> ([usize; 4], f32) {
+    if n < 2 {
+        return ([0; 4], 0.0);
+    }
+    let x = x.clamp(0.0, (n - 1) as f32);
+    let i = (x as usize).min(n - 2);
+    let c = |k: isize| (i as isize + k).clamp(0, n as isize - 1) as usize;
+    ([c(-1), c(0), c(1), c(2)], x - i as f32)
+}
 
 /// Lower index, upper index and fraction along one axis of `n` voxels (clamped).
 #[inline]
@@ -51,12 +92,55 @@ impl PreparedVolume {
         data[c(q.x, nx) + nx * (c(q.y, ny) + ny * (c(q.z, nz) - z0))]
     }
 
+    /// Cubic B-spline reconstruction of `data` at `q`, and with `deriv` its gradient per
+    /// voxel step (the analytic derivative of the same spline).
+    #[inline]
+    pub fn cubic(&self, data: &[f32], z0: usize, q: Vec3, deriv: bool) -> (f32, Vec3) {
+        let [nx, ny, nz] = self.info.dims;
+        let (ix, fx) = stencil(q.x, nx);
+        let (iy, fy) = stencil(q.y, ny);
+        let (iz, fz) = stencil(q.z, nz);
+        debug_assert!(iz[0] >= z0, "stencil below the resident window");
+        let (wx, wy, wz) = (bspline(fx), bspline(fy), bspline(fz));
+        let (dx, dy, dz) = if deriv {
+            (bspline_d(fx), bspline_d(fy), bspline_d(fz))
+        } else {
+            ([0.0; 4], [0.0; 4], [0.0; 4])
+        };
+        let (mut v, mut g) = (0.0f32, Vec3::ZERO);
+        for c in 0..4 {
+            let mut vz = 0.0f32;
+            let mut gz = Vec3::ZERO;
+            for b in 0..4 {
+                let r = (iy[b] + ny * (iz[c] - z0)) * nx;
+                let row = [
+                    data[r + ix[0]],
+                    data[r + ix[1]],
+                    data[r + ix[2]],
+                    data[r + ix[3]],
+                ];
+                let vx = row[0] * wx[0] + row[1] * wx[1] + row[2] * wx[2] + row[3] * wx[3];
+                vz += vx * wy[b];
+                if deriv {
+                    let gx = row[0] * dx[0] + row[1] * dx[1] + row[2] * dx[2] + row[3] * dx[3];
+                    gz += Vec3::new(gx * wy[b], vx * dy[b], vx * wy[b]);
+                }
+            }
+            v += vz * wz[c];
+            if deriv {
+                g += Vec3::new(gz.x * wz[c], gz.y * wz[c], gz.z * dz[c]);
+            }
+        }
+        (v, g)
+    }
+
     /// The reconstructed scalar value at `q`.
     #[inline]
     pub fn value(&self, w: &Window, q: Vec3) -> f32 {
         match self.interp {
             Interpolation::Nearest => self.nearest(&w.data, w.z0, q),
             Interpolation::Trilinear => self.trilinear(&w.data, w.z0, q),
+            Interpolation::Cubic => self.cubic(&w.data, w.z0, q, false).0,
         }
     }
 
@@ -71,12 +155,74 @@ impl PreparedVolume {
         (v, c)
     }
 
-    /// Gradient of the scalar field at `q` per voxel step along each axis (central
-    /// differences of the trilinear reconstruction, one voxel either side). Index space,
-    /// so that "flat" means the same at every world scale; the world-space direction is
-    /// this times `inv_spacing`.
+    /// Gradient of the scalar field at `q` per voxel step along each axis, by the chosen
+    /// estimator. Index space, so that "flat" means the same at every world scale; the
+    /// world-space direction is this times `inv_spacing`.
     #[inline]
-    pub fn gradient(&self, w: &Window, q: Vec3) -> Vec3 {
+    pub fn gradient(&self, w: &Window, q: Vec3, kind: Gradient) -> Vec3 {
+        match kind {
+            Gradient::Central => self.central(w, q),
+            Gradient::Sobel => self.sobel(w, q),
+            Gradient::Cubic => self.cubic(&w.data, w.z0, q, true).1,
+        }
+    }
+
+    /// The 3-D Sobel operator at voxel `(x, y, z)` (clamped at the volume's faces),
+    /// normalised to value change per voxel.
+    #[inline]
+    fn sobel_at(&self, data: &[f32], z0: usize, x: usize, y: usize, z: usize) -> Vec3 {
+        let [nx, ny, nz] = self.info.dims;
+        let c = |i: usize, k: isize, n: usize| (i as isize + k).clamp(0, n as isize - 1) as usize;
+        // Smoothing weights 1, 2, 1 across, derivative −1, 0, 1 along; sum of |weights|
+        // per side is 16, so dividing by 32 gives the change per voxel.
+        const S: [f32; 3] = [1.0, 2.0, 1.0];
+        let mut g = Vec3::ZERO;
+        for (kz, sz) in S.iter().enumerate() {
+            let zz = c(z, kz as isize - 1, nz) - z0;
+            for (ky, sy) in S.iter().enumerate() {
+                let yy = c(y, ky as isize - 1, ny);
+                let r = (yy + ny * zz) * nx;
+                let (a, m, b) = (data[r + c(x, -1, nx)], data[r + x], data[r + c(x, 1, nx)]);
+                let dz = (kz as f32 - 1.0) * sy;
+                let dy = (ky as f32 - 1.0) * sz;
+                g.x += (b - a) * sy * sz;
+                let sum = a + 2.0 * m + b;
+                g.y += dy * sum;
+                g.z += dz * sum;
+            }
+        }
+        g / 32.0
+    }
+
+    /// Sobel gradients at the eight voxels around `q`, blended trilinearly.
+    #[inline]
+    fn sobel(&self, w: &Window, q: Vec3) -> Vec3 {
+        let [nx, ny, nz] = self.info.dims;
+        let (x0, x1, fx) = axis(q.x, nx);
+        let (y0, y1, fy) = axis(q.y, ny);
+        let (zl, zh, fz) = axis(q.z, nz);
+        let g = |x, y, z| self.sobel_at(&w.data, w.z0, x, y, z);
+        let lx = |y, z| {
+            let a = g(x0, y, z);
+            a + (g(x1, y, z) - a) * fx
+        };
+        let ly = |z| {
+            let a = lx(y0, z);
+            a + (lx(y1, z) - a) * fy
+        };
+        let a = ly(zl);
+        a + (ly(zh) - a) * fz
+    }
+
+    /// Central differences of the reconstruction, one voxel either side (of a cubic
+    /// reconstruction: its derivative).
+    #[inline]
+    fn central(&self, w: &Window, q: Vec3) -> Vec3 {
+        if self.interp == Interpolation::Cubic {
+            // Differences of the spline a voxel either side would reach beyond the
+            // resident window; its own derivative needs only the stencil.
+            return self.cubic(&w.data, w.z0, q, true).1;
+        }
         let (d, z0) = (&w.data[..], w.z0);
         let gx = self.trilinear(d, z0, q + Vec3::X) - self.trilinear(d, z0, q - Vec3::X);
         let gy = self.trilinear(d, z0, q + Vec3::Y) - self.trilinear(d, z0, q - Vec3::Y);

@@ -1,5 +1,6 @@
 //! Shading models: unlit emission and Phong, for volume samples (two-sided, normals from
-//! gradients) and surfaces (normals facing the viewer).
+//! gradients) and surfaces (normals facing the viewer). A light's direct part is scaled
+//! by its visibility (shadows, from Shadow_Calculation's maps or exact rays).
 
 use crate::prepare::{LightDir, MaterialInfo, PreparedLight};
 use brewster_math::Vec3;
@@ -7,44 +8,65 @@ use brewster_math::Vec3;
 /// Gradient magnitudes below this (per world unit) give no usable normal.
 const MIN_GRADIENT: f32 = 1e-6;
 
-/// The colour a material emits at world point `p` with unit normal `n` (if any), seen
-/// along `-view_dir`. `two_sided` lights both faces (volume samples).
+/// The colour a material of albedo `base` emits at world point `p` with unit normal `n`
+/// (if any), seen along `-view_dir`. `two_sided` lights both faces (volume samples).
+/// `visibility(light, towards_light)` is the fraction of the light reaching `p`; it is
+/// asked only where the light would contribute.
 #[inline]
+#[allow(clippy::too_many_arguments)]
 pub(crate) fn shade(
     m: &MaterialInfo,
+    base: Vec3,
     n: Option<Vec3>,
     view_dir: Vec3,
     p: Vec3,
     lights: &[PreparedLight],
     two_sided: bool,
+    visibility: impl Fn(&PreparedLight, Vec3) -> f32,
 ) -> Vec3 {
     if !m.phong {
-        return m.color;
+        return base;
     }
     let to_eye = -view_dir;
-    let mut c = m.color * m.ambient;
+    let mut c = base * m.ambient;
     for l in lights {
-        let ldir = match l.dir {
-            LightDir::Fixed(d) => d,
-            LightDir::Point(pos) => (pos - p).try_normalize().unwrap_or(to_eye),
-            LightDir::Head => to_eye,
-        };
+        let ldir = l.towards(p, to_eye);
+        let mut direct = Vec3::ZERO;
         match n {
             Some(n) => {
                 let ndl = n.dot(ldir);
                 let ndl = if two_sided { ndl.abs() } else { ndl.max(0.0) };
-                c += m.color * l.color * (m.diffuse * ndl);
-                if m.specular > 0.0 && ndl > 0.0 {
+                if ndl <= 0.0 {
+                    continue;
+                }
+                direct += base * l.color * (m.diffuse * ndl);
+                if m.specular > 0.0 {
                     let h = (ldir + to_eye).normalize_or_zero();
                     let ndh = n.dot(h);
                     let ndh = if two_sided { ndh.abs() } else { ndh.max(0.0) };
-                    c += l.color * (m.specular * ndh.powf(m.shininess));
+                    direct += l.color * (m.specular * ndh.powf(m.shininess));
                 }
             }
-            None => c += m.color * l.color * m.diffuse,
+            None => direct += base * l.color * m.diffuse,
         }
+        if l.casts_shadows() {
+            direct *= visibility(l, ldir);
+        }
+        c += direct;
     }
     c
+}
+
+impl PreparedLight {
+    /// The unit direction from `p` towards the light (`to_eye` for a headlight).
+    #[inline]
+    pub fn towards(&self, p: Vec3, to_eye: Vec3) -> Vec3 {
+        match self.dir {
+            LightDir::Fixed(d) => d,
+            LightDir::Point(pos) => (pos - p).try_normalize().unwrap_or(to_eye),
+            LightDir::Head => to_eye,
+        }
+    }
 }
 
 /// A unit normal from an index-space gradient (value change per voxel step) and the

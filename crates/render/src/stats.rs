@@ -75,6 +75,20 @@ pub struct FrameStats {
     pub footprint_pixels: u64,
     /// Loading_Direction's choice: ascending, descending or centre-outwards.
     pub loading_direction: String,
+    /// Adaptive oversampling: pixels subdivided at least once.
+    pub refined_pixels: u64,
+    /// Interleaved scanning: pixels interpolated instead of traced.
+    pub pixels_interpolated: u64,
+    /// Pixels under the logo's opaque texels (never traced).
+    pub logo_pixels: u64,
+    /// Deep shadow maps built this frame (0 when reused or skipped).
+    pub shadow_maps_built: u64,
+    /// Rays cast to build them (one per texel).
+    pub shadow_texel_rays: u64,
+    /// Volume samples taken to build them.
+    pub shadow_samples: u64,
+    /// Exact shadow rays traced.
+    pub shadow_rays: u64,
 }
 
 impl FrameStats {
@@ -100,6 +114,13 @@ impl FrameStats {
             object_checks: 0,
             region_pixels: [0; 3],
             loading_direction: String::new(),
+            refined_pixels: 0,
+            pixels_interpolated: 0,
+            logo_pixels: 0,
+            shadow_maps_built: 0,
+            shadow_texel_rays: 0,
+            shadow_samples: 0,
+            shadow_rays: 0,
         }
     }
 

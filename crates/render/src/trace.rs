@@ -16,6 +16,7 @@
 
 use crate::blocks::{BlockPlan, Window};
 use crate::bsp::{Bsp, LeafLists, Rect, CUT_ID};
+use crate::prepare::{LightShadow, PreparedLight};
 use crate::prepare::{PreparedScene, PreparedVolume};
 use crate::shade::{normal_from_gradient, shade};
 use crate::stats::Counters;
@@ -29,7 +30,6 @@ use brewster_scene::MaterialId;
 struct Hit {
     t: f32,
     normal: Vec3,
-    #[allow(dead_code)] // textures (issue 5) read it
     uv: Vec2,
     material: MaterialId,
     /// The cut bit of the object, if it is a visible cutting object.
@@ -63,6 +63,8 @@ struct Sample {
     /// Unit normal from the gradient (only for visible, lit materials; `None` where the
     /// field is flat).
     normal: Option<Vec3>,
+    /// Boundary-emphasis opacity factor (only for visible materials, when asked for).
+    emph: Option<f32>,
 }
 
 /// A pixel's resumable ray state: its z-buffer entry and where its trace stands.
@@ -90,6 +92,9 @@ pub(crate) struct Cursor {
     settled_cuts: u64,
     /// Work units spent on this pixel so far (its entry in the cost map).
     pub work: u32,
+    /// Shadow_Calculation's probe: transmittance at the depth bins filled so far
+    /// (empty until the ray first composites something).
+    pub deep: Vec<f32>,
 }
 
 /// What a block does with an object for a ray.
@@ -164,6 +169,19 @@ pub(crate) fn advance(
     scratch: &mut Scratch,
     counters: &mut Counters,
 ) {
+    advance_to(blk, ray, f32::INFINITY, cur, in_geo, scratch, counters)
+}
+
+/// [`advance`] for a ray that ends at `t_max` (a shadow ray towards a point light).
+pub(crate) fn advance_to(
+    blk: &BlockCtx,
+    ray: &Ray,
+    t_max: f32,
+    cur: &mut Cursor,
+    in_geo: bool,
+    scratch: &mut Scratch,
+    counters: &mut Counters,
+) {
     let (ps, vol) = (blk.ps, blk.vol);
     let (q0, dq) = match vol {
         Some(v) => (
@@ -180,6 +198,7 @@ pub(crate) fn advance(
         cur.k_end = 0.0;
         if let Some(v) = vol {
             if let Some((ta, tb)) = v.bounds.clip(ray) {
+                let tb = tb.min(t_max);
                 let k0 = (ta.max(0.0) / ps.step).ceil();
                 let k1 = (tb / ps.step).floor();
                 if tb >= 0.0 && k1 >= k0 {
@@ -198,6 +217,7 @@ pub(crate) fn advance(
         q0,
         dq,
         leaf: None,
+        t_max,
     };
     if in_geo {
         tr.discover(scratch);
@@ -221,6 +241,8 @@ struct Tracer<'a> {
     dq: Vec3,
     /// The BSP leaf of the last sample.
     leaf: Option<(Rect, Option<u32>)>,
+    /// Where the ray ends.
+    t_max: f32,
 }
 
 impl Tracer<'_> {
@@ -333,7 +355,7 @@ impl Tracer<'_> {
             }
             self.counters.geometry_tests += 1;
             s.tmp.clear();
-            o.object.intersect(self.ray, 0.0, f32::INFINITY, &mut s.tmp);
+            o.object.intersect(self.ray, 0.0, self.t_max, &mut s.tmp);
             for (sub, h) in s.tmp.iter().enumerate() {
                 self.cur.hits.push(Hit {
                     t: h.t,
@@ -555,6 +577,7 @@ impl Tracer<'_> {
             cell,
             color: None,
             normal: None,
+            emph: None,
         });
         self.cur.k_next = lo + 1.0;
     }
@@ -602,6 +625,7 @@ impl Tracer<'_> {
                 cell,
                 color: None,
                 normal: None,
+                emph: None,
             };
         }
         let vol = self.vol.expect("sampling needs a volume");
@@ -609,13 +633,18 @@ impl Tracer<'_> {
         let (value, cell) = vol.value_and_cell(w, q);
         self.counters.volume_samples += 1;
         let ci = vol.cell(cell);
-        let lit = ci.sigma > 0.0
-            && self.ps.materials[ci.material as usize].phong
-            && !self.ps.lights.is_empty();
-        let normal = if lit {
-            normal_from_gradient(vol.gradient(w, q), vol.inv_spacing)
-        } else {
-            None
+        let visible = ci.sigma > 0.0;
+        let lit =
+            visible && self.ps.materials[ci.material as usize].phong && !self.ps.lights.is_empty();
+        let emphasis = self.ps.boundary.filter(|_| visible);
+        let g = (lit || emphasis.is_some()).then(|| vol.gradient(w, q, self.ps.gradient));
+        let normal = match (lit, g) {
+            (true, Some(g)) => normal_from_gradient(g, vol.inv_spacing),
+            _ => None,
+        };
+        let emph = match (emphasis, g) {
+            (Some(b), Some(g)) => Some(b.factor(g.length())),
+            _ => None,
         };
         Sample {
             t,
@@ -625,6 +654,7 @@ impl Tracer<'_> {
             cell,
             color: None,
             normal,
+            emph,
         }
     }
 
@@ -645,8 +675,8 @@ impl Tracer<'_> {
         if !self.ps.allowed(h.material, self.mask(), h.own) {
             return;
         }
-        let m = &self.ps.materials[h.material as usize];
-        if m.surface_alpha <= 0.0 {
+        let alpha = self.ps.materials[h.material as usize].surface_alpha;
+        if alpha <= 0.0 {
             return;
         }
         let n = if h.normal.dot(self.ray.dir) > 0.0 {
@@ -654,15 +684,92 @@ impl Tracer<'_> {
         } else {
             h.normal
         };
-        let col = shade(
+        let col = self.shade_at(h.material, Some(n), h.t, Some(h.uv), false);
+        self.record(h.t, h.t, 0.0);
+        self.cur.entry.surface(col, alpha, h.t);
+    }
+
+    /// The colour of material `mat` at ray distance `t` with normal `n`: its texture (at
+    /// `uv`, surfaces only), each light scaled by the light's visibility, depth cueing.
+    #[inline]
+    fn shade_at(
+        &self,
+        mat: MaterialId,
+        n: Option<Vec3>,
+        t: f32,
+        uv: Option<Vec2>,
+        two_sided: bool,
+    ) -> Vec3 {
+        let m = &self.ps.materials[mat as usize];
+        let p = self.ray.at(t);
+        let base = match (uv, &self.ps.textures[mat as usize]) {
+            (Some(uv), Some(tex)) => tex.color(m.color, uv.x, uv.y),
+            _ => m.color,
+        };
+        let c = shade(
             m,
-            Some(n),
+            base,
+            n,
             self.ray.dir,
-            self.ray.at(h.t),
+            p,
             &self.ps.lights,
-            false,
+            two_sided,
+            |l, ldir| self.visibility(l, p, ldir),
         );
-        self.cur.entry.surface(col, m.surface_alpha, h.t);
+        match &self.ps.depth_cue {
+            Some(d) => c * d.factor(t),
+            None => c,
+        }
+    }
+
+    /// The fraction of light `l` that reaches `p` (arriving from direction `ldir`).
+    #[inline]
+    fn visibility(&self, l: &PreparedLight, p: Vec3, ldir: Vec3) -> f32 {
+        match &l.shadow {
+            LightShadow::None => 1.0,
+            LightShadow::Map(m) => m.transmittance(p),
+            LightShadow::Rays => match (&self.ps.exact, self.vol.and(self.blk.window)) {
+                (Some(x), w) => x.transmittance(self.vol, w, l, p, ldir),
+                (None, _) => 1.0,
+            },
+        }
+    }
+
+    /// Fill the probe's depth bins up to a composite at `[t0, t1]` of extinction `sigma`
+    /// (a surface: `t0 = t1`), from the transmittance before it.
+    #[inline]
+    fn record(&mut self, t0: f32, t1: f32, sigma: f32) {
+        let Some(b) = self.ps.probe else {
+            return;
+        };
+        b.record(
+            &mut self.cur.deep,
+            self.cur.entry.transmittance,
+            t0,
+            t1,
+            sigma,
+        );
+    }
+
+    /// Composite a volume segment (recording it for the probe).
+    #[inline]
+    fn absorb(&mut self, c: Vec3, sigma: f32, alpha: f32, t0: f32, t1: f32) {
+        self.record(t0, t1, sigma);
+        self.cur.entry.absorb(c, sigma, alpha, t0, t1);
+    }
+
+    /// Extinction and opacity of material cell `ci` over `len`, with the boundary
+    /// emphasis `e` if there is one.
+    #[inline]
+    fn opacity(ci: crate::prepare::CellInfo, e: Option<f32>, len: f32, full: bool) -> (f32, f32) {
+        match e {
+            Some(e) => {
+                let sigma = ci.sigma * e;
+                (sigma, 1.0 - (-sigma * len).exp())
+            }
+            None if full => (ci.sigma, ci.alpha_step),
+            None => (ci.sigma, 1.0 - (-ci.sigma * len).exp()),
+        }
     }
 
     /// The colour of material `cell` shaded with sample `s`'s normal.
@@ -674,15 +781,7 @@ impl Tracer<'_> {
                 return c;
             }
         }
-        let m = &self.ps.materials[vol.cell(cell).material as usize];
-        let c = shade(
-            m,
-            s.normal,
-            self.ray.dir,
-            self.ray.at(s.t),
-            &self.ps.lights,
-            true,
-        );
+        let c = self.shade_at(vol.cell(cell).material, s.normal, s.t, None, true);
         if own {
             s.color = Some(c);
         }
@@ -704,7 +803,9 @@ impl Tracer<'_> {
             let ci = vol.cell(a.cell);
             if ci.sigma > 0.0 && self.ps.allowed(ci.material, self.mask(), 0) {
                 let c = (self.color(a, a.cell) + self.color(b, b.cell)) * 0.5;
-                self.cur.entry.absorb(c, ci.sigma, ci.alpha_step, ta, tb);
+                let e = mean(a.emph, b.emph, 0.5);
+                let (sigma, alpha) = Self::opacity(ci, e, tb - ta, true);
+                self.absorb(c, sigma, alpha, ta, tb);
             }
             return;
         }
@@ -786,10 +887,10 @@ impl Tracer<'_> {
             return;
         }
         let len = t1 - t0;
-        let (c, alpha) = if len == b.t - a.t {
+        let (c, (sigma, alpha)) = if len == b.t - a.t {
             (
                 (self.color(a, cell) + self.color(b, cell)) * 0.5,
-                ci.alpha_step,
+                Self::opacity(ci, mean(a.emph, b.emph, 0.5), len, true),
             )
         } else {
             let mid = 0.5 * (t0 + t1);
@@ -798,10 +899,18 @@ impl Tracer<'_> {
                 (Some(na), Some(nb)) => (na + (nb - na) * u).try_normalize().or(Some(nb)),
                 (na, nb) => na.or(nb),
             };
-            let m = &self.ps.materials[ci.material as usize];
-            let c = shade(m, n, self.ray.dir, self.ray.at(mid), &self.ps.lights, true);
-            (c, 1.0 - (-ci.sigma * len).exp())
+            let c = self.shade_at(ci.material, n, mid, None, true);
+            (c, Self::opacity(ci, mean(a.emph, b.emph, u), len, false))
         };
-        self.cur.entry.absorb(c, ci.sigma, alpha, t0, t1);
+        self.absorb(c, sigma, alpha, t0, t1);
+    }
+}
+
+/// `a + (b − a) · u` where both are known, else whichever is.
+#[inline]
+fn mean(a: Option<f32>, b: Option<f32>, u: f32) -> Option<f32> {
+    match (a, b) {
+        (Some(a), Some(b)) => Some(a + (b - a) * u),
+        (a, b) => a.or(b),
     }
 }

@@ -6,9 +6,14 @@
 
 mod demo;
 mod material;
+mod quality;
 
 pub use demo::{auto_scene, demo, demo_with};
 pub use material::{Material, MaterialDb, Shading};
+pub use quality::{
+    Antialias, BoundaryEmphasis, DepthCue, Gradient, Interleave, Logo, Picture, ShadowMethod,
+    ShadowSettings, Texture,
+};
 
 pub use brewster_math::CameraDesc;
 pub use brewster_volume::{
@@ -129,6 +134,31 @@ pub struct Settings {
     pub min_transmittance: f32,
     /// Output encoding.
     pub encoding: Encoding,
+    /// Rays per pixel and where they start.
+    #[serde(default)]
+    pub antialias: Antialias,
+    /// Seed of the jittered sample positions (a pixel's rays depend only on it, the pixel
+    /// and the sample index).
+    #[serde(default)]
+    pub seed: u64,
+    /// How shadow-casting lights find their shadows.
+    #[serde(default)]
+    pub shadows: ShadowSettings,
+    /// Depth cueing, if any.
+    #[serde(default)]
+    pub depth_cue: Option<DepthCue>,
+    /// Interleaved scanning (preview), if any.
+    #[serde(default)]
+    pub interleave: Option<Interleave>,
+    /// An opaque logo insert, if any.
+    #[serde(default)]
+    pub logo: Option<Logo>,
+    /// Gradient estimator for volume shading.
+    #[serde(default)]
+    pub gradient: Gradient,
+    /// Levoy's boundary emphasis, if any.
+    #[serde(default)]
+    pub boundary: Option<BoundaryEmphasis>,
 }
 
 impl Default for Settings {
@@ -140,6 +170,14 @@ impl Default for Settings {
             step: 0.5,
             min_transmittance: 1.0 / 512.0,
             encoding: Encoding::Srgb,
+            antialias: Antialias::None,
+            seed: 0,
+            shadows: ShadowSettings::default(),
+            depth_cue: None,
+            interleave: None,
+            logo: None,
+            gradient: Gradient::Central,
+            boundary: None,
         }
     }
 }
@@ -252,6 +290,7 @@ impl Scene {
                 "must be finite",
             );
         }
+        self.validate_quality()?;
         let n = self.materials.len() as MaterialId;
         for o in &self.objects {
             if o.material >= n {
@@ -275,6 +314,107 @@ impl Scene {
                         grid: gd,
                     });
                 }
+            }
+        }
+        Ok(())
+    }
+
+    /// Check the image-quality settings.
+    fn validate_quality(&self) -> Result<(), SceneError> {
+        let s = &self.settings;
+        let bad = |name, value: String, why| Err(SceneError::Setting { name, value, why });
+        match s.antialias {
+            Antialias::None => {}
+            Antialias::Jittered { samples } if !(1..=1024).contains(&samples) => {
+                return bad(
+                    "antialias samples",
+                    samples.to_string(),
+                    "1 to 1024 rays per pixel",
+                )
+            }
+            Antialias::Subsample { n } if !(1..=32).contains(&n) => {
+                return bad("antialias n", n.to_string(), "1 to 32 rays per side")
+            }
+            Antialias::Adaptive { threshold, levels } => {
+                if !(1..=4).contains(&levels) {
+                    return bad(
+                        "antialias levels",
+                        levels.to_string(),
+                        "1 to 4 subdivisions",
+                    );
+                }
+                if !(threshold >= 0.0 && threshold.is_finite()) {
+                    return bad(
+                        "antialias threshold",
+                        threshold.to_string(),
+                        "must be a finite number ≥ 0",
+                    );
+                }
+            }
+            _ => {}
+        }
+        let sh = &s.shadows;
+        if !(8..=8192).contains(&sh.resolution) {
+            return bad(
+                "shadow resolution",
+                sh.resolution.to_string(),
+                "8 to 8192 texels a side",
+            );
+        }
+        if !(2..=4096).contains(&sh.depth_bins) {
+            return bad(
+                "shadow depth_bins",
+                sh.depth_bins.to_string(),
+                "2 to 4096 depths",
+            );
+        }
+        if let Some(d) = &s.depth_cue {
+            if !(d.near.is_finite() && d.far.is_finite() && d.far > d.near) {
+                return bad(
+                    "depth_cue",
+                    format!("near {} far {}", d.near, d.far),
+                    "needs finite near < far",
+                );
+            }
+            if !(0.0..=1.0).contains(&d.min) {
+                return bad("depth_cue min", d.min.to_string(), "must be in [0, 1]");
+            }
+        }
+        if let Some(i) = &s.interleave {
+            if !(2..=64).contains(&i.every) {
+                return bad("interleave every", i.every.to_string(), "2 to 64 pixels");
+            }
+            if i.threshold.is_nan() || i.threshold < 0.0 {
+                return bad(
+                    "interleave threshold",
+                    i.threshold.to_string(),
+                    "must be ≥ 0",
+                );
+            }
+            if s.antialias != Antialias::None {
+                return bad(
+                    "interleave",
+                    format!("{:?}", s.antialias),
+                    "interleaved scanning is a preview: turn anti-aliasing off",
+                );
+            }
+        }
+        if let Some(l) = &s.logo {
+            let p = &l.picture;
+            if p.width == 0 || p.height == 0 || p.texels.len() != (p.width * p.height) as usize {
+                return bad("logo", p.name.clone(), "the picture is empty or malformed");
+            }
+        }
+        if let Some(b) = &s.boundary {
+            if !(0.0..=1.0).contains(&b.strength) {
+                return bad(
+                    "boundary strength",
+                    b.strength.to_string(),
+                    "must be in [0, 1]",
+                );
+            }
+            if !(b.reference > 0.0 && b.reference.is_finite()) {
+                return bad("boundary reference", b.reference.to_string(), "must be > 0");
             }
         }
         Ok(())

@@ -34,6 +34,9 @@ pub struct Material {
     pub specular: f32,
     /// Specular exponent.
     pub shininess: f32,
+    /// A surface texture multiplying `color` (geometry only).
+    #[serde(default)]
+    pub texture: Option<crate::Texture>,
 }
 
 impl Material {
@@ -49,6 +52,7 @@ impl Material {
             diffuse: 0.8,
             specular: 0.2,
             shininess: 20.0,
+            texture: None,
         }
     }
 

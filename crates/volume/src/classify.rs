@@ -33,6 +33,9 @@ pub enum Interpolation {
     /// Trilinear interpolation of the scalar, then classification.
     #[default]
     Trilinear,
+    /// Cubic B-spline interpolation (4×4×4 voxels, C² smooth, never outside the range
+    /// of its voxels), then classification.
+    Cubic,
 }
 
 /// Scalar ranges or a label table, compiled into cells.

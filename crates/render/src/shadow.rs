@@ -1,0 +1,290 @@
+//! Shadow_Calculation's products (paper §3.1: "in the precalculation stage we create
+//! shadow maps"): per shadow-casting light a *deep shadow map* (Lokovic & Veach 2000) —
+//! the transmittance towards the light through volume and geometry, per texel of the
+//! light's view, at evenly spaced depths — and, for comparison, exact shadow rays.
+//!
+//! A map is rendered by the ordinary pipeline from the light's point of view in probe
+//! mode (the same blocks, buckets, cuts and compositing; each ray records its
+//! transmittance at the depth bins instead of a colour), so a map can be split among
+//! slaves like a frame and its texels are bit-identical however it was split.
+
+use crate::blocks::{BlockPlan, Window};
+use crate::prepare::{LightDir, PreparedLight, PreparedScene, PreparedVolume};
+use crate::stats::Counters;
+use crate::trace::{advance_to, BlockCtx, Cursor, Scratch};
+use brewster_math::{Aabb, CameraDesc, Ray, Vec3, View};
+use brewster_scene::LightKind;
+use serde::{Deserialize, Serialize};
+use std::sync::atomic::{AtomicU64, Ordering};
+
+/// How far (in bounding radii of the data) a directional light's map is rendered from:
+/// far enough that its rays are parallel to within 0.2°, near enough for f32 positions.
+const DIRECTIONAL_DISTANCE: f32 = 256.0;
+
+/// The depths at which a probe ray records its transmittance: `t0 + b·dt`, `b = 0..=n`.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct DeepBins {
+    /// Ray distance of the first bin.
+    pub t0: f32,
+    /// Distance between bins.
+    pub dt: f32,
+    /// Number of intervals (`n + 1` values per texel).
+    pub n: u32,
+}
+
+impl DeepBins {
+    /// Append to `deep` the transmittance at every bin up to a composite over `[t0, t1]`
+    /// of extinction `sigma` that starts with transmittance `before` (a surface has
+    /// `t0 = t1`): bins before `t0` see `before`, bins inside the segment its
+    /// Beer–Lambert fall-off.
+    #[inline]
+    pub(crate) fn record(&self, deep: &mut Vec<f32>, before: f32, t0: f32, t1: f32, sigma: f32) {
+        let n = self.n as usize;
+        while deep.len() <= n {
+            let tb = self.t0 + self.dt * deep.len() as f32;
+            if tb <= t0 {
+                deep.push(before);
+            } else if tb < t1 {
+                deep.push(before * (-sigma * (tb - t0)).exp());
+            } else {
+                break;
+            }
+        }
+    }
+
+    /// Fill the bins after the ray's last composite with its final transmittance.
+    pub(crate) fn finish(&self, deep: &mut Vec<f32>, last: f32) {
+        deep.resize(self.n as usize + 1, last);
+    }
+}
+
+/// A light's deep shadow map: transmittance towards the light for points seen by its
+/// texels, at evenly spaced distances from the light.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct ShadowMap {
+    /// The light's camera (a directional light's sits far away).
+    pub view: View,
+    /// Depths of the bins.
+    pub bins: DeepBins,
+    /// Transmittance × 65535, texel by texel (row-major), `bins.n + 1` per texel.
+    pub data: Vec<u16>,
+}
+
+impl ShadowMap {
+    /// The light's view and depth bins for data inside `hybrid`, or `None` when the
+    /// light sits inside the data's bounding sphere (no single view sees it all).
+    pub fn layout(
+        kind: &LightKind,
+        hybrid: &Aabb,
+        resolution: u32,
+        bins: u32,
+    ) -> Option<(View, DeepBins)> {
+        if hybrid.is_empty() {
+            return None;
+        }
+        let c = hybrid.center();
+        let r = (hybrid.size().length() * 0.5).max(f32::MIN_POSITIVE);
+        let from = match *kind {
+            LightKind::Directional { dir } => c - dir.try_normalize()? * (r * DIRECTIONAL_DISTANCE),
+            LightKind::Point { position } => position,
+            LightKind::Headlight => return None,
+        };
+        let d = (from - c).length();
+        if d.is_nan() || d <= r * 1.001 || !d.is_finite() {
+            return None;
+        }
+        // A cone around the bounding sphere, a texel wider on each side.
+        let half = (r / d).asin() * (1.0 + 2.0 / resolution as f32);
+        let cam = CameraDesc {
+            from,
+            at: c,
+            up: Vec3::Z,
+            right: None,
+            fov_deg: (2.0 * half).to_degrees().min(179.0),
+            roll_deg: 0.0,
+        };
+        let view = cam.view(resolution, resolution).ok()?;
+        let near = (hybrid.min.max(from.min(hybrid.max)) - from).length();
+        let far = hybrid
+            .corners()
+            .iter()
+            .map(|p| (*p - from).length())
+            .fold(0.0f32, f32::max);
+        let near = near.min(far);
+        let n = bins.max(1);
+        let dt = ((far - near) / n as f32).max(f32::MIN_POSITIVE * 1e6);
+        Some((view, DeepBins { t0: near, dt, n }))
+    }
+
+    /// Bytes the map holds.
+    pub fn bytes(&self) -> usize {
+        self.data.len() * 2
+    }
+
+    /// Transmittance from `p` towards the light. Bilinear across texels, linear across
+    /// depth bins, looked up a bin and two texel widths towards the light so that a
+    /// surface does not shadow itself; 1 outside the map (nothing lies between).
+    #[inline]
+    pub fn transmittance(&self, p: Vec3) -> f32 {
+        let Some((x, y, depth)) = self.view.project(p) else {
+            return 1.0;
+        };
+        let res = self.view.width as f32;
+        let (fx, fy) = (x - 0.5, y - 0.5);
+        if !(fx > -1.0 && fy > -1.0 && fx < res && fy < res) {
+            return 1.0;
+        }
+        let t = (p - self.view.eye).length();
+        let texel = self.view.pixel_size * depth / self.view.focal;
+        let b = &self.bins;
+        let u = ((t - 2.0 * texel - b.t0) / b.dt - 1.0).clamp(0.0, b.n as f32);
+        let k = (u as usize).min(b.n as usize - usize::from(b.n > 0));
+        let fu = u - k as f32;
+        let stride = b.n as usize + 1;
+        let n = self.view.width as i64;
+        let at = |ix: i64, iy: i64| -> f32 {
+            let (ix, iy) = (ix.clamp(0, n - 1) as usize, iy.clamp(0, n - 1) as usize);
+            let base = (iy * n as usize + ix) * stride + k;
+            let a = self.data[base] as f32;
+            let c = self.data[(base + 1).min(self.data.len() - 1)] as f32;
+            a + (c - a) * fu
+        };
+        let (x0, y0) = (fx.floor(), fy.floor());
+        let (ax, ay) = (fx - x0, fy - y0);
+        let (x0, y0) = (x0 as i64, y0 as i64);
+        let top = at(x0, y0) + (at(x0 + 1, y0) - at(x0, y0)) * ax;
+        let bot = at(x0, y0 + 1) + (at(x0 + 1, y0 + 1) - at(x0, y0 + 1)) * ax;
+        (top + (bot - top) * ay) * (1.0 / 65535.0)
+    }
+}
+
+/// Quantise a transmittance to the map's 16 bits.
+#[inline]
+pub(crate) fn quantise(t: f32) -> u16 {
+    (t.clamp(0.0, 1.0) * 65535.0).round() as u16
+}
+
+/// What exact shadow rays are traced with: the scene without lights, one block holding
+/// the whole resident volume, every object in its bucket.
+#[derive(Debug)]
+pub(crate) struct ExactShadows {
+    ps: PreparedScene,
+    plan: BlockPlan,
+    surfaces: Vec<u32>,
+    cuts: Vec<u32>,
+    /// Shadow rays traced (for the stats).
+    pub rays: AtomicU64,
+}
+
+impl ExactShadows {
+    pub fn new(ps: &PreparedScene, vol: Option<&PreparedVolume>) -> ExactShadows {
+        ExactShadows {
+            ps: ps.probe(None),
+            plan: BlockPlan::single(vol.map_or(1, |v| v.info.dims[2])),
+            surfaces: (0..ps.surfaces.len() as u32).collect(),
+            cuts: (0..ps.cuts.len() as u32).collect(),
+            rays: AtomicU64::new(0),
+        }
+    }
+
+    /// Transmittance from `p` to light `l` along `ldir`, traced through the whole
+    /// volume (`w` must hold every slice) and every object.
+    pub fn transmittance(
+        &self,
+        vol: Option<&PreparedVolume>,
+        w: Option<&Window>,
+        l: &PreparedLight,
+        p: Vec3,
+        ldir: Vec3,
+    ) -> f32 {
+        // Start a hair towards the light so a surface does not hit itself.
+        let eps = self.ps.step * 1e-2;
+        let t_max = match l.dir {
+            LightDir::Point(pos) => (pos - p).length() - eps,
+            LightDir::Fixed(_) => f32::INFINITY,
+            LightDir::Head => return 1.0,
+        };
+        if t_max <= 0.0 {
+            return 1.0;
+        }
+        self.rays.fetch_add(1, Ordering::Relaxed);
+        let ray = Ray::new(p + ldir * eps, ldir);
+        let blk = BlockCtx {
+            ps: &self.ps,
+            vol,
+            j: 0,
+            plan: &self.plan,
+            window: w,
+            bsp: None,
+            lists: None,
+            surfaces: &self.surfaces,
+            cuts: &self.cuts,
+        };
+        let mut cur = Cursor::default();
+        let mut scratch = Scratch::default();
+        let mut c = Counters::default();
+        advance_to(&blk, &ray, t_max, &mut cur, true, &mut scratch, &mut c);
+        cur.entry.transmittance
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn bins_follow_beer_lambert_and_surfaces() {
+        let b = DeepBins {
+            t0: 0.0,
+            dt: 1.0,
+            n: 6,
+        };
+        let mut d = Vec::new();
+        // Volume over [0.5, 2.5] with σ = 1, then a half-opaque surface at 4.
+        b.record(&mut d, 1.0, 0.5, 2.5, 1.0);
+        let after = (-2.0f32).exp();
+        b.record(&mut d, after, 4.0, 4.0, 0.0);
+        b.finish(&mut d, after * 0.5);
+        let e = |x: f32| (-x).exp();
+        let want = [1.0, e(0.5), e(1.5), after, after, after * 0.5, after * 0.5];
+        assert_eq!(d.len(), 7);
+        for (a, w) in d.iter().zip(want) {
+            assert!((a - w).abs() < 1e-6, "{d:?}");
+        }
+    }
+
+    #[test]
+    fn layout_sees_the_whole_box_and_refuses_a_light_inside() {
+        let b = Aabb::new(Vec3::splat(-10.0), Vec3::splat(10.0));
+        let (v, bins) = ShadowMap::layout(
+            &LightKind::Point {
+                position: Vec3::new(0.0, 0.0, 100.0),
+            },
+            &b,
+            64,
+            32,
+        )
+        .unwrap();
+        for c in b.corners() {
+            let (x, y, _) = v.project(c).unwrap();
+            assert!(
+                (0.0..=64.0).contains(&x) && (0.0..=64.0).contains(&y),
+                "{x} {y}"
+            );
+            let t = (c - v.eye).length();
+            assert!(t >= bins.t0 - 1e-3 && t <= bins.t0 + bins.dt * bins.n as f32 + 1e-3);
+        }
+        assert!(ShadowMap::layout(
+            &LightKind::Point {
+                position: Vec3::ZERO
+            },
+            &b,
+            64,
+            32
+        )
+        .is_none());
+        assert!(
+            ShadowMap::layout(&LightKind::Directional { dir: Vec3::NEG_Z }, &b, 64, 32).is_some()
+        );
+    }
+}
