@@ -110,7 +110,10 @@ fn stats_json_lists_every_stage_and_counters() {
     ] {
         assert_eq!(f["stages"][stage], "ran", "{stage}");
     }
-    assert_eq!(f["stages"]["shadow_calculation"], "skipped");
+    // The demo's light casts shadows: one deep shadow map, built this frame.
+    assert_eq!(f["stages"]["shadow_calculation"], "ran");
+    assert_eq!(f["shadow_maps_built"], 1);
+    assert!(f["shadow_texel_rays"].as_u64().unwrap() > 0);
     assert_eq!(f["stages"]["global_relocate"], "skipped");
 }
 

@@ -20,7 +20,11 @@ pub mod stats;
 mod trace;
 pub mod zbuffer;
 
-pub use pipeline::{region_needs, RegionNeeds, Renderer, ScanOptions};
+pub use pipeline::{
+    region_needs, shadow_layouts, shadow_region_needs, RegionNeeds, Renderer, ScanOptions,
+    ShadowInputs,
+};
+pub use shadow::{ShadowLayout, ShadowMap, ShadowPart};
 pub use stats::{FrameStats, StageState, STAGES};
 
 use brewster_math::{camera::CameraError, Vec3};
@@ -64,6 +68,9 @@ pub enum RenderError {
         /// Image height.
         height: u32,
     },
+    /// A slave's region needs a shadow map the master has not sent.
+    #[error("light {0} casts shadows but its shadow map was not installed (a region is rendered with the master's maps)")]
+    ShadowMapMissing(usize),
     /// Exact shadow rays need every slice at hand.
     #[error(
         "exact shadow rays need the whole volume resident: raise --memory-mb, or use shadow maps"

@@ -12,7 +12,9 @@ use crate::prepare::LightShadow;
 use crate::prepare::{volume_key, world_step, PreparedScene, PreparedVolume};
 use crate::sampling::{logo_mask, sample_frame, traced_region, Pattern, Samples, Scan};
 
-use crate::shadow::{quantise, ExactShadows, ShadowMap};
+use crate::shadow::{
+    compress, ExactShadows, ShadowLayout, ShadowMap, ShadowPart, COMPRESSION_TOLERANCE,
+};
 use crate::stats::{Counters, FrameStats, StageState};
 use crate::trace::{advance, BlockCtx, Cursor, Scratch};
 use crate::{Frame, Region, RenderError};
@@ -198,6 +200,7 @@ impl Renderer {
         let frame = self.pool.install(|| {
             let mut ctx = ScanCtx {
                 scene,
+                part,
                 vol: vol.as_deref(),
                 sp: &sp,
                 full: full.as_deref(),
@@ -224,6 +227,69 @@ impl Renderer {
         global_cleanup(&mut stats);
         stats.wall_s = start.elapsed().as_secs_f64();
         Ok(Frame { stats, ..frame })
+    }
+
+    /// Render texels `region` of the shadow map `layout` describes, from only the data
+    /// [`shadow_region_needs`] names: a slave's share of the distributed
+    /// Shadow_Calculation. Every texel is bit-identical to the stand-alone map's.
+    pub fn render_shadow_region(
+        &mut self,
+        scene: &Scene,
+        layout: &ShadowLayout,
+        region: Region,
+    ) -> Result<ShadowPart, RenderError> {
+        let _s = info_span!("shadow_calculation", light = layout.light).entered();
+        scene.validate()?;
+        let res = layout.view.width;
+        if !region.fits(res, res) {
+            return Err(RenderError::Region {
+                region,
+                width: res,
+                height: res,
+            });
+        }
+        let mut stats = FrameStats::new("shadow_part", region.width(), region.height());
+        let (ps, vol) = self.global_update(scene, &mut stats);
+        let (w, h) = (scene.settings.width, scene.settings.height);
+        let sp = scan_plan(&self.options, scene, vol.as_deref(), w, h, true)?;
+        self.full = None;
+        let mut bsps = BspCache {
+            trees: vec![None; sp.plan.len()],
+            limit: 0,
+            ..BspCache::default()
+        };
+        self.pool.install(|| {
+            let mut ctx = ScanCtx {
+                scene,
+                part: true,
+                vol: vol.as_deref(),
+                sp: &sp,
+                full: None,
+                bsps: &mut bsps,
+            };
+            shadow_probe(&mut ctx, &ps, layout, region, &mut stats)
+        })
+    }
+
+    /// Use `maps` (light index, map: assembled by a farm's master) for frames of
+    /// `scene` and of later scenes with the same shadow inputs, instead of building them.
+    pub fn install_shadow_maps(&mut self, scene: &Scene, maps: &[(usize, Arc<ShadowMap>)]) {
+        for (light, map) in maps {
+            if let Some(l) = scene.lights.get(*light) {
+                let key = ShadowKey::new(scene, l.kind);
+                self.shadows.maps.retain(|(k, _, _)| !k.same(&key));
+                self.shadows.maps.push((key, *light, map.clone()));
+            }
+        }
+    }
+
+    /// The shadow maps the last frame used, by light index.
+    pub fn shadow_maps(&self) -> Vec<(usize, Arc<ShadowMap>)> {
+        self.shadows
+            .maps
+            .iter()
+            .map(|(_, l, m)| (*l, m.clone()))
+            .collect()
     }
 
     /// Global_Update: compare the frame's parameters with what was prepared before and
@@ -383,6 +449,8 @@ fn z_buffer_irrelevant(scene: &Scene, part: bool, stats: &mut FrameStats) -> Opt
 /// plan, the resident volume and the BSP trees.
 pub(crate) struct ScanCtx<'a> {
     pub scene: &'a Scene,
+    /// A slave's region: shadow maps come from the master (a part has not the data).
+    pub part: bool,
     pub vol: Option<&'a PreparedVolume>,
     pub sp: &'a ScanPlan,
     pub full: Option<&'a Window>,
@@ -417,7 +485,7 @@ impl ScanCtx<'_> {
 /// Deep shadow maps kept across frames, per light, with what they were built from.
 #[derive(Default)]
 pub(crate) struct ShadowCache {
-    maps: Vec<(ShadowKey, Arc<ShadowMap>)>,
+    maps: Vec<(ShadowKey, usize, Arc<ShadowMap>)>,
 }
 
 /// Everything a light's shadow map depends on.
@@ -536,13 +604,7 @@ fn shadow_calculation(
         stats.stage("shadow_calculation", StageState::Ran);
         return Ok(());
     }
-    let hybrid = {
-        let mut b = ctx.vol.map_or(Aabb::EMPTY, |v| v.bounds);
-        for o in &ps.surfaces {
-            b = b.union(&o.bounds);
-        }
-        b
-    };
+    let hybrid = shadow_hybrid(scene);
     let mut kept = Vec::new();
     let mut built = 0;
     let shadow_lights: Vec<&brewster_scene::Light> = scene
@@ -556,13 +618,14 @@ fn shadow_calculation(
         let old = cache
             .maps
             .iter()
-            .position(|(k, _)| k.same(&key))
-            .map(|p| cache.maps.swap_remove(p).1);
+            .position(|(k, _, _)| k.same(&key))
+            .map(|p| cache.maps.swap_remove(p).2);
         let map = match old {
             Some(m) => Some(m),
+            None if ctx.part => return Err(RenderError::ShadowMapMissing(i)),
             None => {
                 let _b = info_span!("build_shadow_map", light = i).entered();
-                let m = build_shadow_map(ctx, ps, &light.kind, &hybrid, settings, stats)?;
+                let m = build_shadow_map(ctx, ps, i, &light.kind, &hybrid, settings, stats)?;
                 built += usize::from(m.is_some());
                 m.map(Arc::new)
             }
@@ -570,7 +633,7 @@ fn shadow_calculation(
         match map {
             Some(m) => {
                 ps.lights[i].shadow = LightShadow::Map(m.clone());
-                kept.push((key, m));
+                kept.push((key, i, m));
             }
             None if exact_ok => {
                 tracing::warn!("light {i} sits inside the data: no single shadow map sees it all, using exact shadow rays");
@@ -596,6 +659,7 @@ fn shadow_calculation(
 fn build_shadow_map(
     ctx: &mut ScanCtx,
     ps: &PreparedScene,
+    light: usize,
     kind: &brewster_scene::LightKind,
     hybrid: &Aabb,
     settings: brewster_scene::ShadowSettings,
@@ -605,16 +669,32 @@ fn build_shadow_map(
     let Some((view, bins)) = ShadowMap::layout(kind, hybrid, res, settings.depth_bins) else {
         return Ok(None);
     };
+    let layout = ShadowLayout { light, view, bins };
+    let part = shadow_probe(ctx, ps, &layout, Region::full(res, res), stats)?;
+    Ok(Some(
+        ShadowMap::assemble(&layout, &[part]).expect("one part covers the map"),
+    ))
+}
+
+/// The scan in probe mode over `region` of a light's map: every texel's compressed
+/// transmittance.
+fn shadow_probe(
+    ctx: &mut ScanCtx,
+    ps: &PreparedScene,
+    layout: &ShadowLayout,
+    region: Region,
+    stats: &mut FrameStats,
+) -> Result<ShadowPart, RenderError> {
+    let bins = layout.bins;
     let probe = ps.probe(Some(bins));
-    let region = Region::full(res, res);
-    let mut st = FrameStats::new("shadow_map", res, res);
-    // The map's z-buffer gets the same share of memory as the image's.
-    let width = ctx.scene.settings.width as u64;
+    let mut st = FrameStats::new("shadow_map", region.width(), region.height());
+    // The map's z-buffer (cursors and their depth bins) gets the memory the image's has.
+    let budget = ctx.sp.rows_per_pass as u64 * ctx.scene.settings.width as u64 * CURSOR_BYTES;
+    let per_row = region.width() as u64 * (CURSOR_BYTES + 4 * (bins.n as u64 + 1));
     let sp = ScanPlan {
         plan: ctx.sp.plan.clone(),
         in_core: ctx.sp.in_core,
-        rows_per_pass: ((ctx.sp.rows_per_pass as u64 * width) / res as u64).clamp(1, res as u64)
-            as u32,
+        rows_per_pass: (budget / per_row).clamp(1, region.height() as u64) as u32,
         bsp: ctx.sp.bsp,
     };
     let s = scan_data(
@@ -622,7 +702,7 @@ fn build_shadow_map(
         &probe,
         ctx.vol,
         &sp,
-        Target { view: &view },
+        Target { view: &layout.view },
         Cached {
             full: ctx.full,
             bsps: ctx.bsps,
@@ -634,17 +714,111 @@ fn build_shadow_map(
         },
         &mut st,
     )?;
-    let mut data = Vec::with_capacity(s.deep.len());
-    for y in 0..res {
-        for x in 0..res {
+    let mut offsets = Vec::with_capacity(region.pixels() as usize + 1);
+    let mut knots = Vec::with_capacity(s.deep_knots.len());
+    offsets.push(0);
+    for y in region.y0..region.y1 {
+        for x in region.x0..region.x1 {
             let i = s.index(x, y).expect("every texel is traced");
-            data.extend_from_slice(s.deep_of(i));
+            knots.extend_from_slice(s.deep_of(i));
+            offsets.push(knots.len() as u32);
         }
     }
     stats.shadow_texel_rays += st.rays;
     stats.shadow_samples += st.volume_samples;
     stats.slices_read += st.slices_read;
-    Ok(Some(ShadowMap { view, bins, data }))
+    Ok(ShadowPart {
+        light: layout.light,
+        region,
+        offsets,
+        knots,
+    })
+}
+
+/// The data of the scene as Shadow_Calculation bounds it: the volume and every visible
+/// object.
+fn shadow_hybrid(scene: &Scene) -> Aabb {
+    let mut b = scene
+        .volume
+        .as_ref()
+        .map_or(Aabb::EMPTY, |v| v.source.info().bounds());
+    for o in &scene.objects {
+        let visible = match &o.role {
+            brewster_scene::Role::Visible => true,
+            brewster_scene::Role::Cutting { visible, .. } => *visible,
+        };
+        if visible {
+            b = b.union(&o.object.bounds());
+        }
+    }
+    b
+}
+
+/// The shadow maps a frame of `scene` needs (one per shadow-casting light that a map can
+/// serve), with their cameras and depth bins: what a farm splits among its slaves.
+pub fn shadow_layouts(scene: &Scene) -> Vec<ShadowLayout> {
+    let s = &scene.settings.shadows;
+    if s.method != ShadowMethod::Map {
+        return Vec::new();
+    }
+    let hybrid = shadow_hybrid(scene);
+    scene
+        .lights
+        .iter()
+        .enumerate()
+        .filter(|(_, l)| l.shadows && l.kind != brewster_scene::LightKind::Headlight)
+        .filter_map(|(i, l)| {
+            ShadowMap::layout(&l.kind, &hybrid, s.resolution, s.depth_bins).map(|(view, bins)| {
+                ShadowLayout {
+                    light: i,
+                    view,
+                    bins,
+                }
+            })
+        })
+        .collect()
+}
+
+/// Identifies what a scene's shadow maps were built from, so a farm knows when to
+/// rebuild them (a camera-only animation keeps its maps).
+#[derive(Clone, Debug)]
+pub struct ShadowInputs(Vec<ShadowKey>);
+
+impl ShadowInputs {
+    /// The inputs of `scene`'s shadow maps.
+    pub fn of(scene: &Scene) -> ShadowInputs {
+        ShadowInputs(
+            scene
+                .lights
+                .iter()
+                .filter(|l| l.shadows && l.kind != brewster_scene::LightKind::Headlight)
+                .map(|l| ShadowKey::new(scene, l.kind))
+                .collect(),
+        )
+    }
+
+    /// True when maps built for `self` serve `other` unchanged.
+    pub fn same(&self, other: &ShadowInputs) -> bool {
+        self.0.len() == other.0.len() && self.0.iter().zip(&other.0).all(|(a, b)| a.same(b))
+    }
+}
+
+/// Slice indices the probe scan of `regions` of light map `layout` reads (what a slave
+/// must hold to render those texels), as [`region_needs`] for frames.
+pub fn shadow_region_needs(
+    scene: &Scene,
+    layout: &ShadowLayout,
+    regions: &[Region],
+    options: &ScanOptions,
+) -> Result<Vec<RegionNeeds>, RenderError> {
+    let mut light_scene = scene.clone();
+    let res = layout.view.width;
+    light_scene.settings.width = res;
+    light_scene.settings.height = res;
+    light_scene.settings.antialias = brewster_scene::Antialias::None;
+    light_scene.settings.interleave = None;
+    light_scene.settings.logo = None;
+    region_needs(&light_scene, &layout.view, regions, options)
 }
 
 /// The camera a scan's rays come from.
@@ -716,7 +890,7 @@ pub(crate) fn scan_data(
 
     let per = scan.pattern.count();
     let w = region.width();
-    let mut out = Samples::new(region, per, ps.probe.map_or(0, |b| b.n as usize + 1));
+    let mut out = Samples::new(region, per, ps.probe.is_some());
     let mut counters = Counters::default();
     let mut resident = Resident::default();
     let layer = scene.volume.as_ref();
@@ -772,6 +946,7 @@ pub(crate) fn scan_data(
                 n
             })
             .sum();
+        stats.rays_cast += rays as u64;
         let mut left = rays - missed;
         for &j in &order {
             if left == 0 {
@@ -880,7 +1055,9 @@ impl Samples {
                 work = work.saturating_add(c.work);
                 if let Some(b) = ps.probe {
                     b.finish(&mut c.deep, c.entry.transmittance);
-                    self.deep.extend(c.deep.iter().map(|&t| quantise(t)));
+                    compress(&c.deep, COMPRESSION_TOLERANCE, &mut self.deep_knots);
+                    self.deep_offsets.push(self.deep_knots.len() as u32);
+                    c.deep = Vec::new();
                 }
             }
             self.cost.push(work);

@@ -97,9 +97,10 @@ pub(crate) struct Samples {
     pub alpha: Vec<f32>,
     pub depth: Vec<f32>,
     pub cost: Vec<u32>,
-    /// Probe mode: `deep_len` quantised transmittances per traced pixel.
-    pub deep: Vec<u16>,
-    pub deep_len: usize,
+    /// Probe mode: per traced pixel, where its compressed transmittance starts in
+    /// `deep_knots` (one more entry than traced pixels).
+    pub deep_offsets: Vec<u32>,
+    pub deep_knots: Vec<crate::shadow::Knot>,
 }
 
 /// A pixel's estimate: mean colour and coverage, nearest depth, cost.
@@ -112,7 +113,7 @@ struct Pixel {
 }
 
 impl Samples {
-    pub fn new(region: Region, per: usize, deep_len: usize) -> Samples {
+    pub fn new(region: Region, per: usize, probe: bool) -> Samples {
         Samples {
             region,
             per,
@@ -121,8 +122,8 @@ impl Samples {
             alpha: Vec::new(),
             depth: Vec::new(),
             cost: Vec::new(),
-            deep: Vec::new(),
-            deep_len,
+            deep_offsets: if probe { vec![0] } else { Vec::new() },
+            deep_knots: Vec::new(),
         }
     }
 
@@ -163,9 +164,9 @@ impl Samples {
         (p, (hi - lo).max_element())
     }
 
-    /// The transmittance bins of traced pixel `i` (probe mode).
-    pub fn deep_of(&self, i: usize) -> &[u16] {
-        &self.deep[i * self.deep_len..(i + 1) * self.deep_len]
+    /// The compressed transmittance of traced pixel `i` (probe mode).
+    pub fn deep_of(&self, i: usize) -> &[crate::shadow::Knot] {
+        &self.deep_knots[self.deep_offsets[i] as usize..self.deep_offsets[i + 1] as usize]
     }
 }
 

@@ -58,16 +58,72 @@ impl DeepBins {
     }
 }
 
+/// Largest error the compression of a texel's transmittance function may add.
+pub const COMPRESSION_TOLERANCE: f32 = 1.0 / 1024.0;
+
+/// A knot of a compressed transmittance function: depth bin and transmittance × 65535.
+pub type Knot = (u16, u16);
+
+/// Compress one texel's transmittance at bins `0..values.len()` into the fewest knots
+/// whose piecewise-linear interpolation stays within `eps` of every value (the "cone"
+/// of Lokovic & Veach's deep shadow maps, in one pass).
+pub fn compress(values: &[f32], eps: f32, out: &mut Vec<Knot>) {
+    let n = values.len();
+    if n == 0 {
+        return;
+    }
+    let push = |out: &mut Vec<Knot>, bin: usize, t: f32| out.push((bin as u16, quantise(t)));
+    let (mut a, mut va) = (0usize, values[0]);
+    push(out, 0, va);
+    let (mut lo, mut hi) = (f32::NEG_INFINITY, f32::INFINITY);
+    for (i, &v) in values.iter().enumerate().skip(1) {
+        let d = (i - a) as f32;
+        let (l, h) = ((v - eps - va) / d, (v + eps - va) / d);
+        if lo.max(l) > hi.min(h) {
+            // The segment cannot reach `i`: end it at `i − 1` and start the next there.
+            let end = i - 1;
+            let ve = va + 0.5 * (lo + hi) * (end - a) as f32;
+            push(out, end, ve);
+            (a, va) = (end, ve);
+            let d = (i - a) as f32;
+            (lo, hi) = ((v - eps - va) / d, (v + eps - va) / d);
+        } else {
+            (lo, hi) = (lo.max(l), hi.min(h));
+        }
+    }
+    if a + 1 < n {
+        push(out, n - 1, va + 0.5 * (lo + hi) * (n - 1 - a) as f32);
+    }
+}
+
+/// The value at fractional bin `u` of a compressed function.
+#[inline]
+fn evaluate(knots: &[Knot], u: f32) -> f32 {
+    let i = knots.partition_point(|k| k.0 as f32 <= u);
+    let v = |k: Knot| k.1 as f32;
+    match i {
+        0 => v(knots[0]),
+        i if i == knots.len() => v(knots[i - 1]),
+        i => {
+            let (a, b) = (knots[i - 1], knots[i]);
+            let f = (u - a.0 as f32) / (b.0 - a.0) as f32;
+            v(a) + (v(b) - v(a)) * f
+        }
+    }
+}
+
 /// A light's deep shadow map: transmittance towards the light for points seen by its
-/// texels, at evenly spaced distances from the light.
+/// texels, as a function of the distance from the light, compressed per texel.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct ShadowMap {
     /// The light's camera (a directional light's sits far away).
     pub view: View,
     /// Depths of the bins.
     pub bins: DeepBins,
-    /// Transmittance × 65535, texel by texel (row-major), `bins.n + 1` per texel.
-    pub data: Vec<u16>,
+    /// Where each texel's knots start in `knots` (row-major, one more than texels).
+    pub offsets: Vec<u32>,
+    /// Every texel's knots.
+    pub knots: Vec<Knot>,
 }
 
 impl ShadowMap {
@@ -118,14 +174,16 @@ impl ShadowMap {
 
     /// Bytes the map holds.
     pub fn bytes(&self) -> usize {
-        self.data.len() * 2
+        self.offsets.len() * 4 + self.knots.len() * 4
     }
 
     /// Transmittance from `p` towards the light. Bilinear across texels, linear across
-    /// depth bins, looked up a bin and two texel widths towards the light so that a
-    /// surface does not shadow itself; 1 outside the map (nothing lies between).
+    /// depth bins; 1 outside the map (nothing lies between). A surface point is looked up
+    /// a bin and two texel widths towards the light so that it does not shadow itself
+    /// (its own crossing lies between bins); a volume sample's transmittance is
+    /// continuous and needs no such bias.
     #[inline]
-    pub fn transmittance(&self, p: Vec3) -> f32 {
+    pub fn transmittance(&self, p: Vec3, surface: bool) -> f32 {
         let Some((x, y, depth)) = self.view.project(p) else {
             return 1.0;
         };
@@ -135,19 +193,21 @@ impl ShadowMap {
             return 1.0;
         }
         let t = (p - self.view.eye).length();
-        let texel = self.view.pixel_size * depth / self.view.focal;
         let b = &self.bins;
-        let u = ((t - 2.0 * texel - b.t0) / b.dt - 1.0).clamp(0.0, b.n as f32);
-        let k = (u as usize).min(b.n as usize - usize::from(b.n > 0));
-        let fu = u - k as f32;
-        let stride = b.n as usize + 1;
+        let bias = if surface {
+            2.0 * self.view.pixel_size * depth / self.view.focal + b.dt
+        } else {
+            0.0
+        };
+        let u = ((t - bias - b.t0) / b.dt).clamp(0.0, b.n as f32);
         let n = self.view.width as i64;
         let at = |ix: i64, iy: i64| -> f32 {
             let (ix, iy) = (ix.clamp(0, n - 1) as usize, iy.clamp(0, n - 1) as usize);
-            let base = (iy * n as usize + ix) * stride + k;
-            let a = self.data[base] as f32;
-            let c = self.data[(base + 1).min(self.data.len() - 1)] as f32;
-            a + (c - a) * fu
+            let i = iy * n as usize + ix;
+            evaluate(
+                &self.knots[self.offsets[i] as usize..self.offsets[i + 1] as usize],
+                u,
+            )
         };
         let (x0, y0) = (fx.floor(), fy.floor());
         let (ax, ay) = (fx - x0, fy - y0);
@@ -155,6 +215,96 @@ impl ShadowMap {
         let top = at(x0, y0) + (at(x0 + 1, y0) - at(x0, y0)) * ax;
         let bot = at(x0, y0 + 1) + (at(x0 + 1, y0 + 1) - at(x0, y0 + 1)) * ax;
         (top + (bot - top) * ay) * (1.0 / 65535.0)
+    }
+}
+
+/// A light whose shadow map a frame needs: the map's camera and depth bins.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct ShadowLayout {
+    /// Index of the light in the scene.
+    pub light: usize,
+    /// The light's camera.
+    pub view: View,
+    /// Depths of the bins.
+    pub bins: DeepBins,
+}
+
+/// The texels of one region of a light's map, as a slave renders them.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct ShadowPart {
+    /// Index of the light in the scene.
+    pub light: usize,
+    /// Texels covered (row-major inside it).
+    pub region: crate::Region,
+    /// Where each texel's knots start (one more than texels).
+    pub offsets: Vec<u32>,
+    /// The texels' knots.
+    pub knots: Vec<Knot>,
+}
+
+/// Why parts do not make a map.
+#[derive(Debug, thiserror::Error, PartialEq, Eq)]
+pub enum AssembleError {
+    /// A part is malformed or lies outside the map.
+    #[error("shadow map part {0:?} is malformed or outside the map")]
+    BadPart(crate::Region),
+    /// Some texel is covered by no part or by two.
+    #[error("shadow map parts leave texel ({0}, {1}) uncovered or cover it twice")]
+    Coverage(u32, u32),
+}
+
+impl ShadowMap {
+    /// Put a map together from parts that cover it exactly once (in any order).
+    pub fn assemble(
+        layout: &ShadowLayout,
+        parts: &[ShadowPart],
+    ) -> Result<ShadowMap, AssembleError> {
+        let res = layout.view.width;
+        let n = (res * res) as usize;
+        // Per texel: (part, index inside the part).
+        let mut owner = vec![(u32::MAX, 0u32); n];
+        for (pi, p) in parts.iter().enumerate() {
+            let r = p.region;
+            let bad = !r.fits(res, res)
+                || p.offsets.len() != r.pixels() as usize + 1
+                || p.offsets.windows(2).any(|w| w[0] >= w[1])
+                || p.offsets.last().copied() != Some(p.knots.len() as u32)
+                || p.offsets[0] != 0
+                || p.knots.iter().any(|k| k.0 as u32 > layout.bins.n);
+            if bad {
+                return Err(AssembleError::BadPart(r));
+            }
+            for y in r.y0..r.y1 {
+                for x in r.x0..r.x1 {
+                    let o = &mut owner[(y * res + x) as usize];
+                    if o.0 != u32::MAX {
+                        return Err(AssembleError::Coverage(x, y));
+                    }
+                    *o = (pi as u32, (y - r.y0) * r.width() + (x - r.x0));
+                }
+            }
+        }
+        let mut offsets = Vec::with_capacity(n + 1);
+        let mut knots = Vec::new();
+        offsets.push(0);
+        for (i, &(pi, k)) in owner.iter().enumerate() {
+            if pi == u32::MAX {
+                return Err(AssembleError::Coverage(i as u32 % res, i as u32 / res));
+            }
+            let p = &parts[pi as usize];
+            let (a, b) = (
+                p.offsets[k as usize] as usize,
+                p.offsets[k as usize + 1] as usize,
+            );
+            knots.extend_from_slice(&p.knots[a..b]);
+            offsets.push(knots.len() as u32);
+        }
+        Ok(ShadowMap {
+            view: layout.view,
+            bins: layout.bins,
+            offsets,
+            knots,
+        })
     }
 }
 
@@ -251,6 +401,63 @@ mod tests {
         for (a, w) in d.iter().zip(want) {
             assert!((a - w).abs() < 1e-6, "{d:?}");
         }
+    }
+
+    #[test]
+    fn compression_stays_within_its_tolerance_with_few_knots() {
+        let eps = COMPRESSION_TOLERANCE;
+        let cases: Vec<Vec<f32>> = vec![
+            vec![1.0; 129],
+            (0..129).map(|i| (-(i as f32) * 0.03).exp()).collect(),
+            (0..129)
+                .map(|i| {
+                    if i < 40 {
+                        1.0
+                    } else if i < 60 {
+                        0.5
+                    } else {
+                        0.0
+                    }
+                })
+                .collect(),
+            (0..129)
+                .map(|i| 0.5 + 0.4 * ((i as f32) * 0.7).sin() * (-(i as f32) * 0.01).exp())
+                .collect(),
+            vec![0.3],
+            vec![0.9, 0.1],
+        ];
+        for v in cases {
+            let mut k = Vec::new();
+            compress(&v, eps, &mut k);
+            assert_eq!(k[0].0, 0);
+            assert_eq!(k.last().unwrap().0 as usize, v.len() - 1);
+            for (i, &x) in v.iter().enumerate() {
+                let y = evaluate(&k, i as f32) / 65535.0;
+                assert!(
+                    (x - y).abs() <= eps + 2e-5,
+                    "bin {i}: {x} vs {y} ({} knots)",
+                    k.len()
+                );
+            }
+            if v.len() == 129 && v[0] == v[128] {
+                assert_eq!(k.len(), 2);
+            }
+        }
+        // A slab: constant, a steep fall, constant — a handful of knots, not 129.
+        let mut k = Vec::new();
+        let slab: Vec<f32> = (0..129)
+            .map(|i| {
+                if i < 50 {
+                    1.0
+                } else if i < 60 {
+                    (-(i - 50) as f32 * 0.05).exp()
+                } else {
+                    (-0.5f32).exp()
+                }
+            })
+            .collect();
+        compress(&slab, eps, &mut k);
+        assert!(k.len() <= 8, "{k:?}");
     }
 
     #[test]

@@ -44,8 +44,11 @@ pub struct FrameStats {
     pub height: u32,
     /// Wall-clock seconds for the frame.
     pub wall_s: f64,
-    /// Primary rays cast.
+    /// Primary rays traced (those that enter the data's bounds).
     pub rays: u64,
+    /// Primary rays cast, including those that miss the data (anti-aliasing casts
+    /// several per pixel; interleaving and logo inserts skip pixels).
+    pub rays_cast: u64,
     /// Volume samples taken (interpolated positions along rays).
     pub volume_samples: u64,
     /// Ray–object intersection tests.
@@ -100,6 +103,7 @@ impl FrameStats {
             height,
             wall_s: 0.0,
             rays: 0,
+            rays_cast: 0,
             volume_samples: 0,
             geometry_tests: 0,
             stages: STAGES.iter().map(|&s| (s, StageState::Skipped)).collect(),

@@ -714,7 +714,7 @@ impl Tracer<'_> {
             p,
             &self.ps.lights,
             two_sided,
-            |l, ldir| self.visibility(l, p, ldir),
+            |l, ldir| self.visibility(l, p, ldir, uv.is_some()),
         );
         match &self.ps.depth_cue {
             Some(d) => c * d.factor(t),
@@ -722,12 +722,13 @@ impl Tracer<'_> {
         }
     }
 
-    /// The fraction of light `l` that reaches `p` (arriving from direction `ldir`).
+    /// The fraction of light `l` that reaches `p` (arriving from direction `ldir`) at a
+    /// surface or inside the volume.
     #[inline]
-    fn visibility(&self, l: &PreparedLight, p: Vec3, ldir: Vec3) -> f32 {
+    fn visibility(&self, l: &PreparedLight, p: Vec3, ldir: Vec3, surface: bool) -> f32 {
         match &l.shadow {
             LightShadow::None => 1.0,
-            LightShadow::Map(m) => m.transmittance(p),
+            LightShadow::Map(m) => m.transmittance(p, surface),
             LightShadow::Rays => match (&self.ps.exact, self.vol.and(self.blk.window)) {
                 (Some(x), w) => x.transmittance(self.vol, w, l, p, ldir),
                 (None, _) => 1.0,

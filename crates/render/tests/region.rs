@@ -2,7 +2,10 @@
 //! data `region_needs` names, is bit-identical to the same pixels of the whole frame.
 
 use brewster_math::{CameraDesc, Vec3};
-use brewster_render::{region_needs, Frame, Region, Renderer, ScanOptions};
+use brewster_render::{
+    region_needs, shadow_layouts, shadow_region_needs, Frame, Region, Renderer, ScanOptions,
+    ShadowMap,
+};
 use brewster_scene::{Scene, SliceSource, VolumeInfo};
 use brewster_volume::{Grid, VolumeError};
 use std::sync::atomic::{AtomicUsize, Ordering};
@@ -75,7 +78,11 @@ fn regions_from_only_their_needed_slices_match_the_whole_frame_bit_for_bit() {
     ] {
         let (s, grid) = scene(from);
         let view = s.camera.view(80, 64).unwrap();
-        let full = Renderer::new(2).unwrap().render(&s, "full").unwrap();
+        let mut whole = Renderer::new(2).unwrap();
+        let full = whole.render(&s, "full").unwrap();
+        // The demo's light casts shadows: a region is rendered with the whole map.
+        let maps = whole.shadow_maps();
+        assert_eq!(maps.len(), 1);
         let regions = [
             Region {
                 x0: 0,
@@ -122,11 +129,14 @@ fn regions_from_only_their_needed_slices_match_the_whole_frame_bit_for_bit() {
                 });
                 let mut part = s.clone();
                 part.volume.as_mut().unwrap().source = partial.clone();
-                let f = Renderer::new(1)
-                    .unwrap()
-                    .with_options(o)
-                    .render_region(&part, &view, *r, "part")
-                    .unwrap();
+                let mut slave = Renderer::new(1).unwrap().with_options(o);
+                // Without the master's map a region refuses to render rather than guess.
+                assert!(matches!(
+                    slave.render_region(&part, &view, *r, "part"),
+                    Err(brewster_render::RenderError::ShadowMapMissing(0))
+                ));
+                slave.install_shadow_maps(&part, &maps);
+                let f = slave.render_region(&part, &view, *r, "part").unwrap();
                 assert_eq!((f.width, f.height), (r.width(), r.height()));
                 let (a, b) = bits(&f, *r, &full);
                 assert!(
@@ -146,6 +156,89 @@ fn regions_from_only_their_needed_slices_match_the_whole_frame_bit_for_bit() {
             assert!(top[0].slices.len() < 72, "{} slices", top[0].slices.len());
         }
     }
+}
+
+#[test]
+fn a_shadow_map_split_among_regions_from_only_their_slices_is_bit_identical() {
+    let (s, grid) = scene(Vec3::new(-420.0, -300.0, 10.0));
+    let layouts = shadow_layouts(&s);
+    assert_eq!(layouts.len(), 1);
+    let layout = &layouts[0];
+    let res = layout.view.width;
+    let mut whole = Renderer::new(2).unwrap();
+    let full = whole.render(&s, "full").unwrap();
+    let map = whole.shadow_maps()[0].1.clone();
+    let regions = [
+        Region {
+            x0: 0,
+            y0: 0,
+            x1: res,
+            y1: res / 3,
+        },
+        Region {
+            x0: 0,
+            y0: res / 3,
+            x1: res / 2 + 7,
+            y1: res,
+        },
+        Region {
+            x0: res / 2 + 7,
+            y0: res / 3,
+            x1: res,
+            y1: res,
+        },
+    ];
+    let o = ScanOptions::default();
+    let needs = shadow_region_needs(&s, layout, &regions, &o).unwrap();
+    let mut parts = Vec::new();
+    for (r, need) in regions.iter().zip(&needs) {
+        let mut present = vec![false; 72];
+        for &z in &need.slices {
+            present[z] = true;
+        }
+        let mut part = s.clone();
+        part.volume.as_mut().unwrap().source = Arc::new(Partial {
+            grid: grid.clone(),
+            present,
+            reads: AtomicUsize::new(0),
+        });
+        parts.push(
+            Renderer::new(1)
+                .unwrap()
+                .render_shadow_region(&part, layout, *r)
+                .unwrap(),
+        );
+    }
+    assert!(
+        needs.iter().any(|n| n.slices.len() < 72),
+        "some part of the map needs less than all"
+    );
+    let assembled = ShadowMap::assemble(layout, &parts).unwrap();
+    assert!(
+        assembled == *map,
+        "assembled map differs from the stand-alone map"
+    );
+    // Parts that overlap or leave a gap are refused.
+    assert!(ShadowMap::assemble(layout, &parts[..2]).is_err());
+    let twice = [
+        parts[0].clone(),
+        parts[0].clone(),
+        parts[1].clone(),
+        parts[2].clone(),
+    ];
+    assert!(ShadowMap::assemble(layout, &twice).is_err());
+    // Rendering with the assembled map gives the stand-alone frame.
+    let mut slave = Renderer::new(1).unwrap();
+    slave.install_shadow_maps(&s, &[(layout.light, Arc::new(assembled))]);
+    let view = s.camera.view(80, 64).unwrap();
+    let r = Region::full(80, 64);
+    let f = slave.render_region(&s, &view, r, "part").unwrap();
+    let (a, b) = bits(&f, r, &full);
+    assert!(a == b);
+    assert_eq!(
+        f.stats.stages["shadow_calculation"],
+        brewster_render::StageState::Reused
+    );
 }
 
 #[test]

@@ -102,7 +102,7 @@ pub fn demo_with(grid: Arc<Grid>) -> Scene {
         },
         color: Vec3::ONE,
         intensity: 1.0,
-        shadows: false,
+        shadows: true,
     });
     s.camera = CameraDesc {
         from: Vec3::new(-230.0, -500.0, 170.0),

@@ -360,6 +360,10 @@ fn register_scene(e: &mut Engine, st: &Shared) {
                     *slot = v;
                 }
             }
+            if let Some(t) = o.any("texture") {
+                let st = s.borrow();
+                m.texture = Some(crate::quality::texture(&t, &|p| st.path(p))?);
+            }
             o.finish()?;
             s.borrow_mut().scene.materials.add(m);
             Ok(name.to_owned())
@@ -828,6 +832,34 @@ fn register_scene(e: &mut Engine, st: &Shared) {
         Ok(())
     });
 
+    // logo(path[, #{ x, y }]) / logo(false): an opaque logo insert, top-left at (x, y).
+    let s = st.clone();
+    let logo_fn = move |path: &str, o: Map| -> Result<(), Fail> {
+        let mut o = Opts::new(o, "logo");
+        let x = o.num("x")?.unwrap_or(0.0);
+        let y = o.num("y")?.unwrap_or(0.0);
+        o.finish()?;
+        let mut st = s.borrow_mut();
+        let picture = crate::quality::picture(&st.path(path))?;
+        st.scene.settings.logo = Some(brewster_scene::Logo {
+            picture: Arc::new(picture),
+            x: x.round() as i32,
+            y: y.round() as i32,
+        });
+        Ok(())
+    };
+    let l2 = logo_fn.clone();
+    e.register_fn("logo", move |path: &str| l2(path, Map::new()));
+    e.register_fn("logo", logo_fn);
+    let s = st.clone();
+    e.register_fn("logo", move |off: bool| -> Result<(), Fail> {
+        if off {
+            return Err(fail("logo(true): give the picture's path"));
+        }
+        s.borrow_mut().scene.settings.logo = None;
+        Ok(())
+    });
+
     // set(name, value)
     let s = st.clone();
     e.register_fn("set", move |name: &str, v: Dynamic| -> Result<(), Fail> {
@@ -860,7 +892,8 @@ fn register_scene(e: &mut Engine, st: &Shared) {
                 let i = match string(&v, "set interpolation")?.as_str() {
                     "trilinear" => Interpolation::Trilinear,
                     "nearest" => Interpolation::Nearest,
-                    o => return Err(fail(format!("set interpolation '{o}': use \"trilinear\" or \"nearest\""))),
+                    "cubic" => Interpolation::Cubic,
+                    o => return Err(fail(format!("set interpolation '{o}': use \"trilinear\", \"nearest\" or \"cubic\""))),
                 };
                 match st.scene.volume.as_mut() {
                     Some(l) => l.interpolation = i,
@@ -868,9 +901,12 @@ fn register_scene(e: &mut Engine, st: &Shared) {
                 }
             }
             other => {
-                return Err(fail(format!(
-                    "unknown setting '{other}' (known: step, transparency_limit, background, encoding, interpolation)"
-                )))
+                if !crate::quality::set(set, other, &v)? {
+                    return Err(fail(format!(
+                        "unknown setting '{other}' (known: step, transparency_limit, background, encoding, interpolation, {})",
+                        crate::quality::NAMES.join(", ")
+                    )));
+                }
             }
         }
         Ok(())

@@ -9,6 +9,7 @@
 
 mod api;
 mod opts;
+mod quality;
 
 use brewster_scene::{Scene, StereoDesc};
 use std::path::{Path, PathBuf};
