@@ -21,10 +21,10 @@ mod trace;
 pub mod zbuffer;
 
 pub use pipeline::{
-    region_needs, shadow_layouts, shadow_region_needs, RegionNeeds, Renderer, ScanOptions,
-    ShadowInputs,
+    region_needs, shadow_layouts, shadow_region_needs, shadow_tiles, RegionNeeds, Renderer,
+    ScanOptions, ShadowInputs,
 };
-pub use shadow::{ShadowLayout, ShadowMap, ShadowPart};
+pub use shadow::{ShadowLayout, ShadowMap, ShadowPart, ShadowTile, SHADOW_TILE};
 pub use stats::{FrameStats, StageState, STAGES};
 
 use brewster_math::{camera::CameraError, Vec3};
@@ -71,6 +71,9 @@ pub enum RenderError {
     /// A slave's region needs a shadow map the master has not sent.
     #[error("light {0} casts shadows but its shadow map was not installed (a region is rendered with the master's maps)")]
     ShadowMapMissing(usize),
+    /// A region looked up a shadow-map tile its map does not hold.
+    #[error("light {0}'s shadow map lacks a tile this region looks up")]
+    ShadowTileMissing(usize),
     /// Exact shadow rays need every slice at hand.
     #[error(
         "exact shadow rays need the whole volume resident: raise --memory-mb, or use shadow maps"

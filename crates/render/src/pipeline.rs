@@ -13,7 +13,7 @@ use crate::prepare::{volume_key, world_step, PreparedScene, PreparedVolume};
 use crate::sampling::{logo_mask, sample_frame, traced_region, Pattern, Samples, Scan};
 
 use crate::shadow::{
-    compress, ExactShadows, ShadowLayout, ShadowMap, ShadowPart, COMPRESSION_TOLERANCE,
+    compress, ExactShadows, ShadowLayout, ShadowMap, ShadowPart, COMPRESSION_TOLERANCE, SHADOW_TILE,
 };
 use crate::stats::{Counters, FrameStats, StageState};
 use crate::trace::{advance, BlockCtx, Cursor, Scratch};
@@ -220,6 +220,15 @@ impl Renderer {
         });
         self.bsps = bsps;
         let frame = frame?;
+        // A slave's map holds only the tiles its region needs: a lookup beyond them
+        // would have been a guess, so the frame is refused.
+        for (i, l) in ps.lights.iter().enumerate() {
+            if let LightShadow::Map(m) = &l.shadow {
+                if m.missed() {
+                    return Err(RenderError::ShadowTileMissing(i));
+                }
+            }
+        }
         if let Some(x) = &ps.exact {
             stats.shadow_rays += x.rays.load(std::sync::atomic::Ordering::Relaxed);
         }
@@ -777,6 +786,122 @@ pub fn shadow_layouts(scene: &Scene) -> Vec<ShadowLayout> {
             })
         })
         .collect()
+}
+
+/// The tiles of light map `layout` that a render of `region` through `view` may look
+/// up: the light-space bounds of the part of the data the region's rays cross (the
+/// region's view frustum, a pixel wider, clipped to the data's box), two texels wider
+/// for filtering. What a farm ships a slave of a map.
+pub fn shadow_tiles(scene: &Scene, view: &View, region: Region, layout: &ShadowLayout) -> Vec<u32> {
+    let map = ShadowMap::empty(layout);
+    let all = || (0..map.tiles.len() as u32).collect::<Vec<u32>>();
+    let b = shadow_hybrid(scene);
+    if b.is_empty() {
+        return Vec::new();
+    }
+    let r = traced_region(&scene.settings, region);
+    let (x0, y0, x1, y1) = (
+        r.x0 as f32 - 1.0,
+        r.y0 as f32 - 1.0,
+        r.x1 as f32 + 1.0,
+        r.y1 as f32 + 1.0,
+    );
+    let dirs = [(x0, y0), (x1, y0), (x1, y1), (x0, y1)].map(|(x, y)| view.ray(x, y).dir);
+    let eye = view.eye;
+    let centre = (dirs[0] + dirs[1] + dirs[2] + dirs[3]).normalize_or_zero();
+    // The frustum's four side planes through the eye, normals pointing inwards.
+    let planes: Vec<brewster_math::Vec3> = (0..4)
+        .map(|i| {
+            let n = dirs[i].cross(dirs[(i + 1) % 4]);
+            if n.dot(centre) < 0.0 {
+                -n
+            } else {
+                n
+            }
+        })
+        .collect();
+    let scale = b.size().length().max(f32::MIN_POSITIVE);
+    let inside = |p: brewster_math::Vec3| {
+        let d = p - eye;
+        d.dot(centre) >= -1e-4 * scale
+            && planes
+                .iter()
+                .all(|n| n.dot(d) >= -1e-4 * scale * n.length())
+    };
+    let mut pts = Vec::new();
+    // Corner rays clipped to the box.
+    for d in dirs {
+        let ray = brewster_math::Ray::new(eye, d);
+        if let Some((t0, t1)) = b.clip(&ray) {
+            if t1 >= 0.0 {
+                pts.push(ray.at(t0.max(0.0)));
+                pts.push(ray.at(t1));
+            }
+        }
+    }
+    // Box corners inside the frustum, and box edges crossing its side planes.
+    let c = b.corners();
+    for &p in &c {
+        if inside(p) {
+            pts.push(p);
+        }
+    }
+    for i in 0..8 {
+        for j in i + 1..8 {
+            let (p, q) = (c[i], c[j]);
+            // An edge differs from its corners in exactly one axis.
+            let diff = (p - q).abs();
+            if [diff.x > 0.0, diff.y > 0.0, diff.z > 0.0]
+                .iter()
+                .filter(|&&x| x)
+                .count()
+                != 1
+            {
+                continue;
+            }
+            for n in &planes {
+                let (a, e) = (n.dot(p - eye), n.dot(q - eye));
+                if (a < 0.0) != (e < 0.0) && a != e {
+                    let x = p + (q - p) * (a / (a - e));
+                    if inside(x) {
+                        pts.push(x);
+                    }
+                }
+            }
+        }
+    }
+    if b.min.cmple(eye).all() && b.max.cmpge(eye).all() {
+        pts.push(eye);
+    }
+    if pts.is_empty() {
+        return Vec::new();
+    }
+    let (mut lo, mut hi) = (
+        brewster_math::Vec2::splat(f32::INFINITY),
+        brewster_math::Vec2::splat(f32::NEG_INFINITY),
+    );
+    for p in pts {
+        match layout.view.project(p) {
+            Some((x, y, _)) if x.is_finite() && y.is_finite() => {
+                lo = lo.min(brewster_math::Vec2::new(x, y));
+                hi = hi.max(brewster_math::Vec2::new(x, y));
+            }
+            _ => return all(),
+        }
+    }
+    let res = layout.view.width as f32;
+    let t = SHADOW_TILE as f32;
+    let cell = |v: f32| ((v / t).floor().clamp(0.0, (res / t).ceil() - 1.0)) as u32;
+    let (tx0, ty0) = (cell(lo.x - 2.5), cell(lo.y - 2.5));
+    let (tx1, ty1) = (cell(hi.x + 2.5), cell(hi.y + 2.5));
+    let per = map.tiles_per_side();
+    let mut out = Vec::new();
+    for ty in ty0..=ty1 {
+        for tx in tx0..=tx1 {
+            out.push(ty * per + tx);
+        }
+    }
+    out
 }
 
 /// Identifies what a scene's shadow maps were built from, so a farm knows when to

@@ -15,7 +15,8 @@ use crate::trace::{advance_to, BlockCtx, Cursor, Scratch};
 use brewster_math::{Aabb, CameraDesc, Ray, Vec3, View};
 use brewster_scene::LightKind;
 use serde::{Deserialize, Serialize};
-use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::sync::Arc;
 
 /// How far (in bounding radii of the data) a directional light's map is rendered from:
 /// far enough that its rays are parallel to within 0.2°, near enough for f32 positions.
@@ -112,21 +113,90 @@ fn evaluate(knots: &[Knot], u: f32) -> f32 {
     }
 }
 
-/// A light's deep shadow map: transmittance towards the light for points seen by its
-/// texels, as a function of the distance from the light, compressed per texel.
+/// Texels per side of a map tile: the unit in which a farm ships maps to its slaves.
+pub const SHADOW_TILE: u32 = 32;
+
+/// One tile of a map: its texels' compressed transmittance, row-major.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct ShadowTile {
+    /// Where each texel's knots start (one more than texels).
+    pub offsets: Vec<u32>,
+    /// The texels' knots.
+    pub knots: Vec<Knot>,
+}
+
+/// A light's deep shadow map: transmittance towards the light for points seen by its
+/// texels, as a function of the distance from the light, compressed per texel, in tiles
+/// of [`SHADOW_TILE`]² texels. A slave holds only the tiles its regions look up; a
+/// lookup in a tile it lacks is recorded ([`ShadowMap::missed`]) so the job fails
+/// instead of returning a wrong pixel.
+#[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct ShadowMap {
     /// The light's camera (a directional light's sits far away).
     pub view: View,
     /// Depths of the bins.
     pub bins: DeepBins,
-    /// Where each texel's knots start in `knots` (row-major, one more than texels).
-    pub offsets: Vec<u32>,
-    /// Every texel's knots.
-    pub knots: Vec<Knot>,
+    /// Tiles row by row (`None`: not held).
+    pub tiles: Vec<Option<Arc<ShadowTile>>>,
+    #[serde(skip)]
+    missed: Arc<AtomicBool>,
+}
+
+impl PartialEq for ShadowMap {
+    fn eq(&self, o: &ShadowMap) -> bool {
+        self.view == o.view && self.bins == o.bins && self.tiles == o.tiles
+    }
 }
 
 impl ShadowMap {
+    /// A map of `layout` holding no tile yet.
+    pub fn empty(layout: &ShadowLayout) -> ShadowMap {
+        let n = layout.view.width.div_ceil(SHADOW_TILE);
+        ShadowMap {
+            view: layout.view,
+            bins: layout.bins,
+            tiles: vec![None; (n * n) as usize],
+            missed: Arc::default(),
+        }
+    }
+
+    /// Tiles per side.
+    pub fn tiles_per_side(&self) -> u32 {
+        self.view.width.div_ceil(SHADOW_TILE)
+    }
+
+    /// The texels tile `i` covers.
+    pub fn tile_region(&self, i: u32) -> crate::Region {
+        let (n, res) = (self.tiles_per_side(), self.view.width);
+        let (tx, ty) = (i % n, i / n);
+        crate::Region {
+            x0: tx * SHADOW_TILE,
+            y0: ty * SHADOW_TILE,
+            x1: ((tx + 1) * SHADOW_TILE).min(res),
+            y1: ((ty + 1) * SHADOW_TILE).min(res),
+        }
+    }
+
+    /// Hold tile `i` (a well-formed tile of the right size; `false` otherwise).
+    pub fn insert(&mut self, i: u32, tile: Arc<ShadowTile>) -> bool {
+        let r = self.tile_region(i);
+        let ok = (i as usize) < self.tiles.len()
+            && tile.offsets.len() == r.pixels() as usize + 1
+            && tile.offsets[0] == 0
+            && tile.offsets.windows(2).all(|w| w[0] < w[1])
+            && tile.offsets.last().copied() == Some(tile.knots.len() as u32)
+            && tile.knots.iter().all(|k| k.0 as u32 <= self.bins.n);
+        if ok {
+            self.tiles[i as usize] = Some(tile);
+        }
+        ok
+    }
+
+    /// True when a lookup since the last call fell in a tile this map does not hold.
+    pub fn missed(&self) -> bool {
+        self.missed.swap(false, Ordering::Relaxed)
+    }
+
     /// The light's view and depth bins for data inside `hybrid`, or `None` when the
     /// light sits inside the data's bounding sphere (no single view sees it all).
     pub fn layout(
@@ -174,7 +244,11 @@ impl ShadowMap {
 
     /// Bytes the map holds.
     pub fn bytes(&self) -> usize {
-        self.offsets.len() * 4 + self.knots.len() * 4
+        self.tiles
+            .iter()
+            .flatten()
+            .map(|t| t.offsets.len() * 4 + t.knots.len() * 4)
+            .sum()
     }
 
     /// Transmittance from `p` towards the light. Bilinear across texels, linear across
@@ -201,11 +275,18 @@ impl ShadowMap {
         };
         let u = ((t - bias - b.t0) / b.dt).clamp(0.0, b.n as f32);
         let n = self.view.width as i64;
+        let per = self.tiles_per_side() as usize;
         let at = |ix: i64, iy: i64| -> f32 {
-            let (ix, iy) = (ix.clamp(0, n - 1) as usize, iy.clamp(0, n - 1) as usize);
-            let i = iy * n as usize + ix;
+            let (ix, iy) = (ix.clamp(0, n - 1) as u32, iy.clamp(0, n - 1) as u32);
+            let (tx, ty) = (ix / SHADOW_TILE, iy / SHADOW_TILE);
+            let Some(tile) = &self.tiles[ty as usize * per + tx as usize] else {
+                self.missed.store(true, Ordering::Relaxed);
+                return 65535.0;
+            };
+            let tw = (self.view.width - tx * SHADOW_TILE).min(SHADOW_TILE);
+            let i = ((iy % SHADOW_TILE) * tw + ix % SHADOW_TILE) as usize;
             evaluate(
-                &self.knots[self.offsets[i] as usize..self.offsets[i + 1] as usize],
+                &tile.knots[tile.offsets[i] as usize..tile.offsets[i + 1] as usize],
                 u,
             )
         };
@@ -284,30 +365,32 @@ impl ShadowMap {
                 }
             }
         }
-        let mut offsets = Vec::with_capacity(n + 1);
-        let mut knots = Vec::new();
-        offsets.push(0);
-        for (i, &(pi, k)) in owner.iter().enumerate() {
-            if pi == u32::MAX {
-                return Err(AssembleError::Coverage(i as u32 % res, i as u32 / res));
-            }
-            let p = &parts[pi as usize];
-            let (a, b) = (
-                p.offsets[k as usize] as usize,
-                p.offsets[k as usize + 1] as usize,
-            );
-            knots.extend_from_slice(&p.knots[a..b]);
-            offsets.push(knots.len() as u32);
+        if let Some(i) = owner.iter().position(|o| o.0 == u32::MAX) {
+            return Err(AssembleError::Coverage(i as u32 % res, i as u32 / res));
         }
-        Ok(ShadowMap {
-            view: layout.view,
-            bins: layout.bins,
-            offsets,
-            knots,
-        })
+        let mut map = ShadowMap::empty(layout);
+        for i in 0..map.tiles.len() as u32 {
+            let r = map.tile_region(i);
+            let mut offsets = Vec::with_capacity(r.pixels() as usize + 1);
+            let mut knots = Vec::new();
+            offsets.push(0);
+            for y in r.y0..r.y1 {
+                for x in r.x0..r.x1 {
+                    let (pi, k) = owner[(y * res + x) as usize];
+                    let p = &parts[pi as usize];
+                    let (a, b) = (
+                        p.offsets[k as usize] as usize,
+                        p.offsets[k as usize + 1] as usize,
+                    );
+                    knots.extend_from_slice(&p.knots[a..b]);
+                    offsets.push(knots.len() as u32);
+                }
+            }
+            map.tiles[i as usize] = Some(Arc::new(ShadowTile { offsets, knots }));
+        }
+        Ok(map)
     }
 }
-
 /// Quantise a transmittance to the map's 16 bits.
 #[inline]
 pub(crate) fn quantise(t: f32) -> u16 {

@@ -3,8 +3,8 @@
 
 use brewster_math::{CameraDesc, Vec3};
 use brewster_render::{
-    region_needs, shadow_layouts, shadow_region_needs, Frame, Region, Renderer, ScanOptions,
-    ShadowMap,
+    region_needs, shadow_layouts, shadow_region_needs, shadow_tiles, Frame, Region, Renderer,
+    ScanOptions, ShadowMap,
 };
 use brewster_scene::{Scene, SliceSource, VolumeInfo};
 use brewster_volume::{Grid, VolumeError};

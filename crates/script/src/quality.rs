@@ -209,9 +209,11 @@ fn antialias(v: &Dynamic) -> Result<Antialias, Fail> {
             Antialias::Subsample { n }
         }
         "none" => Antialias::None,
-        other => return Err(fail(format!(
+        other => {
+            return Err(fail(format!(
             "antialias method '{other}': use \"jittered\", \"adaptive\", \"subsample\" or \"none\""
-        ))),
+        )))
+        }
     };
     o.finish()?;
     Ok(aa)
