@@ -229,7 +229,7 @@ fn a_shadow_map_split_among_regions_from_only_their_slices_is_bit_identical() {
     assert!(ShadowMap::assemble(layout, &twice).is_err());
     // Rendering with the assembled map gives the stand-alone frame.
     let mut slave = Renderer::new(1).unwrap();
-    slave.install_shadow_maps(&s, &[(layout.light, Arc::new(assembled))]);
+    slave.install_shadow_maps(&s, &[(layout.light, Arc::new(assembled.clone()))]);
     let view = s.camera.view(80, 64).unwrap();
     let r = Region::full(80, 64);
     let f = slave.render_region(&s, &view, r, "part").unwrap();
@@ -239,6 +239,57 @@ fn a_shadow_map_split_among_regions_from_only_their_slices_is_bit_identical() {
         f.stats.stages["shadow_calculation"],
         brewster_render::StageState::Reused
     );
+    // A region needs only the tiles `shadow_tiles` names: with just those it is
+    // bit-identical; with none of them it refuses.
+    let mut fewer = false;
+    for r in [
+        Region {
+            x0: 0,
+            y0: 0,
+            x1: 30,
+            y1: 20,
+        },
+        Region {
+            x0: 30,
+            y0: 10,
+            x1: 80,
+            y1: 64,
+        },
+        Region {
+            x0: 60,
+            y0: 50,
+            x1: 61,
+            y1: 51,
+        },
+    ] {
+        let tiles = shadow_tiles(&s, &view, r, layout);
+        eprintln!("{r:?}: {} of {} tiles", tiles.len(), assembled.tiles.len());
+        fewer |= tiles.len() < assembled.tiles.len();
+        let mut sparse = ShadowMap::empty(layout);
+        for &t in &tiles {
+            assert!(sparse.insert(t, assembled.tiles[t as usize].clone().unwrap()));
+        }
+        let mut slave = Renderer::new(1).unwrap();
+        slave.install_shadow_maps(&s, &[(layout.light, Arc::new(sparse))]);
+        let f = slave.render_region(&s, &view, r, "part").unwrap();
+        let (a, b) = bits(&f, r, &full);
+        assert!(
+            a == b,
+            "{r:?} with {} of {} tiles",
+            tiles.len(),
+            assembled.tiles.len()
+        );
+        if r.pixels() > 100 {
+            let mut slave = Renderer::new(1).unwrap();
+            slave.install_shadow_maps(&s, &[(layout.light, Arc::new(ShadowMap::empty(layout)))]);
+            let e = slave.render_region(&s, &view, r, "part");
+            assert!(
+                matches!(e, Err(brewster_render::RenderError::ShadowTileMissing(0))),
+                "{r:?}"
+            );
+        }
+    }
+    assert!(fewer, "a small region needs fewer tiles than the whole map");
 }
 
 #[test]
