@@ -14,7 +14,7 @@ classify(head, [
     #{ from: 195, to: 256, material: "brain" },
 ]);
 cutting(sphere([-48, -52, 62], 55, "cut"), #{ allow: ["brain"] });
-light(#{ dir: [0.5, 0.8, -0.6] });
+light(#{ dir: [0.5, 0.8, -0.6], shadows: true });
 light(#{ headlight: true, intensity: 0.3 });
 image(#{ width: 320, height: 320, background: [0.02, 0.025, 0.04] });
 

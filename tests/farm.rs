@@ -264,6 +264,29 @@ fn farm_renders_with_one_two_and_three_slaves_are_byte_identical_mono_and_stereo
             assert!(real
                 .iter()
                 .all(|f| f["regions"].as_array().unwrap().len() == n));
+            // The orbit's light casts shadows: its map was split among the slaves once
+            // (the camera moves, the light and data stay) and each slave got tiles of it.
+            let maps = doc["farm"]["shadow_maps"].as_array().unwrap();
+            assert_eq!(maps.len(), 1, "{doc}");
+            assert_eq!(maps[0]["regions"].as_array().unwrap().len(), n);
+            assert!(slaves
+                .iter()
+                .all(|s| s["shadow_tiles"].as_u64().unwrap() > 0));
+            let states: Vec<&str> = doc["frames"]
+                .as_array()
+                .unwrap()
+                .iter()
+                .map(|f| f["stages"]["shadow_calculation"].as_str().unwrap())
+                .collect();
+            // Both fields of the first frame share the map built for it.
+            assert!(
+                states[..per_frame].iter().all(|&s| s == "ran"),
+                "{states:?}"
+            );
+            assert!(
+                states[per_frame..].iter().all(|&s| s == "reused"),
+                "{states:?}"
+            );
         }
     }
 }
@@ -682,4 +705,58 @@ fn an_idle_slave_duplicates_a_straggler_and_the_first_result_wins() {
         .map(|s| s["tiles"].as_u64().unwrap())
         .collect();
     assert!(tiles.contains(&2) && tiles.contains(&0), "{tiles:?}");
+}
+
+#[test]
+fn a_moving_light_rebuilds_the_distributed_shadow_map_every_frame_and_stays_identical() {
+    let t = tempfile::tempdir().unwrap();
+    // A sphere casting a shadow into the phantom, the light swinging round: every frame
+    // needs a new map; the camera never moves.
+    let script = t.path().join("swing.rhai");
+    std::fs::write(
+        &script,
+        r#"
+material("skin", #{ color: [0.93, 0.62, 0.48], opacity: 0.3 });
+material("ball", #{ color: [0.4, 0.6, 0.9], opacity: 1 });
+let head = phantom_head(#{ dims: [48, 59, 62], spacing: 3.8 });
+classify(head, [ #{ from: 40, to: 256, material: "skin" } ]);
+sphere([-40, -150, 40], 25, "ball");
+camera(#{ from: [-200, -420, 160], at: [0, -10, 5], up: [0, 0, 1], fov: 40 });
+for i in 0..3 {
+    clear_lights();
+    light(#{ dir: [0.3 * i - 0.3, 1, -0.4], shadows: true });
+    render(`swing-${i}`);
+}
+"#,
+    )
+    .unwrap();
+    let s = script.to_string_lossy().into_owned();
+    let size = ["--width", "80", "--height", "64"];
+    let reference = render_reference(t.path(), &s, &size);
+    let out = t.path().join("farm");
+    let od = out.to_string_lossy().into_owned();
+    let stats = t.path().join("s.json");
+    let st = stats.to_string_lossy().into_owned();
+    let mut args = vec![
+        "cluster",
+        "--slaves",
+        "3",
+        "--slave-threads",
+        "1",
+        s.as_str(),
+        "--out-dir",
+        od.as_str(),
+        "--stats-json",
+        st.as_str(),
+    ];
+    args.extend_from_slice(&size);
+    run(&args);
+    let names: Vec<String> = (0..3).map(|i| format!("swing-{i}.png")).collect();
+    same_files(&reference, &out, &names);
+    let doc = read_json(&stats);
+    let maps = doc["farm"]["shadow_maps"].as_array().unwrap();
+    assert_eq!(maps.len(), 3, "one map per light position: {doc}");
+    for f in doc["frames"].as_array().unwrap() {
+        assert_eq!(f["stages"]["shadow_calculation"], "ran");
+    }
 }

@@ -11,7 +11,10 @@ use brewster_math::{Vec3, View};
 use brewster_protocol::{
     handshake, tls, Conn, Io, Job, JobOptions, Message, SlaveInfo, TileStats, CHUNK_BYTES,
 };
-use brewster_render::{region_needs, Frame, FrameStats, Region, RegionNeeds, StageState};
+use brewster_render::{
+    region_needs, shadow_layouts, shadow_region_needs, shadow_tiles, Frame, FrameStats, Region,
+    RegionNeeds, ShadowInputs, ShadowLayout, ShadowMap, ShadowPart, StageState,
+};
 use brewster_scene::Scene;
 use serde::Serialize;
 use std::collections::{BTreeMap, HashMap, HashSet};
@@ -81,6 +84,25 @@ pub struct SlaveReport {
     pub distinct_slices: u64,
     /// Slice sends in all (a slice sent again after eviction counts again).
     pub slice_sends: u64,
+    /// Shadow-map tiles it was sent, and their bytes.
+    pub shadow_tiles: u64,
+    /// Bytes of those tiles.
+    pub shadow_bytes: u64,
+}
+
+/// One distributed Shadow_Calculation: a light's map split among the slaves.
+#[derive(Clone, Debug, Serialize)]
+pub struct ShadowReport {
+    /// Map name (`shadow_map_<light>`).
+    pub name: String,
+    /// Texels per side.
+    pub resolution: u32,
+    /// (slave id, texel region) pairs.
+    pub regions: Vec<(u32, Region)>,
+    /// Seconds from dispatch to the assembled map.
+    pub wall_s: f64,
+    /// Bytes of the assembled map (compressed texels).
+    pub bytes: u64,
 }
 
 /// The region each slave got for one field.
@@ -114,6 +136,8 @@ pub struct FarmReport {
     pub reissued: u64,
     /// Jobs duplicated near the end of a field.
     pub duplicated: u64,
+    /// Shadow maps built by the farm (once per change of lights or data).
+    pub shadow_maps: Vec<ShadowReport>,
 }
 
 enum Event {
@@ -149,6 +173,9 @@ struct SlaveState {
     /// The attempt it is working on.
     busy: Option<u64>,
     report: SlaveReport,
+    /// The shadow maps it was told of, and the (light, tile) pairs it holds of them.
+    maps: Option<u64>,
+    map_tiles: HashSet<(u32, u32)>,
 }
 
 /// A region of a field to be rendered.
@@ -164,6 +191,8 @@ struct Task {
     failures: HashMap<u32, u32>,
     excluded: HashSet<u32>,
     last_error: String,
+    /// Per shadow-casting light: the map tiles the region looks up.
+    tiles: Vec<(u32, Vec<u32>)>,
 }
 
 /// One dispatch of a task to a slave.
@@ -177,14 +206,26 @@ struct Attempt {
     alpha: Vec<f32>,
     depth: Vec<f32>,
     cost: Vec<u32>,
+    /// A shadow-map job's texels, once they arrived.
+    part: Option<ShadowPart>,
+    shadow: bool,
 }
 
-/// A field being rendered.
+/// A field being rendered (or a light's shadow map, when `shadow` is set).
 struct FieldWork {
     wire: brewster_protocol::SceneWire,
     view: View,
     name: String,
     frame: Frame,
+    shadow: Option<ShadowLayout>,
+    parts: Vec<ShadowPart>,
+}
+
+/// The shadow maps the farm built, with what they were built from.
+struct ShadowState {
+    id: u64,
+    inputs: ShadowInputs,
+    maps: Vec<(ShadowLayout, Arc<ShadowMap>)>,
 }
 
 /// The master: owns the listening socket's runtime and the scheduler state.
@@ -207,6 +248,9 @@ pub struct Master {
     /// Work units per second per thread the calibration render showed: the speed a
     /// slave is assumed to have per thread until it has been measured.
     calib_speed: Option<f64>,
+    /// The current shadow maps, and the id the next ones get.
+    shadow: Option<ShadowState>,
+    next_maps: u64,
 }
 
 /// Allow plain TCP only where it cannot leave the machine.
@@ -278,6 +322,8 @@ impl Master {
             tiles: Vec::new(),
             calibrator: None,
             calib_speed: None,
+            shadow: None,
+            next_maps: 1,
         })
     }
 
@@ -413,8 +459,135 @@ impl Master {
                 });
             }
         }
+        let shadows = self.shadow_pass(scene)?;
         let fields: Vec<usize> = (0..full_views.len()).collect();
-        self.run(scene, &full_views, names, &fields, false)
+        let mut frames = self.run(scene, &full_views, names, &fields, false)?;
+        for f in &mut frames {
+            f.stats.stage("shadow_calculation", shadows);
+        }
+        Ok(frames)
+    }
+
+    /// The distributed Shadow_Calculation: when the scene's lights or data changed since
+    /// the maps were built (or there are none), split each shadow-casting light's map
+    /// among the slaves like a frame — each renders its texels from the blocks its part
+    /// of the light's view needs — and assemble the maps here. Frames then ship each
+    /// slave the tiles its regions look up.
+    fn shadow_pass(&mut self, scene: &Scene) -> Result<StageState, FarmError> {
+        let casting = scene
+            .lights
+            .iter()
+            .filter(|l| l.shadows && l.kind != brewster_scene::LightKind::Headlight)
+            .count();
+        if casting == 0 {
+            self.shadow = None;
+            return Ok(StageState::Skipped);
+        }
+        if scene.settings.shadows.method == brewster_scene::ShadowMethod::Rays {
+            return Err(FarmError::Config(
+                "exact shadow rays need the whole volume on every slave; a farm renders shadows from maps (set shadows method \"map\")".into(),
+            ));
+        }
+        let layouts = shadow_layouts(scene);
+        if layouts.len() != casting {
+            return Err(FarmError::Config(
+                "a shadow-casting point light sits inside the data: no single shadow map sees it all, and a farm cannot trace exact shadow rays; move the light out of the data's bounds".into(),
+            ));
+        }
+        let inputs = ShadowInputs::of(scene);
+        if let Some(st) = &self.shadow {
+            let same_layouts = st.maps.len() == layouts.len()
+                && st.maps.iter().zip(&layouts).all(|((l, _), m)| l == m);
+            if same_layouts && st.inputs.same(&inputs) {
+                return Ok(StageState::Reused);
+            }
+        }
+        let _s = tracing::info_span!("shadow_calculation").entered();
+        let start = Instant::now();
+        let wire = self.registry.wire(scene)?;
+        let mut work: Vec<FieldWork> = layouts
+            .iter()
+            .map(|l| {
+                let name = format!("shadow_map_{}", l.light);
+                FieldWork {
+                    wire: wire.clone(),
+                    view: l.view,
+                    frame: empty_frame(&name, 0, 0),
+                    name,
+                    shadow: Some(l.clone()),
+                    parts: Vec::new(),
+                }
+            })
+            .collect();
+        let ids: Vec<u32> = self.slaves.keys().copied().collect();
+        let known: Vec<f64> = ids.iter().filter_map(|i| self.slaves[i].speed).collect();
+        let mean = if known.is_empty() {
+            1.0
+        } else {
+            known.iter().sum::<f64>() / known.len() as f64
+        };
+        let speeds: Vec<f64> = ids
+            .iter()
+            .map(|i| self.slaves[i].speed.unwrap_or(mean))
+            .collect();
+        let mut tasks = Vec::new();
+        let mut reports = Vec::new();
+        for (k, l) in layouts.iter().enumerate() {
+            let res = l.view.width;
+            let map = CostMap::uniform(res, res);
+            let regions = partition(&map, &speeds, cut_axis(scene, &l.view));
+            let live: Vec<(u32, Region)> = ids
+                .iter()
+                .zip(&regions)
+                .filter(|(_, r)| r.pixels() > 0)
+                .map(|(&i, &r)| (i, r))
+                .collect();
+            let rs: Vec<Region> = live.iter().map(|x| x.1).collect();
+            let needs = shadow_region_needs(scene, l, &rs, &self.cfg.options.into())?;
+            for ((slave, region), needs) in live.iter().zip(needs) {
+                let sp = speeds[ids.iter().position(|i| i == slave).unwrap_or(0)];
+                tasks.push(Task {
+                    field: k,
+                    region: *region,
+                    needs,
+                    planned: Some(*slave),
+                    predicted: map.sum(region) / sp.max(1e-9),
+                    units: map.sum(region),
+                    done: false,
+                    failures: HashMap::new(),
+                    excluded: HashSet::new(),
+                    last_error: String::new(),
+                    tiles: Vec::new(),
+                });
+            }
+            reports.push((l.light, res, live));
+        }
+        self.schedule(&mut work, &mut tasks)?;
+        let mut maps = Vec::new();
+        for ((l, fw), (light, res, regions)) in layouts.iter().zip(work).zip(reports) {
+            let map = ShadowMap::assemble(l, &fw.parts)
+                .map_err(|e| FarmError::Internal(format!("shadow map of light {light}: {e}")))?;
+            self.report.shadow_maps.push(ShadowReport {
+                name: fw.name,
+                resolution: res,
+                regions,
+                wall_s: start.elapsed().as_secs_f64(),
+                bytes: map.bytes() as u64,
+            });
+            maps.push((l.clone(), Arc::new(map)));
+        }
+        tracing::info!(
+            maps = maps.len(),
+            seconds = start.elapsed().as_secs_f64(),
+            "shadow maps built by the farm"
+        );
+        self.shadow = Some(ShadowState {
+            id: self.next_maps,
+            inputs,
+            maps,
+        });
+        self.next_maps += 1;
+        Ok(StageState::Ran)
     }
 
     /// Render `views` of `scene` (field indices `fields`, for the cost maps).
@@ -437,6 +610,8 @@ impl Master {
                 view: *v,
                 name: n.clone(),
                 frame: empty_frame(n, w, h),
+                shadow: None,
+                parts: Vec::new(),
             })
             .collect();
         let ids: Vec<u32> = self.slaves.keys().copied().collect();
@@ -475,6 +650,14 @@ impl Master {
             let needs = region_needs(scene, &fw.view, &rs, &self.cfg.options.into())?;
             for ((slave, region), needs) in live.iter().zip(needs) {
                 let sp = speeds[ids.iter().position(|i| i == slave).unwrap_or(0)];
+                let tiles = match (&self.shadow, calibration) {
+                    (Some(st), false) => st
+                        .maps
+                        .iter()
+                        .map(|(l, _)| (l.light as u32, shadow_tiles(scene, &fw.view, *region, l)))
+                        .collect(),
+                    _ => Vec::new(),
+                };
                 tasks.push(Task {
                     field: k,
                     region: *region,
@@ -486,6 +669,7 @@ impl Master {
                     failures: HashMap::new(),
                     excluded: HashSet::new(),
                     last_error: String::new(),
+                    tiles,
                 });
             }
             field_reports.push(FieldReport {
@@ -813,6 +997,71 @@ impl Master {
                 }
             }
         }
+        // Shadow maps: announce them once per change, then the tiles the region looks
+        // up and the slave lacks.
+        let maps = match (&self.shadow, &fw.shadow) {
+            (Some(st), None) => {
+                let s = self
+                    .slaves
+                    .get_mut(&slave)
+                    .ok_or(FarmError::Internal("slave gone".into()))?;
+                if s.maps != Some(st.id) {
+                    s.maps = Some(st.id);
+                    s.map_tiles.clear();
+                    out.push((
+                        Message::ShadowMaps {
+                            id: st.id,
+                            layouts: st.maps.iter().map(|(l, _)| l.clone()).collect(),
+                        },
+                        false,
+                    ));
+                }
+                for (light, tiles) in &task.tiles {
+                    let Some((_, map)) = st.maps.iter().find(|(l, _)| l.light as u32 == *light)
+                    else {
+                        continue;
+                    };
+                    let mut batch = Vec::new();
+                    let mut bytes = 0;
+                    for &t in tiles {
+                        if !s.map_tiles.insert((*light, t)) {
+                            continue;
+                        }
+                        let Some(tile) = map.tiles.get(t as usize).and_then(|x| x.as_ref()) else {
+                            continue;
+                        };
+                        let data = brewster_protocol::shadows::pack(&tile.offsets, &tile.knots);
+                        bytes += data.len();
+                        s.report.shadow_tiles += 1;
+                        s.report.shadow_bytes += data.len() as u64;
+                        batch.push((t, data));
+                        if bytes >= CHUNK_BYTES {
+                            out.push((
+                                Message::ShadowTiles {
+                                    id: st.id,
+                                    light: *light,
+                                    tiles: std::mem::take(&mut batch),
+                                },
+                                false,
+                            ));
+                            bytes = 0;
+                        }
+                    }
+                    if !batch.is_empty() {
+                        out.push((
+                            Message::ShadowTiles {
+                                id: st.id,
+                                light: *light,
+                                tiles: batch,
+                            },
+                            false,
+                        ));
+                    }
+                }
+                Some(st.id)
+            }
+            _ => None,
+        };
         out.push((
             Message::Job(Box::new(Job {
                 id,
@@ -821,6 +1070,8 @@ impl Master {
                 view: fw.view,
                 region: task.region,
                 options: self.cfg.options,
+                shadow: fw.shadow.clone(),
+                maps,
             })),
             false,
         ));
@@ -838,6 +1089,7 @@ impl Master {
         }
         s.busy = Some(id);
         let n = task.region.pixels() as usize;
+        let shadow = fw.shadow.is_some();
         attempts.insert(
             id,
             Attempt {
@@ -845,11 +1097,20 @@ impl Master {
                 slave,
                 started: Instant::now(),
                 cancelled: false,
-                rows: vec![false; task.region.height() as usize],
-                color: vec![Vec3::ZERO; n],
-                alpha: vec![0.0; n],
-                depth: vec![0.0; n],
-                cost: vec![0; n],
+                rows: vec![
+                    false;
+                    if shadow {
+                        0
+                    } else {
+                        task.region.height() as usize
+                    }
+                ],
+                color: vec![Vec3::ZERO; if shadow { 0 } else { n }],
+                alpha: vec![0.0; if shadow { 0 } else { n }],
+                depth: vec![0.0; if shadow { 0 } else { n }],
+                cost: vec![0; if shadow { 0 } else { n }],
+                part: None,
+                shadow,
             },
         );
         tracing::debug!(slave, job = id, region = ?task.region, field = %fw.name, "dispatched");
@@ -920,6 +1181,8 @@ impl Master {
                 volumes: HashSet::new(),
                 shapes: HashSet::new(),
                 busy: None,
+                maps: None,
+                map_tiles: HashSet::new(),
             },
         );
     }
@@ -1013,6 +1276,43 @@ impl Master {
                 a.cost[at..at + n].copy_from_slice(&cost);
                 a.rows[y0..y0 + rows].iter_mut().for_each(|x| *x = true);
             }
+            Message::ShadowPart { job, data } => {
+                let Some(a) = attempts.get_mut(&job).filter(|a| a.slave == id) else {
+                    if s.busy == Some(job) {
+                        return Ok(());
+                    }
+                    self.violation(
+                        id,
+                        &format!("shadow texels for job {job}, which it was never given"),
+                    );
+                    self.orphan(id, tasks, attempts);
+                    return Ok(());
+                };
+                if a.cancelled {
+                    return Ok(());
+                }
+                let task = &tasks[a.task];
+                let layout = work[task.field].shadow.as_ref();
+                let parsed = match (layout, &a.part) {
+                    (Some(l), None) => brewster_protocol::shadows::unpack(
+                        &data,
+                        task.region.pixels() as usize,
+                        l.bins.n,
+                    )
+                    .ok()
+                    .map(|(offsets, knots)| ShadowPart {
+                        light: l.light,
+                        region: task.region,
+                        offsets,
+                        knots,
+                    }),
+                    _ => None,
+                };
+                match parsed {
+                    Some(p) => a.part = Some(p),
+                    None => self.fail(job, "malformed shadow texels", tasks, attempts),
+                }
+            }
             Message::Done { job, stats } => {
                 let was_busy = s.busy == Some(job);
                 if was_busy {
@@ -1085,6 +1385,26 @@ impl Master {
         }
         task.done = true;
         let fw = &mut work[task.field];
+        if fw.shadow.is_some() {
+            if let Some(p) = a.part {
+                fw.parts.push(p);
+            }
+            if let Some(s) = self.slaves.get_mut(&a.slave) {
+                s.report.busy_s += stats.wall_s;
+            }
+            let others: Vec<(u64, u32)> = attempts
+                .iter_mut()
+                .filter(|(_, x)| x.task == a.task && !x.cancelled)
+                .map(|(&id, x)| {
+                    x.cancelled = true;
+                    (id, x.slave)
+                })
+                .collect();
+            for (id, slave) in others {
+                self.cancel(slave, id);
+            }
+            return;
+        }
         let r = task.region;
         let f = &mut fw.frame;
         let w = r.width() as usize;
@@ -1205,6 +1525,12 @@ impl Master {
 
 /// Check a finished attempt: every row arrived, every value is in range.
 fn validate(a: &Attempt) -> Result<(), String> {
+    if a.shadow {
+        return match &a.part {
+            Some(_) => Ok(()),
+            None => Err("shadow-map job finished without its texels".into()),
+        };
+    }
     if !a.rows.iter().all(|&r| r) {
         return Err("result is missing rows".into());
     }

@@ -4,6 +4,7 @@
 
 use brewster_geometry::{Absent, Object, Shape};
 use brewster_protocol::{Compressed, SceneWire, Voxels};
+use brewster_render::{ShadowLayout, ShadowMap, ShadowTile};
 use brewster_scene::{Scene, SceneObject, SliceSource, VolumeInfo, VolumeLayer};
 use brewster_volume::VolumeError;
 use std::collections::HashMap;
@@ -86,6 +87,12 @@ pub enum StoreError {
         /// What is wrong.
         why: String,
     },
+    /// A job or tiles refer to shadow maps that were not announced (or were replaced).
+    #[error("shadow maps {0} were never announced to this slave")]
+    ShadowMaps(u64),
+    /// A shadow-map tile is malformed or for an unknown light.
+    #[error("light {0}: shadow-map tile {1} is malformed")]
+    ShadowTile(u32, u32),
 }
 
 /// Everything shipped to this slave.
@@ -93,9 +100,61 @@ pub enum StoreError {
 pub struct Store {
     volumes: HashMap<u64, ShippedVolume>,
     shapes: HashMap<u64, Arc<dyn Object>>,
+    /// The announced shadow maps (id; per light, the tiles held so far).
+    maps: Option<(u64, Vec<(usize, Arc<ShadowMap>)>)>,
 }
 
 impl Store {
+    /// New shadow maps were announced: forget the old ones.
+    pub fn shadow_maps(&mut self, id: u64, layouts: &[ShadowLayout]) {
+        self.maps = Some((
+            id,
+            layouts
+                .iter()
+                .map(|l| (l.light, Arc::new(ShadowMap::empty(l))))
+                .collect(),
+        ));
+    }
+
+    /// Tiles of the current maps arrived.
+    pub fn shadow_tiles(
+        &mut self,
+        id: u64,
+        light: u32,
+        tiles: Vec<(u32, Vec<u8>)>,
+    ) -> Result<(), StoreError> {
+        let Some((held, maps)) = &mut self.maps else {
+            return Err(StoreError::ShadowMaps(id));
+        };
+        if *held != id {
+            return Err(StoreError::ShadowMaps(id));
+        }
+        let Some((_, map)) = maps.iter_mut().find(|(l, _)| *l == light as usize) else {
+            return Err(StoreError::ShadowTile(light, 0));
+        };
+        let map = Arc::make_mut(map);
+        for (t, data) in tiles {
+            let r = map.tile_region(t);
+            let ok = (t as usize) < map.tiles.len()
+                && brewster_protocol::shadows::unpack(&data, r.pixels() as usize, map.bins.n)
+                    .is_ok_and(|(offsets, knots)| {
+                        map.insert(t, Arc::new(ShadowTile { offsets, knots }))
+                    });
+            if !ok {
+                return Err(StoreError::ShadowTile(light, t));
+            }
+        }
+        Ok(())
+    }
+
+    /// The maps a job lit with `id` uses.
+    pub fn maps(&self, id: u64) -> Result<Vec<(usize, Arc<ShadowMap>)>, StoreError> {
+        match &self.maps {
+            Some((held, maps)) if *held == id => Ok(maps.clone()),
+            _ => Err(StoreError::ShadowMaps(id)),
+        }
+    }
+
     /// A volume's geometry was announced; a volume announced again with another geometry
     /// starts afresh.
     pub fn volume(&mut self, id: u64, info: VolumeInfo) {

@@ -71,6 +71,8 @@ struct Work {
     out: tmpsc::UnboundedSender<bytes::Bytes>,
     cancelled: Arc<Mutex<HashSet<u64>>>,
     received: Instant,
+    /// The shadow maps the region is lit with (light index, map).
+    maps: Vec<(usize, Arc<brewster_render::ShadowMap>)>,
 }
 
 /// Run a slave until the master shuts it down (or, with `max_attempts`, until the master
@@ -241,10 +243,20 @@ async fn session(
             }
             Message::Drop { volume, slices } => store.drop_slices(volume, &slices),
             Message::Shape { id, shape } => store.shape(id, shape),
+            Message::ShadowMaps { id, layouts } => store.shadow_maps(id, &layouts),
+            Message::ShadowTiles { id, light, tiles } => {
+                if let Err(e) = store.shadow_tiles(id, light, tiles) {
+                    break End::Lost(format!("bad shadow tiles from the master: {e}"));
+                }
+            }
             Message::Job(job) => {
                 let received = Instant::now();
-                match store.scene(&job.scene) {
-                    Ok((scene, absent)) => {
+                let maps = match job.maps {
+                    Some(id) => store.maps(id),
+                    None => Ok(Vec::new()),
+                };
+                match store.scene(&job.scene).and_then(|s| Ok((s, maps?))) {
+                    Ok(((scene, absent), maps)) => {
                         let w = Work {
                             job: *job,
                             scene,
@@ -252,6 +264,7 @@ async fn session(
                             out: tx.clone(),
                             cancelled: cancelled.clone(),
                             received,
+                            maps,
                         };
                         if work.send(w).is_err() {
                             break End::Lost("render thread stopped".into());
@@ -305,6 +318,11 @@ fn render_loop(mut renderer: Renderer, jobs: mpsc::Receiver<Work>, slowdown: f64
         let _span = tracing::info_span!("send_image", job = id).entered();
         let t = Instant::now();
         renderer.set_options(w.job.options.into());
+        if let Some(layout) = &w.job.shadow {
+            shadow_job(&mut renderer, &w, layout, t);
+            continue;
+        }
+        renderer.install_shadow_maps(&w.scene, &w.maps);
         // A bug must cost the job, not the slave: a panic becomes a failed job the master
         // re-issues elsewhere.
         let frame = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
@@ -379,4 +397,54 @@ fn render_loop(mut renderer: Renderer, jobs: mpsc::Receiver<Work>, slowdown: f64
             },
         );
     }
+}
+
+/// A share of the distributed Shadow_Calculation: the job's texels of a light's map,
+/// sent back compressed.
+fn shadow_job(
+    renderer: &mut Renderer,
+    w: &Work,
+    layout: &brewster_render::ShadowLayout,
+    t: Instant,
+) {
+    let id = w.job.id;
+    let part = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+        renderer.render_shadow_region(&w.scene, layout, w.job.region)
+    }));
+    let part = match part {
+        Ok(Ok(p)) => p,
+        Ok(Err(e)) => return send_failed(&w.out, id, e.to_string()),
+        Err(_) => {
+            return send_failed(
+                &w.out,
+                id,
+                "the renderer panicked on this shadow region".into(),
+            )
+        }
+    };
+    if let Some(i) = w.absent.iter().position(|a| a.touched()) {
+        return send_failed(
+            &w.out,
+            id,
+            format!("the shadow region needed object {i}, which was not shipped to this slave"),
+        );
+    }
+    send(
+        &w.out,
+        &Message::ShadowPart {
+            job: id,
+            data: brewster_protocol::shadows::pack(&part.offsets, &part.knots),
+        },
+    );
+    send(
+        &w.out,
+        &Message::Done {
+            job: id,
+            stats: TileStats {
+                compute_s: t.elapsed().as_secs_f64(),
+                wall_s: w.received.elapsed().as_secs_f64(),
+                ..TileStats::default()
+            },
+        },
+    );
 }

@@ -7,6 +7,7 @@
 mod conn;
 pub mod handshake;
 pub mod rows;
+pub mod shadows;
 pub mod tls;
 mod voxels;
 mod wire;
@@ -21,7 +22,7 @@ use brewster_render::Region;
 use serde::{Deserialize, Serialize};
 
 /// Protocol version; peers of another version are refused at the handshake.
-pub const VERSION: u32 = 1;
+pub const VERSION: u32 = 2;
 
 /// Largest frame either side sends or accepts (bytes). Bigger payloads (slices, result
 /// rows) are split into several messages.
@@ -79,6 +80,11 @@ pub struct Job {
     pub region: Region,
     /// Blocking options.
     pub options: JobOptions,
+    /// A shadow-map job: render these texels (`region`) of this light's map instead of
+    /// a picture (`view` is the light's).
+    pub shadow: Option<brewster_render::ShadowLayout>,
+    /// The shadow maps (announced by [`Message::ShadowMaps`]) the region is lit with.
+    pub maps: Option<u64>,
 }
 
 /// Counters of one rendered region.
@@ -169,6 +175,30 @@ pub enum Message {
         /// The object.
         shape: Shape,
     },
+    /// Master → slave: the shadow maps later jobs are lit with (their tiles follow as
+    /// [`Message::ShadowTiles`]); replaces any earlier maps.
+    ShadowMaps {
+        /// Id jobs refer to.
+        id: u64,
+        /// One per shadow-casting light.
+        layouts: Vec<brewster_render::ShadowLayout>,
+    },
+    /// Master → slave: tiles of a shadow map, packed by [`shadows::pack`].
+    ShadowTiles {
+        /// The maps' id.
+        id: u64,
+        /// Index of the light in the scene.
+        light: u32,
+        /// Tile index and its texels.
+        tiles: Vec<(u32, Vec<u8>)>,
+    },
+    /// Slave → master: the texels of a shadow-map job, packed by [`shadows::pack`].
+    ShadowPart {
+        /// The job.
+        job: u64,
+        /// The texels.
+        data: Vec<u8>,
+    },
     /// Master → slave: render a region.
     Job(Box<Job>),
     /// Master → slave: a job is no longer wanted (another copy finished first).
@@ -255,6 +285,9 @@ impl Message {
             Message::Slices { .. } => "slices",
             Message::Drop { .. } => "drop",
             Message::Shape { .. } => "shape",
+            Message::ShadowMaps { .. } => "shadow maps",
+            Message::ShadowTiles { .. } => "shadow tiles",
+            Message::ShadowPart { .. } => "shadow part",
             Message::Job(_) => "job",
             Message::Cancel { .. } => "cancel",
             Message::Shutdown => "shutdown",
