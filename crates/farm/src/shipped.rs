@@ -95,13 +95,16 @@ pub enum StoreError {
     ShadowTile(u32, u32),
 }
 
+/// Shadow maps by light index.
+pub type LightMaps = Vec<(usize, Arc<ShadowMap>)>;
+
 /// Everything shipped to this slave.
 #[derive(Debug, Default)]
 pub struct Store {
     volumes: HashMap<u64, ShippedVolume>,
     shapes: HashMap<u64, Arc<dyn Object>>,
     /// The announced shadow maps (id; per light, the tiles held so far).
-    maps: Option<(u64, Vec<(usize, Arc<ShadowMap>)>)>,
+    maps: Option<(u64, LightMaps)>,
 }
 
 impl Store {
@@ -148,7 +151,7 @@ impl Store {
     }
 
     /// The maps a job lit with `id` uses.
-    pub fn maps(&self, id: u64) -> Result<Vec<(usize, Arc<ShadowMap>)>, StoreError> {
+    pub fn maps(&self, id: u64) -> Result<LightMaps, StoreError> {
         match &self.maps {
             Some((held, maps)) if *held == id => Ok(maps.clone()),
             _ => Err(StoreError::ShadowMaps(id)),
