@@ -83,3 +83,30 @@ worst = max(s["slice_sends"] / max(s["distinct_slices"], 1) for s in d["slaves"]
 print()
 print(f"Tight budget: each slice reached a slave at most {worst:.1f} times on average per slave over 36 frames.")
 PY
+echo
+echo "## Distributed Shadow_Calculation (the orbit's shadow-casting light, 36 frames, 4 slaves)"
+echo
+$B cluster --slaves 4 --slave-threads 1 scenes/orbit.rhai "${SIZE[@]}" \
+  --out-dir "$T/sh" --stats-json "$T/sh.json" >/dev/null 2>&1
+$B render scenes/orbit.rhai "${SIZE[@]}" --out-dir "$T/shref" >/dev/null 2>&1
+for f in "$T"/shref/*.png; do cmp -s "$f" "$T/sh/$(basename "$f")" || { echo "farm image differs: $f"; exit 1; }; done
+python3 - "$T/sh.json" <<'PY'
+import json, sys
+d = json.load(open(sys.argv[1]))
+farm = d["farm"]
+maps = farm["shadow_maps"]
+states = [f["stages"]["shadow_calculation"] for f in d["frames"]]
+print(f"Maps built: {len(maps)} for {len(states)} frames (stage: {states.count('ran')} ran, "
+      f"{states.count('reused')} reused); 36 frames byte-identical to `brewster render`.")
+for m in maps:
+    tiles = (m["resolution"] + 31) // 32
+    print(f"{m['name']}: {m['resolution']}² texels, {tiles * tiles} tiles, {m['bytes'] / 1e6:.2f} MB "
+          f"compressed, split among {len(m['regions'])} slaves, built in {m['wall_s']:.3f} s.")
+print()
+print("| slave | map tiles received | of all | shadow bytes | voxel bytes |")
+print("|---|---:|---:|---:|---:|")
+n = sum(((m["resolution"] + 31) // 32) ** 2 for m in maps)
+for s in farm["slaves"]:
+    print(f"| {s['id']} | {s['shadow_tiles']} | {s['shadow_tiles'] / n:.0%} | "
+          f"{s['shadow_bytes'] / 1e6:.2f} MB | {s['volume_bytes'] / 1e6:.2f} MB |")
+PY

@@ -23,7 +23,7 @@ struct Args {
     #[arg(long, default_value_t = 3)]
     runs: usize,
     /// Image width and height.
-    #[arg(long, default_value_t = 160)]
+    #[arg(long, default_value_t = 128)]
     size: u32,
     /// Scenes: demo, head (scenes/head.rhai, needs the sample data), hybrid.
     #[arg(long, value_delimiter = ',', default_value = "demo,head,hybrid")]
@@ -75,17 +75,16 @@ fn base(mut s: Scene, size: u32) -> Scene {
     s
 }
 
-/// The converged reference: fine step, cubic reconstruction and gradient, 8 × 8 rays
-/// per pixel, a 2048² shadow map with 1024 depths.
+/// The converged reference: fine step, cubic reconstruction and gradient, 4 × 4 rays
+/// per pixel, exact shadow rays.
 fn reference(s: &mut Scene) {
     s.settings.step = 0.125;
     if let Some(v) = &mut s.volume {
         v.interpolation = Interpolation::Cubic;
     }
     s.settings.gradient = Gradient::Cubic;
-    s.settings.antialias = Antialias::Subsample { n: 8 };
-    s.settings.shadows.resolution = 2048;
-    s.settings.shadows.depth_bins = 1024;
+    s.settings.antialias = Antialias::Subsample { n: 4 };
+    s.settings.shadows.method = ShadowMethod::Rays;
 }
 
 fn settings() -> Vec<Setting> {
