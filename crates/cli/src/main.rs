@@ -87,9 +87,22 @@ pub(crate) struct RenderArgs {
     /// Volume sample distance in voxels (overrides the scene).
     #[arg(long, allow_negative_numbers = true)]
     step: Option<f32>,
-    /// Reconstruction between voxels: "trilinear" (scalar, then classify) or "nearest".
-    #[arg(long, value_parser = ["trilinear", "nearest"])]
+    /// Reconstruction between voxels: "trilinear" (scalar, then classify), "nearest" or
+    /// "cubic" (B-spline).
+    #[arg(long, value_parser = ["trilinear", "nearest", "cubic"])]
     interpolation: Option<String>,
+    /// Shading gradients: "central" differences, "sobel", or "cubic" (the B-spline's
+    /// derivative).
+    #[arg(long, value_parser = ["central", "sobel", "cubic"])]
+    gradient: Option<String>,
+    /// Anti-aliasing: none, jittered:N (stratified, N rays), adaptive:THRESHOLD[:LEVELS],
+    /// subsample:N (N×N grid). Deterministic: the image does not depend on tiling.
+    #[arg(long, value_name = "METHOD", value_parser = parse_antialias)]
+    antialias: Option<brewster_scene::Antialias>,
+    /// Shadows of shadow-casting lights: map[:RESOLUTION[:DEPTHS]] (deep shadow maps,
+    /// default 256:128), rays (exact shadow rays), off (no light casts shadows).
+    #[arg(long, value_name = "METHOD", value_parser = parse_shadows)]
+    shadows: Option<ShadowFlag>,
     /// Stereo output: separate, frame-sequential, anaglyph-gray (red/cyan), anaglyph-gray-rg,
     /// anaglyph-color, anaglyph-dubois, wide-eyed, cross-eyed, side-by-side, top-bottom,
     /// autostereogram, autostereogram-texture, mpo.
@@ -316,6 +329,7 @@ fn jobs(args: &RenderArgs) -> Result<Vec<Job>> {
         spacing: args.spacing,
         raw,
         slice_spacing: args.slice_spacing,
+        origin: None,
     };
     // With a memory budget the voxels stay in their file and are streamed slice by slice.
     let source: Arc<dyn SliceSource> = if args.memory_mb.is_some() {
@@ -366,12 +380,113 @@ fn apply_overrides(args: &RenderArgs, scene: &mut Scene) {
         scene.settings.encoding = Encoding::Linear;
     }
     if let (Some(i), Some(v)) = (&args.interpolation, scene.volume.as_mut()) {
-        v.interpolation = if i == "nearest" {
-            Interpolation::Nearest
-        } else {
-            Interpolation::Trilinear
+        v.interpolation = match i.as_str() {
+            "nearest" => Interpolation::Nearest,
+            "cubic" => Interpolation::Cubic,
+            _ => Interpolation::Trilinear,
         };
     }
+    if let Some(g) = &args.gradient {
+        scene.settings.gradient = match g.as_str() {
+            "sobel" => brewster_scene::Gradient::Sobel,
+            "cubic" => brewster_scene::Gradient::Cubic,
+            _ => brewster_scene::Gradient::Central,
+        };
+    }
+    if let Some(a) = args.antialias {
+        scene.settings.antialias = a;
+    }
+    match args.shadows {
+        Some(ShadowFlag::Off) => scene.lights.iter_mut().for_each(|l| l.shadows = false),
+        Some(ShadowFlag::Rays) => {
+            scene.settings.shadows.method = brewster_scene::ShadowMethod::Rays
+        }
+        Some(ShadowFlag::Map(res, bins)) => {
+            let sh = &mut scene.settings.shadows;
+            sh.method = brewster_scene::ShadowMethod::Map;
+            sh.resolution = res;
+            sh.depth_bins = bins;
+        }
+        None => {}
+    }
+}
+
+/// `--shadows`.
+#[derive(Clone, Copy, Debug)]
+enum ShadowFlag {
+    Off,
+    Rays,
+    Map(u32, u32),
+}
+
+/// Part `p` of a `:`-separated flag value as a whole number in `lo..=hi` (`default` when
+/// absent).
+fn flag_u32(p: Option<&str>, what: &str, lo: u32, hi: u32, default: u32) -> Result<u32, String> {
+    match p {
+        None => Ok(default),
+        Some(x) => match x.parse::<u32>() {
+            Ok(v) if (lo..=hi).contains(&v) => Ok(v),
+            _ => Err(format!(
+                "{what} '{x}' must be a whole number from {lo} to {hi}"
+            )),
+        },
+    }
+}
+
+fn parse_shadows(s: &str) -> Result<ShadowFlag, String> {
+    let mut parts = s.split(':');
+    let flag = match parts.next() {
+        Some("off") => ShadowFlag::Off,
+        Some("rays") => ShadowFlag::Rays,
+        Some("map") => {
+            let res = flag_u32(parts.next(), "map resolution", 8, 8192, 256)?;
+            let bins = flag_u32(parts.next(), "map depths", 2, 4096, (res / 2).max(2))?;
+            ShadowFlag::Map(res, bins)
+        }
+        _ => return Err(format!("'{s}': use map[:RESOLUTION[:DEPTHS]], rays or off")),
+    };
+    if parts.next().is_some() {
+        return Err(format!("'{s}': too many ':' parts"));
+    }
+    Ok(flag)
+}
+
+fn parse_antialias(s: &str) -> Result<brewster_scene::Antialias, String> {
+    use brewster_scene::Antialias;
+    let mut parts = s.split(':');
+    let method = parts.next().unwrap_or("");
+    let int = flag_u32;
+    let a = match method {
+        "none" => Antialias::None,
+        "jittered" => Antialias::Jittered {
+            samples: int(parts.next(), "jittered rays", 1, 1024, 16)?,
+        },
+        "subsample" => Antialias::Subsample {
+            n: int(parts.next(), "subsample n", 1, 32, 3)?,
+        },
+        "adaptive" => {
+            let threshold = match parts.next() {
+                None => 0.03,
+                Some(x) => match x.parse::<f32>() {
+                    Ok(v) if v >= 0.0 && v.is_finite() => v,
+                    _ => return Err(format!("adaptive threshold '{x}' must be a number ≥ 0")),
+                },
+            };
+            Antialias::Adaptive {
+                threshold,
+                levels: int(parts.next(), "adaptive levels", 1, 4, 2)?,
+            }
+        }
+        _ => {
+            return Err(format!(
+                "'{s}': use none, jittered:N, adaptive:THRESHOLD[:LEVELS] or subsample:N"
+            ))
+        }
+    };
+    if parts.next().is_some() {
+        return Err(format!("'{s}': too many ':' parts"));
+    }
+    Ok(a)
 }
 
 fn render(args: RenderArgs) -> Result<()> {

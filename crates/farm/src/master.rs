@@ -195,6 +195,42 @@ struct Task {
     tiles: Vec<(u32, Vec<u32>)>,
 }
 
+impl Task {
+    /// A task planned for `slave` (of planned speed `speed`) with `units` of predicted work.
+    fn planned(
+        field: usize,
+        region: Region,
+        needs: RegionNeeds,
+        slave: u32,
+        units: f64,
+        speed: f64,
+        tiles: Vec<(u32, Vec<u32>)>,
+    ) -> Task {
+        Task {
+            field,
+            region,
+            needs,
+            planned: Some(slave),
+            predicted: units / speed.max(1e-9),
+            units,
+            done: false,
+            failures: HashMap::new(),
+            excluded: HashSet::new(),
+            last_error: String::new(),
+            tiles,
+        }
+    }
+}
+
+/// The non-empty regions of a split, with the slave each is planned for.
+fn live_regions(ids: &[u32], regions: &[Region]) -> Vec<(u32, Region)> {
+    ids.iter()
+        .zip(regions)
+        .filter(|(_, r)| r.pixels() > 0)
+        .map(|(&i, &r)| (i, r))
+        .collect()
+}
+
 /// One dispatch of a task to a slave.
 struct Attempt {
     task: usize,
@@ -519,46 +555,26 @@ impl Master {
                 }
             })
             .collect();
-        let ids: Vec<u32> = self.slaves.keys().copied().collect();
-        let known: Vec<f64> = ids.iter().filter_map(|i| self.slaves[i].speed).collect();
-        let mean = if known.is_empty() {
-            1.0
-        } else {
-            known.iter().sum::<f64>() / known.len() as f64
-        };
-        let speeds: Vec<f64> = ids
-            .iter()
-            .map(|i| self.slaves[i].speed.unwrap_or(mean))
-            .collect();
+        let (ids, speeds) = self.planned_speeds(false);
         let mut tasks = Vec::new();
         let mut reports = Vec::new();
         for (k, l) in layouts.iter().enumerate() {
             let res = l.view.width;
             let map = CostMap::uniform(res, res);
-            let regions = partition(&map, &speeds, cut_axis(scene, &l.view));
-            let live: Vec<(u32, Region)> = ids
-                .iter()
-                .zip(&regions)
-                .filter(|(_, r)| r.pixels() > 0)
-                .map(|(&i, &r)| (i, r))
-                .collect();
+            let live = live_regions(&ids, &partition(&map, &speeds, cut_axis(scene, &l.view)));
             let rs: Vec<Region> = live.iter().map(|x| x.1).collect();
             let needs = shadow_region_needs(scene, l, &rs, &self.cfg.options.into())?;
             for ((slave, region), needs) in live.iter().zip(needs) {
                 let sp = speeds[ids.iter().position(|i| i == slave).unwrap_or(0)];
-                tasks.push(Task {
-                    field: k,
-                    region: *region,
+                tasks.push(Task::planned(
+                    k,
+                    *region,
                     needs,
-                    planned: Some(*slave),
-                    predicted: map.sum(region) / sp.max(1e-9),
-                    units: map.sum(region),
-                    done: false,
-                    failures: HashMap::new(),
-                    excluded: HashSet::new(),
-                    last_error: String::new(),
-                    tiles: Vec::new(),
-                });
+                    *slave,
+                    map.sum(region),
+                    sp,
+                    Vec::new(),
+                ));
             }
             reports.push((l.light, res, live));
         }
@@ -614,23 +630,7 @@ impl Master {
                 parts: Vec::new(),
             })
             .collect();
-        let ids: Vec<u32> = self.slaves.keys().copied().collect();
-        let known: Vec<f64> = ids.iter().filter_map(|i| self.slaves[i].speed).collect();
-        let mean = if known.is_empty() {
-            1.0
-        } else {
-            known.iter().sum::<f64>() / known.len() as f64
-        };
-        let speeds: Vec<f64> = ids
-            .iter()
-            .map(|i| {
-                if calibration {
-                    1.0
-                } else {
-                    self.slaves[i].speed.unwrap_or(mean)
-                }
-            })
-            .collect();
+        let (ids, speeds) = self.planned_speeds(calibration);
         let mut tasks = Vec::new();
         let mut field_reports = Vec::new();
         for (k, fw) in work.iter().enumerate() {
@@ -639,13 +639,7 @@ impl Master {
                 _ => CostMap::uniform(w, h),
             };
             let axis = cut_axis(scene, &fw.view);
-            let regions = partition(&map, &speeds, axis);
-            let live: Vec<(u32, Region)> = ids
-                .iter()
-                .zip(&regions)
-                .filter(|(_, r)| r.pixels() > 0)
-                .map(|(&i, &r)| (i, r))
-                .collect();
+            let live = live_regions(&ids, &partition(&map, &speeds, axis));
             let rs: Vec<Region> = live.iter().map(|x| x.1).collect();
             let needs = region_needs(scene, &fw.view, &rs, &self.cfg.options.into())?;
             for ((slave, region), needs) in live.iter().zip(needs) {
@@ -658,19 +652,15 @@ impl Master {
                         .collect(),
                     _ => Vec::new(),
                 };
-                tasks.push(Task {
-                    field: k,
-                    region: *region,
+                tasks.push(Task::planned(
+                    k,
+                    *region,
                     needs,
-                    planned: Some(*slave),
-                    predicted: map.sum(region) / sp.max(1e-9),
-                    units: map.sum(region),
-                    done: false,
-                    failures: HashMap::new(),
-                    excluded: HashSet::new(),
-                    last_error: String::new(),
+                    *slave,
+                    map.sum(region),
+                    sp,
                     tiles,
-                });
+                ));
             }
             field_reports.push(FieldReport {
                 name: fw.name.clone(),
@@ -736,6 +726,41 @@ impl Master {
                 fw.frame
             })
             .collect())
+    }
+
+    /// The connected slaves and the speed each is planned with: its measured (damped)
+    /// speed, else the mean of those measured, else 1; all equal for a calibration.
+    fn planned_speeds(&self, calibration: bool) -> (Vec<u32>, Vec<f64>) {
+        let ids: Vec<u32> = self.slaves.keys().copied().collect();
+        let known: Vec<f64> = ids.iter().filter_map(|i| self.slaves[i].speed).collect();
+        let mean = if known.is_empty() {
+            1.0
+        } else {
+            known.iter().sum::<f64>() / known.len() as f64
+        };
+        let speeds = ids
+            .iter()
+            .map(|i| match calibration {
+                true => 1.0,
+                false => self.slaves[i].speed.unwrap_or(mean),
+            })
+            .collect();
+        (ids, speeds)
+    }
+
+    /// Cancel the other copies of a task whose result was taken.
+    fn cancel_copies(&self, task: usize, attempts: &mut HashMap<u64, Attempt>) {
+        let others: Vec<(u64, u32)> = attempts
+            .iter_mut()
+            .filter(|(_, x)| x.task == task && !x.cancelled)
+            .map(|(&id, x)| {
+                x.cancelled = true;
+                (id, x.slave)
+            })
+            .collect();
+        for (id, slave) in others {
+            self.cancel(slave, id);
+        }
     }
 
     /// Dispatch, collect and re-issue until every task is done.
@@ -1392,17 +1417,7 @@ impl Master {
             if let Some(s) = self.slaves.get_mut(&a.slave) {
                 s.report.busy_s += stats.wall_s;
             }
-            let others: Vec<(u64, u32)> = attempts
-                .iter_mut()
-                .filter(|(_, x)| x.task == a.task && !x.cancelled)
-                .map(|(&id, x)| {
-                    x.cancelled = true;
-                    (id, x.slave)
-                })
-                .collect();
-            for (id, slave) in others {
-                self.cancel(slave, id);
-            }
+            self.cancel_copies(a.task, attempts);
             return;
         }
         let r = task.region;
@@ -1435,17 +1450,7 @@ impl Master {
                 });
             }
         }
-        let others: Vec<(u64, u32)> = attempts
-            .iter_mut()
-            .filter(|(_, x)| x.task == a.task && !x.cancelled)
-            .map(|(&id, x)| {
-                x.cancelled = true;
-                (id, x.slave)
-            })
-            .collect();
-        for (id, slave) in others {
-            self.cancel(slave, id);
-        }
+        self.cancel_copies(a.task, attempts);
     }
 
     /// An attempt failed: count it against the slave, re-issue the task.

@@ -49,6 +49,55 @@ pub(crate) struct PreparedVolume {
     pub has_labels: bool,
     /// Where the prepared data came from, to decide reuse across frames.
     pub key: VolumeKey,
+    /// A transfer function's lookup table, when the classification is one.
+    pub tf: Option<TfTable>,
+}
+
+/// A transfer function sampled into a table (classification by lookup: two reads and a
+/// blend per sample instead of a search through the points).
+#[derive(Debug)]
+pub(crate) struct TfTable {
+    lo: f32,
+    /// Entries per unit of value.
+    scale: f32,
+    /// Extinction per world unit and linear colour, per entry.
+    entries: Vec<(f32, Vec3)>,
+    /// The largest extinction (what the TF cell's `CellInfo` holds).
+    pub max_sigma: f32,
+}
+
+/// Entries of a transfer function's table.
+const TF_ENTRIES: usize = 4096;
+
+impl TfTable {
+    fn new(tf: &brewster_scene::Transfer) -> TfTable {
+        let (lo, hi) = tf.range();
+        let span = (hi - lo).max(f32::MIN_POSITIVE * 1e3);
+        let scale = (TF_ENTRIES - 1) as f32 / span;
+        let entries: Vec<(f32, Vec3)> = (0..TF_ENTRIES)
+            .map(|i| {
+                let v = lo + i as f32 / scale;
+                (tf.sigma_at(v), Vec3::from_array(tf.color_at(v)))
+            })
+            .collect();
+        let max_sigma = entries.iter().map(|e| e.0).fold(0.0, f32::max);
+        TfTable {
+            lo,
+            scale,
+            entries,
+            max_sigma,
+        }
+    }
+
+    /// Extinction and colour at value `v` (linear between entries, constant beyond).
+    #[inline]
+    pub fn lookup(&self, v: f32) -> (f32, Vec3) {
+        let x = ((v - self.lo) * self.scale).clamp(0.0, (TF_ENTRIES - 1) as f32);
+        let i = (x as usize).min(TF_ENTRIES - 2);
+        let f = x - i as f32;
+        let (a, b) = (self.entries[i], self.entries[i + 1]);
+        (a.0 + (b.0 - a.0) * f, a.1 + (b.1 - a.1) * f)
+    }
 }
 
 /// Identity of a volume layer's inputs: same sources (by pointer), same classification.
@@ -91,10 +140,16 @@ impl PreparedVolume {
         let v = scene.volume.as_ref()?;
         let info = v.source.info();
         let class = v.classification.clone();
+        let tf = class.transfer_function().map(TfTable::new);
         let cells = (0..class.cell_count() as u32)
             .map(|c| {
                 let m = class.cell_material(c);
-                let sigma = materials.get(m as usize).map_or(0.0, |i| i.sigma);
+                let sigma = match &tf {
+                    // A transfer function's cells are its zero and non-zero stretches.
+                    Some(t) if m != brewster_scene::EMPTY => t.max_sigma,
+                    Some(_) => 0.0,
+                    None => materials.get(m as usize).map_or(0.0, |i| i.sigma),
+                };
                 CellInfo {
                     material: m,
                     sigma,
@@ -111,6 +166,7 @@ impl PreparedVolume {
             cells,
             has_labels: v.labels.is_some(),
             key,
+            tf,
         })
     }
 

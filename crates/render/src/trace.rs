@@ -65,6 +65,9 @@ struct Sample {
     normal: Option<Vec3>,
     /// Boundary-emphasis opacity factor (only for visible materials, when asked for).
     emph: Option<f32>,
+    /// A transfer function's extinction and colour at this sample (visible samples of a
+    /// transfer-function volume).
+    tf: Option<(f32, Vec3)>,
 }
 
 /// A pixel's resumable ray state: its z-buffer entry and where its trace stands.
@@ -578,6 +581,7 @@ impl Tracer<'_> {
             color: None,
             normal: None,
             emph: None,
+            tf: None,
         });
         self.cur.k_next = lo + 1.0;
     }
@@ -626,6 +630,7 @@ impl Tracer<'_> {
                 color: None,
                 normal: None,
                 emph: None,
+                tf: None,
             };
         }
         let vol = self.vol.expect("sampling needs a volume");
@@ -646,6 +651,10 @@ impl Tracer<'_> {
             (Some(b), Some(g)) => Some(b.factor(g.length())),
             _ => None,
         };
+        let tf = match &vol.tf {
+            Some(t) if visible => Some(t.lookup(value)),
+            _ => None,
+        };
         Sample {
             t,
             q,
@@ -655,6 +664,7 @@ impl Tracer<'_> {
             color: None,
             normal,
             emph,
+            tf,
         }
     }
 
@@ -684,7 +694,7 @@ impl Tracer<'_> {
         } else {
             h.normal
         };
-        let col = self.shade_at(h.material, Some(n), h.t, Some(h.uv), false);
+        let col = self.shade_at(h.material, None, Some(n), h.t, Some(h.uv), false);
         self.record(h.t, h.t, 0.0);
         self.cur.entry.surface(col, alpha, h.t);
     }
@@ -692,9 +702,11 @@ impl Tracer<'_> {
     /// The colour of material `mat` at ray distance `t` with normal `n`: its texture (at
     /// `uv`, surfaces only), each light scaled by the light's visibility, depth cueing.
     #[inline]
+    #[allow(clippy::too_many_arguments)]
     fn shade_at(
         &self,
         mat: MaterialId,
+        albedo: Option<Vec3>,
         n: Option<Vec3>,
         t: f32,
         uv: Option<Vec2>,
@@ -702,8 +714,9 @@ impl Tracer<'_> {
     ) -> Vec3 {
         let m = &self.ps.materials[mat as usize];
         let p = self.ray.at(t);
-        let base = match (uv, &self.ps.textures[mat as usize]) {
-            (Some(uv), Some(tex)) => tex.color(m.color, uv.x, uv.y),
+        let base = match (albedo, uv, &self.ps.textures[mat as usize]) {
+            (Some(a), _, _) => a,
+            (None, Some(uv), Some(tex)) => tex.color(m.color, uv.x, uv.y),
             _ => m.color,
         };
         let c = shade(
@@ -759,6 +772,36 @@ impl Tracer<'_> {
         self.cur.entry.absorb(c, sigma, alpha, t0, t1);
     }
 
+    /// True when a transfer function gives each sample its own extinction and colour.
+    #[inline]
+    fn has_tf(&self) -> bool {
+        self.vol.is_some_and(|v| v.tf.is_some())
+    }
+
+    /// The cell `ci` with a transfer function's extinction between samples `a` and `b`
+    /// (their mean at `u = ½`); `alpha_step` 0 marks it as not precomputed.
+    #[inline]
+    fn tf_cell(
+        &self,
+        ci: crate::prepare::CellInfo,
+        a: &Sample,
+        b: &Sample,
+        u: f32,
+    ) -> crate::prepare::CellInfo {
+        match self.vol.and_then(|v| v.tf.as_ref()) {
+            Some(t) => {
+                let sa = a.tf.unwrap_or_else(|| t.lookup(a.value)).0;
+                let sb = b.tf.unwrap_or_else(|| t.lookup(b.value)).0;
+                crate::prepare::CellInfo {
+                    sigma: sa + (sb - sa) * u,
+                    alpha_step: 0.0,
+                    ..ci
+                }
+            }
+            None => ci,
+        }
+    }
+
     /// Extinction and opacity of material cell `ci` over `len`, with the boundary
     /// emphasis `e` if there is one.
     #[inline]
@@ -782,7 +825,11 @@ impl Tracer<'_> {
                 return c;
             }
         }
-        let c = self.shade_at(vol.cell(cell).material, s.normal, s.t, None, true);
+        let albedo = vol
+            .tf
+            .as_ref()
+            .map(|t| s.tf.unwrap_or_else(|| t.lookup(s.value)).1);
+        let c = self.shade_at(vol.cell(cell).material, albedo, s.normal, s.t, None, true);
         if own {
             s.color = Some(c);
         }
@@ -805,7 +852,8 @@ impl Tracer<'_> {
             if ci.sigma > 0.0 && self.ps.allowed(ci.material, self.mask(), 0) {
                 let c = (self.color(a, a.cell) + self.color(b, b.cell)) * 0.5;
                 let e = mean(a.emph, b.emph, 0.5);
-                let (sigma, alpha) = Self::opacity(ci, e, tb - ta, true);
+                let ci = self.tf_cell(ci, a, b, 0.5);
+                let (sigma, alpha) = Self::opacity(ci, e, tb - ta, !self.has_tf());
                 self.absorb(c, sigma, alpha, ta, tb);
             }
             return;
@@ -889,9 +937,10 @@ impl Tracer<'_> {
         }
         let len = t1 - t0;
         let (c, (sigma, alpha)) = if len == b.t - a.t {
+            let ci = self.tf_cell(ci, a, b, 0.5);
             (
                 (self.color(a, cell) + self.color(b, cell)) * 0.5,
-                Self::opacity(ci, mean(a.emph, b.emph, 0.5), len, true),
+                Self::opacity(ci, mean(a.emph, b.emph, 0.5), len, !self.has_tf()),
             )
         } else {
             let mid = 0.5 * (t0 + t1);
@@ -900,7 +949,22 @@ impl Tracer<'_> {
                 (Some(na), Some(nb)) => (na + (nb - na) * u).try_normalize().or(Some(nb)),
                 (na, nb) => na.or(nb),
             };
-            let c = self.shade_at(ci.material, n, mid, None, true);
+            // A transfer function is read at the piece's own value.
+            let (ci, albedo) = match &vol.tf {
+                Some(t) => {
+                    let (sigma, c) = t.lookup(a.value + (b.value - a.value) * u);
+                    (
+                        crate::prepare::CellInfo {
+                            sigma,
+                            alpha_step: 0.0,
+                            ..ci
+                        },
+                        Some(c),
+                    )
+                }
+                None => (ci, None),
+            };
+            let c = self.shade_at(ci.material, albedo, n, mid, None, true);
             (c, Self::opacity(ci, mean(a.emph, b.emph, u), len, false))
         };
         self.absorb(c, sigma, alpha, t0, t1);

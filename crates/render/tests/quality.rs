@@ -659,3 +659,52 @@ fn a_checker_texture_alternates_on_a_surface() {
         .count();
     assert!(white > 1000 && red > 1000, "white {white} red {red}");
 }
+
+#[test]
+fn an_image_texture_follows_a_meshs_uvs() {
+    // A quad facing the camera, u from 0 (left) to 1 (right); the picture is red on its
+    // left half and green on its right.
+    let mut s = Scene::default();
+    let mut m = Material::new("picture", Vec3::ONE, 1.0);
+    m.shading = Shading::None;
+    m.texture = Some(Texture::Image(Arc::new(Picture {
+        name: "two".into(),
+        width: 2,
+        height: 1,
+        texels: vec![[1.0, 0.0, 0.0, 1.0], [0.0, 1.0, 0.0, 1.0]],
+    })));
+    let m = s.materials.add(m);
+    let p = |x: f32, z: f32| Vec3::new(x, 0.0, z);
+    let quad = brewster_geometry::Mesh::new(
+        vec![
+            p(-10.0, -10.0),
+            p(10.0, -10.0),
+            p(10.0, 10.0),
+            p(-10.0, 10.0),
+        ],
+        vec![[0, 1, 2], [0, 2, 3]],
+        None,
+        Some(vec![
+            brewster_math::Vec2::new(0.0, 0.0),
+            brewster_math::Vec2::new(1.0, 0.0),
+            brewster_math::Vec2::new(1.0, 1.0),
+            brewster_math::Vec2::new(0.0, 1.0),
+        ]),
+    )
+    .unwrap();
+    object(&mut s, quad, m);
+    s.camera = CameraDesc {
+        from: Vec3::new(0.0, -100.0, 0.0),
+        at: Vec3::ZERO,
+        fov_deg: 10.0,
+        ..CameraDesc::default()
+    };
+    s.settings.width = 16;
+    s.settings.height = 8;
+    let f = Renderer::new(1).unwrap().render(&s, "uv").unwrap();
+    // Pixel columns 1 and 14 lie well inside the left and right quarters.
+    let left = f.color[(4 * 16 + 1) as usize];
+    let right = f.color[(4 * 16 + 14) as usize];
+    assert!(left.x > 0.99 && left.y < 0.01, "{left:?}");
+    assert!(right.y > 0.99 && right.x < 0.01, "{right:?}");
+}

@@ -17,7 +17,7 @@ pub use quality::{
 
 pub use brewster_math::CameraDesc;
 pub use brewster_volume::{
-    Classification, Grid, Interpolation, MaterialId, SliceSource, VolumeInfo, EMPTY,
+    Classification, Grid, Interpolation, MaterialId, SliceSource, Transfer, VolumeInfo, EMPTY,
 };
 
 use brewster_geometry::Object;

@@ -37,6 +37,8 @@ struct Entry {
 struct State {
     scene: Scene,
     objects: Vec<Option<Entry>>,
+    /// Clip planes (half-spaces removed from volume and geometry), in order.
+    clips: Vec<Arc<dyn Object>>,
     volumes: Vec<Arc<dyn SliceSource>>,
     /// Volume handle classified into the scene, if any.
     classified: Option<usize>,
@@ -125,6 +127,17 @@ impl State {
                 role,
             });
         }
+        for c in &self.clips {
+            // The removed side is the plane's inside; nothing may exist there.
+            s.objects.push(SceneObject {
+                object: c.clone(),
+                material: brewster_scene::EMPTY,
+                role: Role::Cutting {
+                    allow: Vec::new(),
+                    visible: false,
+                },
+            });
+        }
         if s.lights.is_empty() {
             s.lights.push(Light::headlight());
         }
@@ -142,6 +155,7 @@ pub(crate) fn run(
     let state: Shared = Rc::new(RefCell::new(State {
         scene: Scene::default(),
         objects: Vec::new(),
+        clips: Vec::new(),
         volumes: Vec::new(),
         classified: None,
         stereo: None,
@@ -420,11 +434,12 @@ fn register_scene(e: &mut Engine, st: &Shared) {
     e.register_fn("phantom_head", move || p2(Map::new()));
     e.register_fn("phantom_head", phantom_fn);
 
-    // load_volume(path[, #{ spacing, slice_spacing, raw: #{ dims, type, big_endian, header }, stream }])
+    // load_volume(path[, #{ spacing, origin, slice_spacing, raw: #{ dims, type, big_endian, header }, stream }])
     let s = st.clone();
     let load_fn = move |path: &str, o: Map| -> Result<Vol, Fail> {
         let mut o = Opts::new(o, "load_volume");
         let spacing = o.vec("spacing")?;
+        let origin = o.vec("origin")?;
         let slice_spacing = o.num("slice_spacing")?;
         let stream = o.bool("stream")?.unwrap_or(false);
         let raw = match o.any("raw") {
@@ -471,6 +486,7 @@ fn register_scene(e: &mut Engine, st: &Shared) {
             spacing,
             raw,
             slice_spacing,
+            origin,
         };
         let src: Arc<dyn SliceSource> = if stream {
             load::open(&p, &opts, &load::cache_dir()).map_err(|e| fail(e.to_string()))?
@@ -483,6 +499,112 @@ fn register_scene(e: &mut Engine, st: &Shared) {
     let l2 = load_fn.clone();
     e.register_fn("load_volume", move |path: &str| l2(path, Map::new()));
     e.register_fn("load_volume", load_fn);
+
+    // transfer(volume, #{ opacity: [[v, a], …], color: [[v, [r, g, b]], …], unit_distance, material })
+    let s = st.clone();
+    e.register_fn("transfer", move |v: Vol, o: Map| -> Result<(), Fail> {
+        let mut st = s.borrow_mut();
+        let mut o = Opts::new(o, "transfer");
+        let pairs = |d: Option<Dynamic>, what: &str| -> Result<Vec<(f32, Dynamic)>, Fail> {
+            let arr = d
+                .ok_or_else(|| {
+                    fail(format!(
+                        "transfer needs '{what}': a list of [value, …] points"
+                    ))
+                })?
+                .try_cast::<Array>()
+                .ok_or_else(|| {
+                    fail(format!(
+                        "transfer '{what}' must be a list of [value, …] points"
+                    ))
+                })?;
+            arr.into_iter()
+                .enumerate()
+                .map(|(i, p)| {
+                    let p = p
+                        .try_cast::<Array>()
+                        .filter(|p| p.len() == 2)
+                        .ok_or_else(|| {
+                            fail(format!(
+                                "transfer '{what}' point {i}: expected [value, {what}]"
+                            ))
+                        })?;
+                    Ok((
+                        finite(&p[0], &format!("transfer '{what}' point {i} value"))?,
+                        p[1].clone(),
+                    ))
+                })
+                .collect()
+        };
+        let opacity = pairs(o.any("opacity"), "opacity")?
+            .into_iter()
+            .enumerate()
+            .map(|(i, (x, a))| Ok((x, finite(&a, &format!("transfer opacity point {i}"))?)))
+            .collect::<Result<Vec<_>, Fail>>()?;
+        let color = pairs(o.any("color"), "color")?
+            .into_iter()
+            .enumerate()
+            .map(|(i, (x, c))| {
+                Ok((
+                    x,
+                    vec3(&c, &format!("transfer color point {i}"))?.to_array(),
+                ))
+            })
+            .collect::<Result<Vec<_>, Fail>>()?;
+        let unit = o.num("unit_distance")?.unwrap_or(1.0);
+        let material = o.string("material")?;
+        o.finish()?;
+        let tf = brewster_volume::Transfer::new(opacity, color, unit)
+            .map_err(|e| fail(format!("transfer: {e}")))?;
+        // The shading coefficients come from a named material, else Phong defaults.
+        let id = match material {
+            Some(name) => {
+                st.material_known(&name)?;
+                st.scene.materials.id(&name).expect("known")
+            }
+            None => st
+                .scene
+                .materials
+                .add(Material::new("transfer", Vec3::ONE, 1.0)),
+        };
+        let src = st
+            .volumes
+            .get(v.0)
+            .cloned()
+            .ok_or_else(|| fail("transfer: unknown volume"))?;
+        let interpolation = st
+            .scene
+            .volume
+            .as_ref()
+            .map_or(Interpolation::Trilinear, |l| l.interpolation);
+        st.scene.volume = Some(VolumeLayer {
+            source: src,
+            labels: None,
+            classification: Classification::transfer(tf, id),
+            interpolation,
+        });
+        st.classified = Some(v.0);
+        Ok(())
+    });
+
+    // clip_plane(point, normal): keep the half-space the normal points into, for volume
+    // and geometry alike.
+    let s = st.clone();
+    e.register_fn(
+        "clip_plane",
+        move |point: Dynamic, normal: Dynamic| -> Result<(), Fail> {
+            let p = vec3(&point, "clip_plane point")?;
+            let n = vec3(&normal, "clip_plane normal")?
+                .try_normalize()
+                .ok_or_else(|| fail("clip_plane normal must not be zero"))?;
+            let mut st = s.borrow_mut();
+            st.clips.push(Arc::new(brewster_geometry::Plane {
+                point: p,
+                normal: n,
+            }));
+            Ok(())
+        },
+    );
 
     // classify(volume, [#{ from, to, material }, ...]) and classify(volume, labels, #{ 1: "skin" })
     let s = st.clone();

@@ -47,6 +47,135 @@ pub struct Classification {
     cells: Vec<MaterialId>,
     /// True for a label table.
     labels: bool,
+    /// A transfer function colouring and weighting the non-empty cells per value.
+    #[serde(default)]
+    transfer: Option<Transfer>,
+}
+
+/// A piecewise-linear transfer function as VTK and ParaView users know it: opacity and
+/// colour over the scalar value, linear between points and constant beyond the ends.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Transfer {
+    /// `(value, opacity)` points, ascending; opacity is reached over `unit_distance`.
+    pub opacity: Vec<(f32, f32)>,
+    /// `(value, linear RGB)` points, ascending.
+    pub color: Vec<(f32, [f32; 3])>,
+    /// The ray length over which `opacity` is reached (VTK's scalar opacity unit distance).
+    pub unit_distance: f32,
+}
+
+/// Piecewise-linear interpolation through `points` at `v`, constant beyond the ends.
+fn piecewise<const N: usize>(points: &[(f32, [f32; N])], v: f32) -> [f32; N] {
+    let i = points.partition_point(|p| p.0 <= v);
+    match i {
+        0 => points[0].1,
+        i if i == points.len() => points[i - 1].1,
+        i => {
+            let ((a, pa), (b, pb)) = (points[i - 1], points[i]);
+            let f = if b > a { (v - a) / (b - a) } else { 1.0 };
+            let mut out = [0.0; N];
+            for k in 0..N {
+                out[k] = pa[k] + (pb[k] - pa[k]) * f;
+            }
+            out
+        }
+    }
+}
+
+impl Transfer {
+    /// A transfer function, checked: at least one point each, values finite and
+    /// ascending, opacities in `[0, 1]`, colours finite, a positive unit distance.
+    pub fn new(
+        opacity: Vec<(f32, f32)>,
+        color: Vec<(f32, [f32; 3])>,
+        unit_distance: f32,
+    ) -> Result<Transfer, String> {
+        if opacity.is_empty() || color.is_empty() {
+            return Err(
+                "a transfer function needs at least one opacity and one colour point".into(),
+            );
+        }
+        let ascending = |v: &mut dyn Iterator<Item = f32>| {
+            let v: Vec<f32> = v.collect();
+            v.iter().all(|x| x.is_finite()) && v.windows(2).all(|w| w[0] <= w[1])
+        };
+        if !ascending(&mut opacity.iter().map(|p| p.0))
+            || !ascending(&mut color.iter().map(|p| p.0))
+        {
+            return Err("transfer function values must be finite and ascending".into());
+        }
+        if let Some(p) = opacity.iter().find(|p| !(0.0..=1.0).contains(&p.1)) {
+            return Err(format!(
+                "transfer opacity {} at value {}: must be in [0, 1]",
+                p.1, p.0
+            ));
+        }
+        if color
+            .iter()
+            .any(|p| !p.1.iter().all(|c| c.is_finite() && *c >= 0.0))
+        {
+            return Err("transfer colours must be finite and not negative".into());
+        }
+        if !(unit_distance > 0.0 && unit_distance.is_finite()) {
+            return Err(format!(
+                "transfer unit_distance {unit_distance}: must be positive"
+            ));
+        }
+        Ok(Transfer {
+            opacity,
+            color,
+            unit_distance,
+        })
+    }
+
+    /// Opacity over `unit_distance` at value `v`.
+    pub fn opacity_at(&self, v: f32) -> f32 {
+        let pts: Vec<(f32, [f32; 1])> = self.opacity.iter().map(|&(x, a)| (x, [a])).collect();
+        piecewise(&pts, v)[0]
+    }
+
+    /// Linear RGB at value `v`.
+    pub fn color_at(&self, v: f32) -> [f32; 3] {
+        piecewise(&self.color, v)
+    }
+
+    /// Extinction per unit length at value `v`: `1 − exp(−σ·unit) = opacity`.
+    pub fn sigma_at(&self, v: f32) -> f32 {
+        let a = self.opacity_at(v).clamp(0.0, 1.0);
+        if a <= 0.0 {
+            0.0
+        } else {
+            -(1.0 - a).max(1e-7).ln() / self.unit_distance
+        }
+    }
+
+    /// The value range the points span.
+    pub fn range(&self) -> (f32, f32) {
+        let lo = self.opacity[0].0.min(self.color[0].0);
+        let hi = self.opacity[self.opacity.len() - 1]
+            .0
+            .max(self.color[self.color.len() - 1].0);
+        (lo, hi)
+    }
+
+    /// Cut points between value intervals of zero opacity and the rest: the cells of the
+    /// classification (empty ones can be skipped as empty space).
+    fn edges(&self) -> Vec<f32> {
+        let o = &self.opacity;
+        let mut edges = Vec::new();
+        for w in o.windows(2) {
+            let (za, zb) = (w[0].1 <= 0.0, w[1].1 <= 0.0);
+            // Where opacity leaves or reaches zero.
+            if za && !zb {
+                edges.push(w[0].0);
+            }
+            if !za && zb {
+                edges.push(w[1].0);
+            }
+        }
+        edges.dedup();
+        edges
+    }
 }
 
 impl Classification {
@@ -79,7 +208,40 @@ impl Classification {
             edges,
             cells,
             labels: false,
+            transfer: None,
         }
+    }
+
+    /// Classify by a transfer function: values of zero opacity are empty, the others
+    /// `material` (its shading coefficients), with colour and extinction from `tf`.
+    pub fn transfer(tf: Transfer, material: MaterialId) -> Classification {
+        let edges = tf.edges();
+        let cells = (0..=edges.len())
+            .map(|c| {
+                let probe = match (c.checked_sub(1).map(|i| edges[i]), edges.get(c).copied()) {
+                    (Some(lo), Some(hi)) => lo + (hi - lo) * 0.5,
+                    (Some(lo), None) => lo + 1.0 + lo.abs(),
+                    (None, Some(hi)) => hi - 1.0 - hi.abs(),
+                    (None, None) => 0.0,
+                };
+                if tf.opacity_at(probe) > 0.0 {
+                    material
+                } else {
+                    EMPTY
+                }
+            })
+            .collect();
+        Classification {
+            edges,
+            cells,
+            labels: false,
+            transfer: Some(tf),
+        }
+    }
+
+    /// The transfer function, if this classification is one.
+    pub fn transfer_function(&self) -> Option<&Transfer> {
+        self.transfer.as_ref()
     }
 
     /// Classify a label volume: label value `l` is `table[l]`, other labels are empty.
@@ -88,6 +250,7 @@ impl Classification {
             edges: Vec::new(),
             cells: table,
             labels: true,
+            transfer: None,
         }
     }
 

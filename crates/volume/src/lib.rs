@@ -14,7 +14,7 @@ pub mod load;
 pub mod phantom;
 mod source;
 
-pub use classify::{Classification, Interpolation, MaterialId, Range, EMPTY};
+pub use classify::{Classification, Interpolation, MaterialId, Range, Transfer, EMPTY};
 pub use error::VolumeError;
 pub use grid::{Grid, ScalarData, ScalarType};
 pub use source::{SliceSource, VolumeInfo};

@@ -245,6 +245,8 @@ fn main() -> Result<()> {
             (st.apply)(&mut s);
             let mut times = Vec::new();
             let mut last = None;
+            // One untimed run first: caches and clocks settle after the previous setting.
+            render(&s, a.threads)?;
             for _ in 0..a.runs.max(1) {
                 let (img, secs, rays, samples) = render(&s, a.threads)?;
                 times.push(secs);

@@ -217,6 +217,8 @@ pub struct LoadOptions {
     pub raw: Option<RawSpec>,
     /// Distance between slices of a slice stack (pixel spacing comes from `spacing`).
     pub slice_spacing: Option<f32>,
+    /// Replace the file's origin (world position of voxel 0, 0, 0).
+    pub origin: Option<Vec3>,
 }
 
 /// Load a volume, choosing the format by the path: `.nii`/`.nii.gz` (NIfTI-1),
@@ -245,8 +247,10 @@ pub fn load(path: &Path, opts: &LoadOptions) -> Result<Grid, VolumeError> {
                 .into(),
         });
     };
-    if let Some(s) = opts.spacing {
-        grid = Grid::new(grid.dims, s, grid.origin, grid.data, path)?;
+    if opts.spacing.is_some() || opts.origin.is_some() {
+        let spacing = opts.spacing.unwrap_or(grid.spacing);
+        let origin = opts.origin.unwrap_or(grid.origin);
+        grid = Grid::new(grid.dims, spacing, origin, grid.data, path)?;
     }
     Ok(grid)
 }

@@ -111,12 +111,13 @@ pub fn open(
         return Ok(Arc::new(super::load(path, opts)?) as Arc<dyn SliceSource>);
     };
     let mut layout = layout;
-    if let Some(s) = opts.spacing {
+    if opts.spacing.is_some() || opts.origin.is_some() {
         layout = Layout::new(
             &layout.header.clone(),
             &layout.file.clone(),
             VolumeInfo {
-                spacing: s,
+                spacing: opts.spacing.unwrap_or(layout.info.spacing),
+                origin: opts.origin.unwrap_or(layout.info.origin),
                 ..layout.info
             },
             layout.offset,
