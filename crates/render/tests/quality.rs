@@ -668,10 +668,15 @@ fn an_image_texture_follows_a_meshs_uvs() {
     let mut m = Material::new("picture", Vec3::ONE, 1.0);
     m.shading = Shading::None;
     m.texture = Some(Texture::Image(Arc::new(Picture {
-        name: "two".into(),
-        width: 2,
+        name: "halves".into(),
+        width: 4,
         height: 1,
-        texels: vec![[1.0, 0.0, 0.0, 1.0], [0.0, 1.0, 0.0, 1.0]],
+        texels: vec![
+            [1.0, 0.0, 0.0, 1.0],
+            [1.0, 0.0, 0.0, 1.0],
+            [0.0, 1.0, 0.0, 1.0],
+            [0.0, 1.0, 0.0, 1.0],
+        ],
     })));
     let m = s.materials.add(m);
     let p = |x: f32, z: f32| Vec3::new(x, 0.0, z);
@@ -702,9 +707,67 @@ fn an_image_texture_follows_a_meshs_uvs() {
     s.settings.width = 16;
     s.settings.height = 8;
     let f = Renderer::new(1).unwrap().render(&s, "uv").unwrap();
-    // Pixel columns 1 and 14 lie well inside the left and right quarters.
-    let left = f.color[(4 * 16 + 1) as usize];
-    let right = f.color[(4 * 16 + 14) as usize];
+    // The quad spans columns 3½ to 12½; columns 5 and 10 lie at u ≈ 0.22 and 0.78.
+    let left = f.color[(4 * 16 + 5) as usize];
+    let right = f.color[(4 * 16 + 10) as usize];
     assert!(left.x > 0.99 && left.y < 0.01, "{left:?}");
     assert!(right.y > 0.99 && right.x < 0.01, "{right:?}");
+}
+
+#[test]
+fn a_transfer_function_slab_behind_a_clip_plane_is_beer_lambert() {
+    // A homogeneous value 100 everywhere; the transfer function gives opacity 0.3 per
+    // 2 units there (σ = −ln 0.7 / 2). A clip plane removes everything beyond y = 10, so
+    // the ray crosses the volume from y = −20 to y = 10: 30 units.
+    let mut s = Scene::default();
+    let mut m = Material::new("tf", Vec3::ONE, 1.0);
+    m.shading = Shading::None;
+    let m = s.materials.add(m);
+    let g = grid([40, 40, 40], Vec3::splat(-19.5), |_| 100.0);
+    s.volume = Some(VolumeLayer {
+        source: Arc::new(g),
+        labels: None,
+        classification: Classification::transfer(
+            brewster_volume::Transfer::new(
+                vec![(0.0, 0.0), (50.0, 0.0), (60.0, 0.3)],
+                vec![(0.0, [1.0, 0.5, 0.25])],
+                2.0,
+            )
+            .unwrap(),
+            m,
+        ),
+        interpolation: Interpolation::Trilinear,
+    });
+    s.objects.push(SceneObject {
+        object: Arc::new(brewster_geometry::Plane {
+            point: Vec3::new(0.0, 10.0, 0.0),
+            normal: Vec3::NEG_Y,
+        }),
+        material: 0,
+        role: Role::Cutting {
+            allow: vec![],
+            visible: false,
+        },
+    });
+    s.camera = CameraDesc {
+        from: Vec3::new(0.0, -100.0, 0.0),
+        at: Vec3::ZERO,
+        fov_deg: 5.0,
+        ..CameraDesc::default()
+    };
+    s.settings.width = 9;
+    s.settings.height = 9;
+    s.settings.min_transmittance = 0.0;
+    let f = Renderer::new(1).unwrap().render(&s, "tf").unwrap();
+    let c = 40;
+    let sigma = -(0.7f32).ln() / 2.0;
+    let want = (-sigma * 30.0).exp();
+    let t = 1.0 - f.alpha[c];
+    assert!((t - want).abs() < 1e-3, "{t} vs {want}");
+    // Emission: the colour times the coverage.
+    let col = f.color[c];
+    assert!(
+        (col.x - f.alpha[c]).abs() < 1e-3 && (col.y - 0.5 * f.alpha[c]).abs() < 1e-3,
+        "{col:?}"
+    );
 }

@@ -283,3 +283,94 @@ fn sandbox_stops_endless_loops_and_runaway_allocation() {
         "{e}"
     );
 }
+
+#[test]
+fn transfer_functions_clip_planes_origins_and_quality_settings() {
+    let data = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../data/itk");
+    let p = ok(&format!(
+        r#"
+        material("tissue", #{{ specular: 0.4, texture: #{{ checker: 4, color: [0, 0, 1] }} }});
+        let v = load_volume("{0}/KmeansTest_T1UCharRaw.nii.gz", #{{ origin: [0, 0, 0] }});
+        transfer(v, #{{ opacity: [[0, 0], [40, 0], [90, 0.3]], color: [[0, [1, 0, 0]], [255, [0, 0, 1]]],
+                       unit_distance: 2, material: "tissue" }});
+        clip_plane([0, 0, 50], [0, 0, -1]);
+        set("antialias", #{{ method: "adaptive", threshold: 0.05, levels: 3 }});
+        set("shadows", #{{ method: "rays" }});
+        set("depth_cue", #{{ near: 100, far: 400 }});
+        set("gradient", "sobel");
+        set("interpolation", "cubic");
+        set("boundary", #{{ reference: 8 }});
+        render("tf");
+        "#,
+        data.display()
+    ));
+    let s = &p.frames[0].scene;
+    let v = s.volume.as_ref().unwrap();
+    assert_eq!(v.source.info().origin, Vec3::ZERO);
+    let tf = v
+        .classification
+        .transfer_function()
+        .expect("a transfer function");
+    assert_eq!(tf.unit_distance, 2.0);
+    assert!((tf.opacity_at(65.0) - 0.15).abs() < 1e-6);
+    assert_eq!(tf.color_at(127.5), [0.5, 0.0, 0.5]);
+    // Below 40 the volume is empty; above, the named material gives the shading.
+    assert_eq!(v.classification.material(20.0), 0);
+    assert_eq!(
+        v.classification.material(60.0),
+        s.materials.id("tissue").unwrap()
+    );
+    assert_eq!(v.interpolation, brewster_scene::Interpolation::Cubic);
+    // The clip plane removes z > 50 from volume and geometry: nothing is allowed there.
+    let clip = s.objects.last().unwrap();
+    assert_eq!(
+        clip.role,
+        Role::Cutting {
+            allow: vec![],
+            visible: false
+        }
+    );
+    let mut iv = Vec::new();
+    clip.object
+        .intervals(&Ray::new(Vec3::new(0.0, 0.0, 0.0), Vec3::Z), &mut iv);
+    assert_eq!(iv.len(), 1);
+    assert!((iv[0].0 - 50.0).abs() < 1e-4 && iv[0].1.is_infinite());
+    let st = &s.settings;
+    assert_eq!(
+        st.antialias,
+        brewster_scene::Antialias::Adaptive {
+            threshold: 0.05,
+            levels: 3
+        }
+    );
+    assert_eq!(st.shadows.method, brewster_scene::ShadowMethod::Rays);
+    assert_eq!(st.depth_cue.unwrap().min, 0.2);
+    assert_eq!(st.gradient, brewster_scene::Gradient::Sobel);
+    assert_eq!(st.boundary.unwrap().reference, 8.0);
+    assert!(s
+        .materials
+        .get(s.materials.id("tissue").unwrap())
+        .texture
+        .is_some());
+    // Bad values name the setting.
+    for (src, want) in [
+        (
+            r#"set("antialias", #{ method: "fancy" });"#,
+            "antialias method",
+        ),
+        (
+            r#"set("shadows", #{ resolution: 3 });"#,
+            "shadows resolution",
+        ),
+        (r#"set("depth_cue", #{ near: 5, far: 1 });"#, "far"),
+        (r#"set("gradient", "best");"#, "set gradient"),
+        (r#"clip_plane([0, 0, 0], [0, 0, 0]);"#, "clip_plane normal"),
+        (
+            r#"let v = phantom_head(#{ dims: [8, 8, 8] }); transfer(v, #{ opacity: [[10, 2]], color: [[0, [1, 1, 1]]] });"#,
+            "opacity",
+        ),
+    ] {
+        let e = run(src).unwrap_err();
+        assert!(e.message.contains(want), "{src}: {e}");
+    }
+}
