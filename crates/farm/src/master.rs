@@ -468,6 +468,8 @@ impl Master {
             let mut small = scene.clone();
             small.settings.width = w.div_ceil(4).max(1);
             small.settings.height = h.div_ceil(4).max(1);
+            // Costs only: shadows would cost the master a whole map for a guess.
+            small.lights.iter_mut().for_each(|l| l.shadows = false);
             let small_views = views(&small).map_err(FarmError::Views)?;
             let calibrator = match &mut self.calibrator {
                 Some(c) => c,

@@ -52,6 +52,10 @@ pub(crate) struct Bsp {
     cells: [u32; 2],
     /// Number of leaves.
     leaves: u32,
+    /// Per 2-D cell: the single invisible classification cell all its values fall into,
+    /// or `u32::MAX`. The per-sample question "is this sample's cell empty?" is one read
+    /// here; the tree's leaves give the rectangles that samples are skipped across.
+    uniform: Vec<u32>,
 }
 
 /// The geometric objects attached to a block's BSP leaves (the paper's object lists,
@@ -139,6 +143,7 @@ impl Bsp {
             nodes: Vec::new(),
             cells: [cx, cy],
             leaves: 0,
+            uniform: Vec::new(),
         };
         t.split(
             &uniform,
@@ -150,7 +155,33 @@ impl Bsp {
             },
             0,
         );
+        t.uniform = uniform;
         t
+    }
+
+    /// The invisible cell every value around `(qx, qy)` falls into, if its 2-D cell is
+    /// uniform (finer than the leaves: a leaf is empty only if all its cells are).
+    #[inline]
+    pub fn empty_at(&self, qx: f32, qy: f32, dims: [usize; 3]) -> Option<u32> {
+        let (x, y) = (cell_of(qx, dims[0]), cell_of(qy, dims[1]));
+        let e = self.uniform[(x + y * self.cells[0]) as usize];
+        (e != u32::MAX).then_some(e)
+    }
+
+    /// The rectangle of 2-D cells around `(qx, qy)` in which every cell is the empty
+    /// `cell`: its leaf when the leaf is, else the cell alone.
+    pub fn empty_rect(&self, qx: f32, qy: f32, dims: [usize; 3], cell: u32) -> Rect {
+        let (rect, empty) = self.leaf(qx, qy, dims);
+        if empty == Some(cell) {
+            return rect;
+        }
+        let (x, y) = (cell_of(qx, dims[0]), cell_of(qy, dims[1]));
+        Rect {
+            x0: x,
+            y0: y,
+            x1: x + 1,
+            y1: y + 1,
+        }
     }
 
     /// Build the subtree for `r`, returning its node index.
@@ -317,7 +348,7 @@ impl Bsp {
 
     /// Memory held by the tree.
     pub fn bytes(&self) -> u64 {
-        (self.nodes.len() * std::mem::size_of::<Node>()) as u64
+        (self.nodes.len() * std::mem::size_of::<Node>() + self.uniform.len() * 4) as u64
     }
 }
 

@@ -1062,9 +1062,12 @@ pub(crate) fn scan_data(
                 for (i, &x) in row.xs.iter().enumerate() {
                     for k in 0..per {
                         let ray = scan.pattern.ray(view, x, row.y, k);
+                        let c = &mut row.cur[i * per + k];
                         if hybrid.is_empty() || hybrid.clip(&ray).is_none_or(|(_, t1)| t1 < 0.0) {
-                            row.cur[i * per + k].entry.done = true;
+                            c.entry.done = true;
                             n += 1;
+                        } else {
+                            c.ray = Some(ray);
                         }
                     }
                 }
@@ -1303,7 +1306,19 @@ fn hybrid_scanning(
     };
     let overflow = blk.surfaces.iter().chain(blk.cuts).any(|&i| i >= 64);
     let bucket = (mask(blk.surfaces), mask(blk.cuts), overflow);
-    rows.par_iter_mut()
+    // Only the rows the footprint covers, in small pieces: a block's footprint is often
+    // a narrow band of the pass, and rayon's even halves would leave one thread alone
+    // with it.
+    let spans = &fp.all.spans;
+    let live = |r: &ZRow| {
+        let (a, b) = spans[r.y as usize];
+        a < b
+    };
+    let lo = rows.iter().position(live).unwrap_or(rows.len());
+    let hi = rows.iter().rposition(live).map_or(lo, |i| i + 1);
+    rows[lo..hi]
+        .par_iter_mut()
+        .with_max_len(2)
         .map_init(Scratch::default, |scratch, row| {
             let mut c = Counters::default();
             let y = row.y;
@@ -1329,7 +1344,7 @@ fn hybrid_scanning(
                         (true, false) => c.region_g += 1,
                         (false, _) => c.region_v += 1,
                     }
-                    let ray = pattern.ray(view, x, y, k);
+                    let ray = *cur.ray.get_or_insert_with(|| pattern.ray(view, x, y, k));
                     let before = c;
                     advance(blk, &ray, cur, in_geo, scratch, &mut c);
                     cur.work = cur.work.saturating_add(work_units(&before, &c));

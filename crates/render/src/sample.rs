@@ -223,11 +223,76 @@ impl PreparedVolume {
             // resident window; its own derivative needs only the stencil.
             return self.cubic(&w.data, w.z0, q, true).1;
         }
-        let (d, z0) = (&w.data[..], w.z0);
-        let gx = self.trilinear(d, z0, q + Vec3::X) - self.trilinear(d, z0, q - Vec3::X);
-        let gy = self.trilinear(d, z0, q + Vec3::Y) - self.trilinear(d, z0, q - Vec3::Y);
-        let gz = self.trilinear(d, z0, q + Vec3::Z) - self.trilinear(d, z0, q - Vec3::Z);
-        Vec3::new(gx, gy, gz) * 0.5
+        self.central_trilinear(&w.data, w.z0, q)
+    }
+
+    /// Central differences of the trilinear reconstruction at `q`: since trilinear
+    /// interpolation is linear in the voxels, `f(q + eₓ) − f(q − eₓ)` is the trilinear
+    /// blend, with `q`'s own weights, of the voxels' central differences; so the gradient
+    /// needs the 8 voxels around `q` and the 24 beyond their faces (32 reads, not 48).
+    /// Differences at the volume's faces are one-sided.
+    #[inline]
+    fn central_trilinear(&self, data: &[f32], z0: usize, q: Vec3) -> Vec3 {
+        let [nx, ny, nz] = self.info.dims;
+        let (x0, x1, fx) = axis(q.x, nx);
+        let (y0, y1, fy) = axis(q.y, ny);
+        let (za, zb, fz) = axis(q.z, nz);
+        let (xm, xp) = (x0.saturating_sub(1), (x1 + 1).min(nx - 1));
+        let (ym, yp) = (y0.saturating_sub(1), (y1 + 1).min(ny - 1));
+        let (zm, zp) = (za.saturating_sub(1).max(z0), (zb + 1).min(nz - 1));
+        let at = |x: usize, y: usize, z: usize| data[x + nx * (y + ny * (z - z0))];
+        // The 8 voxels around q: c[z][y][x].
+        let c = [
+            [
+                [at(x0, y0, za), at(x1, y0, za)],
+                [at(x0, y1, za), at(x1, y1, za)],
+            ],
+            [
+                [at(x0, y0, zb), at(x1, y0, zb)],
+                [at(x0, y1, zb), at(x1, y1, zb)],
+            ],
+        ];
+        let lerp = |a: f32, b: f32, f: f32| a + (b - a) * f;
+        // Blend 8 corner values d[z][y][x] with q's weights.
+        let blend = |d: [[[f32; 2]; 2]; 2]| {
+            let y0v = lerp(
+                lerp(d[0][0][0], d[0][0][1], fx),
+                lerp(d[0][1][0], d[0][1][1], fx),
+                fy,
+            );
+            let y1v = lerp(
+                lerp(d[1][0][0], d[1][0][1], fx),
+                lerp(d[1][1][0], d[1][1][1], fx),
+                fy,
+            );
+            lerp(y0v, y1v, fz)
+        };
+        let zs = [za, zb];
+        let ys = [y0, y1];
+        let mut dx = [[[0.0; 2]; 2]; 2];
+        let mut dy = [[[0.0; 2]; 2]; 2];
+        let mut dz = [[[0.0; 2]; 2]; 2];
+        for k in 0..2 {
+            for j in 0..2 {
+                // Along x: corner x0 differs x1 − (x0 − 1), corner x1 differs (x1 + 1) − x0.
+                dx[k][j][0] = c[k][j][1] - at(xm, ys[j], zs[k]);
+                dx[k][j][1] = at(xp, ys[j], zs[k]) - c[k][j][0];
+            }
+        }
+        let xs = [x0, x1];
+        for k in 0..2 {
+            for i in 0..2 {
+                dy[k][0][i] = c[k][1][i] - at(xs[i], ym, zs[k]);
+                dy[k][1][i] = at(xs[i], yp, zs[k]) - c[k][0][i];
+            }
+        }
+        for j in 0..2 {
+            for i in 0..2 {
+                dz[0][j][i] = c[1][j][i] - at(xs[i], ys[j], zm);
+                dz[1][j][i] = at(xs[i], ys[j], zp) - c[0][j][i];
+            }
+        }
+        Vec3::new(blend(dx), blend(dy), blend(dz)) * 0.5
     }
 
     /// True when the label volume, not the scalar, decides the material (boundaries

@@ -15,7 +15,7 @@
 //! sample quantity, so an interval may straddle two blocks.
 
 use crate::blocks::{BlockPlan, Window};
-use crate::bsp::{Bsp, LeafLists, Rect, CUT_ID};
+use crate::bsp::{Bsp, LeafLists, CUT_ID};
 use crate::prepare::{LightShadow, PreparedLight};
 use crate::prepare::{PreparedScene, PreparedVolume};
 use crate::shade::{normal_from_gradient, shade};
@@ -98,6 +98,8 @@ pub(crate) struct Cursor {
     /// Shadow_Calculation's probe: transmittance at the depth bins filled so far
     /// (empty until the ray first composites something).
     pub deep: Vec<f32>,
+    /// The pixel's ray, made once (every block of every pass reuses it).
+    pub ray: Option<Ray>,
 }
 
 /// What a block does with an object for a ray.
@@ -219,7 +221,6 @@ pub(crate) fn advance_to(
         counters,
         q0,
         dq,
-        leaf: None,
         t_max,
     };
     if in_geo {
@@ -242,8 +243,6 @@ struct Tracer<'a> {
     /// Index-space ray origin and direction.
     q0: Vec3,
     dq: Vec3,
-    /// The BSP leaf of the last sample.
-    leaf: Option<(Rect, Option<u32>)>,
     /// Where the ray ends.
     t_max: f32,
 }
@@ -542,8 +541,13 @@ impl Tracer<'_> {
     /// of the run as `prev` (its value unread). Membership of sample `k` in the leaf is
     /// monotone in `k` (positions are monotone in `k`), so the run is found by galloping.
     fn skip_empty_run(&mut self, cell: u32, step: f32) {
-        let (rect, _) = self.leaf.expect("leaf of the run's first sample");
         let dims = self.vol.expect("volume").info.dims;
+        let q = self.q0 + self.dq * (self.cur.k_next * step);
+        let rect = self
+            .blk
+            .bsp
+            .expect("empty cells come from the BSP")
+            .empty_rect(q.x, q.y, dims, cell);
         let inside = |k: f32| {
             let q = self.q0 + self.dq * (k * step);
             self.blk.plan.owns(self.blk.j, q.z) && rect.contains(q.x, q.y, dims)
@@ -599,19 +603,11 @@ impl Tracer<'_> {
         }
     }
 
-    /// The empty cell of `q`'s BSP leaf, if the leaf is empty.
+    /// The empty cell of `q`'s 2-D BSP cell, if every value there is one invisible cell.
     #[inline]
     fn empty_cell(&mut self, q: Vec3) -> Option<u32> {
         let bsp = self.blk.bsp?;
-        let dims = self.vol.expect("volume").info.dims;
-        match self.leaf {
-            Some((r, e)) if r.contains(q.x, q.y, dims) => e,
-            _ => {
-                let l = bsp.leaf(q.x, q.y, dims);
-                self.leaf = Some(l);
-                l.1
-            }
-        }
+        bsp.empty_at(q.x, q.y, self.vol.expect("volume").info.dims)
     }
 
     /// Take the volume sample at `t`. Its normal is computed here, while the data around
