@@ -233,7 +233,12 @@ fn a_point_behind_a_homogeneous_slab_receives_beer_lambert_light() {
     assert!((rays - want).abs() < 1e-3, "exact rays: {rays} vs {want}");
     assert!(f.stats.shadow_rays > 0);
     assert_eq!(f.stats.stages["shadow_calculation"], StageState::Ran);
+    eprintln!(
+        "slab: exact rays {rays}, want {want}, error {:.2e}",
+        (rays - want).abs()
+    );
     let (map, f) = floor_light(&slab_scene(ShadowMethod::Map));
+    eprintln!("slab: shadow map {map}, error {:.2e}", (map - want).abs());
     // Stated bound for maps: 16-bit texels and linear depth bins, the floor lying in a
     // constant stretch of the transmittance: 2e-3.
     assert!((map - want).abs() < 2e-3, "shadow map: {map} vs {want}");
