@@ -193,6 +193,14 @@ impl Fields for Farm {
     fn stats(&self) -> Option<serde_json::Value> {
         serde_json::to_value(self.0.report()).ok()
     }
+
+    fn mode(&self) -> &'static str {
+        "farm"
+    }
+
+    fn set_preview(&mut self, p: std::sync::Arc<brewster_preview::Preview>) {
+        self.0.set_preview(p);
+    }
 }
 
 pub(crate) fn master(args: MasterArgs) -> Result<()> {

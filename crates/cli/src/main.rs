@@ -19,6 +19,7 @@ use brewster_stereo::display::{self, Glasses, Picture};
 use brewster_stereo::{Field, Limit, StartCondition, StereoSystem};
 use brewster_volume::load::{self, FileType, LoadOptions, RawSpec};
 use clap::{Args, Parser, Subcommand};
+use std::net::SocketAddr;
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 use std::sync::Arc;
@@ -99,6 +100,14 @@ pub(crate) struct RenderArgs {
     /// subsample:N (N×N grid). Deterministic: the image does not depend on tiling.
     #[arg(long, value_name = "METHOD", value_parser = parse_antialias)]
     antialias: Option<brewster_scene::Antialias>,
+    /// Open a preview in the browser at ADDR (loopback; default 127.0.0.1:8765): the
+    /// frame as it builds up, the frame counter and ETA, and a farm's slaves.
+    #[arg(long, value_name = "ADDR", num_args = 0..=1, default_missing_value = brewster_preview::DEFAULT_ADDR)]
+    preview: Option<SocketAddr>,
+    /// Keep the preview page up this many seconds after the last frame is written (the
+    /// process then ends; Ctrl-C ends it sooner).
+    #[arg(long, value_name = "SECS", default_value_t = 0, requires = "preview")]
+    preview_linger: u64,
     /// Shadows of shadow-casting lights: map[:RESOLUTION[:DEPTHS]] (deep shadow maps,
     /// default 256:128), rays (exact shadow rays), off (no light casts shadows).
     #[arg(long, value_name = "METHOD", value_parser = parse_shadows)]
@@ -532,6 +541,14 @@ pub(crate) trait Fields {
     fn stats(&self) -> Option<serde_json::Value> {
         None
     }
+
+    /// What the preview calls this run.
+    fn mode(&self) -> &'static str {
+        "render"
+    }
+
+    /// Hand the preview to whatever shows regions as they arrive (the farm).
+    fn set_preview(&mut self, _p: Arc<brewster_preview::Preview>) {}
 }
 
 /// Rendering in this process.
@@ -706,6 +723,16 @@ pub(crate) fn run(args: &RenderArgs, fields: &mut dyn Fields, mode: &RunMode) ->
         Depth::Eight
     };
     let progress = Progress::new(jobs.len() as u64);
+    let preview = match args.preview {
+        Some(addr) => {
+            let p = Arc::new(brewster_preview::Preview::start(addr, fields.mode())?);
+            eprintln!("preview: http://{}/", p.addr());
+            fields.set_preview(p.clone());
+            Some(p)
+        }
+        None => None,
+    };
+    let total = jobs.len() as u64;
     let mut stats = Vec::new();
     let (tx, rx) = std::sync::mpsc::sync_channel::<Written>(2);
     let wargs = args.clone();
@@ -729,7 +756,23 @@ pub(crate) fn run(args: &RenderArgs, fields: &mut dyn Fields, mode: &RunMode) ->
         };
         let plan = Plan::new(stereo.as_ref())?;
         let names = plan.names(&job.name);
+        if let Some(p) = &preview {
+            let s = &job.scene.settings;
+            p.begin_frame(&job.name, total, s.width, s.height);
+        }
         let mut frames = fields.render(&job.scene, &|s| plan.views(s), &names)?;
+        if let (Some(p), Some(f)) = (&preview, frames.first()) {
+            let rgb = brewster_output::rgb8(&f.color, job.scene.settings.encoding);
+            p.paste(
+                brewster_preview::Rect {
+                    x0: 0,
+                    y0: 0,
+                    x1: f.width,
+                    y1: f.height,
+                },
+                &rgb,
+            );
+        }
         for f in &mut frames {
             f.stats.stage("write_image", StageState::Ran);
             stats.push(f.stats.clone());
@@ -746,6 +789,20 @@ pub(crate) fn run(args: &RenderArgs, fields: &mut dyn Fields, mode: &RunMode) ->
             break;
         }
         progress.frame_done(&job.output, fields.progress_note());
+        if let Some(p) = &preview {
+            p.frame_done();
+        }
+    }
+    if let Some(p) = &preview {
+        p.finish();
+        if args.preview_linger > 0 {
+            eprintln!(
+                "preview: finished; the page stays up for {} s (Ctrl-C ends it)",
+                args.preview_linger
+            );
+            // Not a synchronisation: the user asked to keep the page up this long.
+            std::thread::sleep(std::time::Duration::from_secs(args.preview_linger));
+        }
     }
     drop(tx);
     let video = writer

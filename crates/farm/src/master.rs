@@ -287,6 +287,10 @@ pub struct Master {
     /// The current shadow maps, and the id the next ones get.
     shadow: Option<ShadowState>,
     next_maps: u64,
+    /// The browser preview, if one is open.
+    preview: Option<Arc<brewster_preview::Preview>>,
+    /// When the master started (for the slaves' busy shares).
+    started: Instant,
 }
 
 /// Allow plain TCP only where it cannot leave the machine.
@@ -360,6 +364,8 @@ impl Master {
             calib_speed: None,
             shadow: None,
             next_maps: 1,
+            preview: None,
+            started: Instant::now(),
         })
     }
 
@@ -462,6 +468,7 @@ impl Master {
             })
             .collect();
         if !need_cal.is_empty() {
+            self.publish(&[], &HashMap::new(), true);
             // Rendered here, from the master's own copy of the data: no voxel crosses the
             // network for it, and the first real split already follows the cost.
             let t = Instant::now();
@@ -504,6 +511,73 @@ impl Master {
             f.stats.stage("shadow_calculation", shadows);
         }
         Ok(frames)
+    }
+
+    /// Show progress in a browser preview: regions as they arrive, the slaves' table.
+    pub fn set_preview(&mut self, p: Arc<brewster_preview::Preview>) {
+        self.preview = Some(p);
+    }
+
+    /// Send the slaves' table to the preview (coalesced there; cheap here).
+    fn publish(&self, tasks: &[Task], attempts: &HashMap<u64, Attempt>, calibrating: bool) {
+        let Some(p) = &self.preview else {
+            return;
+        };
+        let elapsed = self.started.elapsed().as_secs_f64().max(1e-9);
+        let rect = |r: Region| brewster_preview::Rect {
+            x0: r.x0,
+            y0: r.y0,
+            x1: r.x1,
+            y1: r.y1,
+        };
+        let mut views: Vec<brewster_preview::SlaveView> = self
+            .slaves
+            .iter()
+            .map(|(&id, s)| {
+                let current = s
+                    .busy
+                    .and_then(|j| attempts.get(&j))
+                    .map(|a| tasks[a.task].region)
+                    .or_else(|| {
+                        tasks
+                            .iter()
+                            .find(|t| t.planned == Some(id))
+                            .map(|t| t.region)
+                    });
+                let excluded = tasks.iter().any(|t| !t.done && t.excluded.contains(&id));
+                let state = match (calibrating, excluded, s.busy.is_some()) {
+                    (true, _, _) => "calibrating",
+                    (false, true, _) => "excluded",
+                    (false, false, true) => "rendering",
+                    (false, false, false) => "idle",
+                };
+                brewster_preview::SlaveView {
+                    id,
+                    host: s.info.host.clone(),
+                    state: state.into(),
+                    region: current.map(rect),
+                    throughput: s.speed.unwrap_or(0.0),
+                    busy_share: (s.report.busy_s / elapsed).min(1.0),
+                    bytes_received: s.report.bytes_received,
+                    tiles: s.report.tiles,
+                }
+            })
+            .collect();
+        views.extend(self.gone.iter().map(|g| brewster_preview::SlaveView {
+            id: g.id,
+            host: g.host.clone(),
+            state: "lost".into(),
+            busy_share: (g.busy_s / elapsed).min(1.0),
+            bytes_received: g.bytes_received,
+            tiles: g.tiles,
+            ..Default::default()
+        }));
+        p.update(|st| {
+            st.slaves = views;
+            if calibrating {
+                st.phase = "calibrating".into();
+            }
+        });
     }
 
     /// The distributed Shadow_Calculation: when the scene's lights or data changed since
@@ -772,6 +846,7 @@ impl Master {
         let deadline_check = Duration::from_millis(50);
         loop {
             if tasks.iter().all(|t| t.done) {
+                self.publish(tasks, &attempts, false);
                 // Copies still running were cancelled when their task completed; each
                 // slave stays busy until it reports them, and then gets new work.
                 return Ok(());
@@ -785,6 +860,7 @@ impl Master {
             } else {
                 waiting_since = None;
             }
+            self.publish(tasks, &attempts, false);
             match self.events.recv_timeout(deadline_check) {
                 Ok(ev) => self.handle(ev, work, tasks, &mut attempts)?,
                 Err(mpsc::RecvTimeoutError::Timeout) => {}
@@ -1423,6 +1499,18 @@ impl Master {
             return;
         }
         let r = task.region;
+        if let (Some(p), 0) = (&self.preview, task.field) {
+            let rgb = brewster_output::rgb8(&a.color, fw.wire.settings.encoding);
+            p.paste(
+                brewster_preview::Rect {
+                    x0: r.x0,
+                    y0: r.y0,
+                    x1: r.x1,
+                    y1: r.y1,
+                },
+                &rgb,
+            );
+        }
         let f = &mut fw.frame;
         let w = r.width() as usize;
         for y in 0..r.height() as usize {
