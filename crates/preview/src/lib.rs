@@ -21,7 +21,6 @@ use axum::response::sse::{Event, KeepAlive, Sse};
 use axum::response::{Html, IntoResponse, Response};
 use axum::routing::get;
 use axum::{Json, Router};
-use futures_util::StreamExt;
 use serde::Serialize;
 use std::convert::Infallible;
 use std::net::SocketAddr;
@@ -144,6 +143,7 @@ pub struct Preview {
 impl Preview {
     /// Serve the preview on `addr` (loopback only); returns once the socket listens.
     pub fn start(addr: SocketAddr, mode: &str) -> Result<Preview, PreviewError> {
+        let _s = tracing::info_span!("open_window").entered();
         if !addr.ip().is_loopback() {
             return Err(PreviewError::NotLoopback(addr));
         }
@@ -309,17 +309,28 @@ async fn status(State(s): State<Arc<Shared>>) -> Json<Status> {
     Json(snapshot(&s))
 }
 
-/// Server-sent events: the status now, then after every change — the latest only, so a
-/// slow page skips versions instead of queueing them.
+/// Most status events a page gets per second: a watching browser shares the machine
+/// with the renderer, so changes in between are coalesced into the next event.
+const EVENTS_PER_SECOND: u64 = 8;
+
+/// Server-sent events: the status now, then after changes, at most
+/// [`EVENTS_PER_SECOND`] a second — always the latest, so a slow page skips versions
+/// instead of queueing them.
 async fn events(
     State(s): State<Arc<Shared>>,
 ) -> Sse<impl futures_util::Stream<Item = Result<Event, Infallible>>> {
-    let rx = s.tx.subscribe();
-    let stream = tokio_stream::wrappers::WatchStream::new(rx).map(move |_| {
+    let mut rx = s.tx.subscribe();
+    rx.mark_changed();
+    let stream = futures_util::stream::unfold((rx, s, true), |(mut rx, s, first)| async move {
+        if !first {
+            tokio::time::sleep(std::time::Duration::from_millis(1000 / EVENTS_PER_SECOND)).await;
+        }
+        rx.changed().await.ok()?;
         let st = snapshot(&s);
-        Ok(Event::default()
+        let ev = Event::default()
             .event("status")
-            .data(serde_json::to_string(&st).unwrap_or_default()))
+            .data(serde_json::to_string(&st).unwrap_or_default());
+        Some((Ok(ev), (rx, s, false)))
     });
     Sse::new(stream).keep_alive(KeepAlive::default())
 }
