@@ -62,6 +62,29 @@ impl State {
         }
     }
 
+    /// Make volume `v`, classified by `c`, the scene's volume (keeping the interpolation
+    /// chosen so far).
+    fn classify(&mut self, v: Vol, c: Classification, what: &str) -> Result<(), Fail> {
+        let source = self
+            .volumes
+            .get(v.0)
+            .cloned()
+            .ok_or_else(|| fail(format!("{what}: unknown volume")))?;
+        let interpolation = self
+            .scene
+            .volume
+            .as_ref()
+            .map_or(Interpolation::Trilinear, |l| l.interpolation);
+        self.scene.volume = Some(VolumeLayer {
+            source,
+            labels: None,
+            classification: c,
+            interpolation,
+        });
+        self.classified = Some(v.0);
+        Ok(())
+    }
+
     fn material_known(&self, name: &str) -> Result<(), Fail> {
         if self.scene.materials.id(name).is_some() && name != "empty" {
             Ok(())
@@ -567,24 +590,7 @@ fn register_scene(e: &mut Engine, st: &Shared) {
                 .materials
                 .add(Material::new("transfer", Vec3::ONE, 1.0)),
         };
-        let src = st
-            .volumes
-            .get(v.0)
-            .cloned()
-            .ok_or_else(|| fail("transfer: unknown volume"))?;
-        let interpolation = st
-            .scene
-            .volume
-            .as_ref()
-            .map_or(Interpolation::Trilinear, |l| l.interpolation);
-        st.scene.volume = Some(VolumeLayer {
-            source: src,
-            labels: None,
-            classification: Classification::transfer(tf, id),
-            interpolation,
-        });
-        st.classified = Some(v.0);
-        Ok(())
+        st.classify(v, Classification::transfer(tf, id), "transfer")
     });
 
     // clip_plane(point, normal): keep the half-space the normal points into, for volume
@@ -639,24 +645,7 @@ fn register_scene(e: &mut Engine, st: &Shared) {
                     material: id,
                 });
             }
-            let src = st
-                .volumes
-                .get(v.0)
-                .cloned()
-                .ok_or_else(|| fail("classify: unknown volume"))?;
-            let interpolation = st
-                .scene
-                .volume
-                .as_ref()
-                .map_or(Interpolation::Trilinear, |l| l.interpolation);
-            st.scene.volume = Some(VolumeLayer {
-                source: src,
-                labels: None,
-                classification: Classification::ranges(&rs),
-                interpolation,
-            });
-            st.classified = Some(v.0);
-            Ok(())
+            st.classify(v, Classification::ranges(&rs), "classify")
         },
     );
     let s = st.clone();

@@ -178,6 +178,17 @@ impl Transfer {
     }
 }
 
+/// A value inside cell `c` of the cut points `edges` (cell `c` spans
+/// `[edges[c − 1], edges[c])`), to find the cell's material.
+fn inside_cell(edges: &[f32], c: usize) -> f32 {
+    match (c.checked_sub(1).map(|i| edges[i]), edges.get(c).copied()) {
+        (Some(lo), Some(hi)) => lo + (hi - lo) * 0.5,
+        (Some(lo), None) => lo + 1.0 + lo.abs(),
+        (None, Some(hi)) => hi - 1.0 - hi.abs(),
+        (None, None) => 0.0,
+    }
+}
+
 impl Classification {
     /// Classify by value ranges. Where ranges overlap, the one listed first wins; values
     /// outside every range are [`EMPTY`].
@@ -192,12 +203,7 @@ impl Classification {
         // Cell c spans [edges[c-1], edges[c]); pick each cell's material at a point inside.
         let cells = (0..=edges.len())
             .map(|c| {
-                let probe = match (c.checked_sub(1).map(|i| edges[i]), edges.get(c).copied()) {
-                    (Some(lo), Some(hi)) => lo + (hi - lo) * 0.5,
-                    (Some(lo), None) => lo + 1.0 + lo.abs(),
-                    (None, Some(hi)) => hi - 1.0 - hi.abs(),
-                    (None, None) => 0.0,
-                };
+                let probe = inside_cell(&edges, c);
                 ranges
                     .iter()
                     .find(|r| probe >= r.from && probe < r.to)
@@ -218,12 +224,7 @@ impl Classification {
         let edges = tf.edges();
         let cells = (0..=edges.len())
             .map(|c| {
-                let probe = match (c.checked_sub(1).map(|i| edges[i]), edges.get(c).copied()) {
-                    (Some(lo), Some(hi)) => lo + (hi - lo) * 0.5,
-                    (Some(lo), None) => lo + 1.0 + lo.abs(),
-                    (None, Some(hi)) => hi - 1.0 - hi.abs(),
-                    (None, None) => 0.0,
-                };
+                let probe = inside_cell(&edges, c);
                 if tf.opacity_at(probe) > 0.0 {
                     material
                 } else {
