@@ -222,6 +222,28 @@ impl Task {
     }
 }
 
+/// `items` (each with its size in bytes) batched into messages of about
+/// [`CHUNK_BYTES`] each by `make`.
+fn chunked<T>(
+    items: impl IntoIterator<Item = (T, usize)>,
+    make: impl Fn(Vec<T>) -> Message,
+) -> Vec<Message> {
+    let mut out = Vec::new();
+    let (mut batch, mut bytes) = (Vec::new(), 0);
+    for (item, n) in items {
+        batch.push(item);
+        bytes += n;
+        if bytes >= CHUNK_BYTES {
+            out.push(make(std::mem::take(&mut batch)));
+            bytes = 0;
+        }
+    }
+    if !batch.is_empty() {
+        out.push(make(batch));
+    }
+    out
+}
+
 /// The non-empty regions of a split, with the slave each is planned for.
 fn live_regions(ids: &[u32], regions: &[Region]) -> Vec<(u32, Region)> {
     ids.iter()
@@ -1050,32 +1072,16 @@ impl Master {
             s.report.slice_sends += missing.len() as u64;
             // Chunks of about CHUNK_BYTES per layer.
             for &l in &layers {
-                let mut chunk = Vec::new();
-                let mut bytes = 0;
-                for (_, z, p) in packed.iter().filter(|(pl, _, _)| *pl == l) {
-                    bytes += p.wire.data.len();
-                    chunk.push((*z, p.wire.clone()));
-                    if bytes >= CHUNK_BYTES {
-                        out.push((
-                            Message::Slices {
-                                volume: v.id,
-                                layer: l,
-                                slices: std::mem::take(&mut chunk),
-                            },
-                            true,
-                        ));
-                        bytes = 0;
-                    }
-                }
-                if !chunk.is_empty() {
-                    out.push((
-                        Message::Slices {
-                            volume: v.id,
-                            layer: l,
-                            slices: chunk,
-                        },
-                        true,
-                    ));
+                let items = packed
+                    .iter()
+                    .filter(|(pl, _, _)| *pl == l)
+                    .map(|(_, z, p)| ((*z, p.wire.clone()), p.wire.data.len()));
+                for m in chunked(items, |slices| Message::Slices {
+                    volume: v.id,
+                    layer: l,
+                    slices,
+                }) {
+                    out.push((m, true));
                 }
             }
         }
@@ -1124,8 +1130,7 @@ impl Master {
                     else {
                         continue;
                     };
-                    let mut batch = Vec::new();
-                    let mut bytes = 0;
+                    let mut items = Vec::new();
                     for &t in tiles {
                         if !s.map_tiles.insert((*light, t)) {
                             continue;
@@ -1134,31 +1139,17 @@ impl Master {
                             continue;
                         };
                         let data = brewster_protocol::shadows::pack(&tile.offsets, &tile.knots);
-                        bytes += data.len();
                         s.report.shadow_tiles += 1;
                         s.report.shadow_bytes += data.len() as u64;
-                        batch.push((t, data));
-                        if bytes >= CHUNK_BYTES {
-                            out.push((
-                                Message::ShadowTiles {
-                                    id: st.id,
-                                    light: *light,
-                                    tiles: std::mem::take(&mut batch),
-                                },
-                                false,
-                            ));
-                            bytes = 0;
-                        }
+                        let n = data.len();
+                        items.push(((t, data), n));
                     }
-                    if !batch.is_empty() {
-                        out.push((
-                            Message::ShadowTiles {
-                                id: st.id,
-                                light: *light,
-                                tiles: batch,
-                            },
-                            false,
-                        ));
+                    for m in chunked(items, |tiles| Message::ShadowTiles {
+                        id: st.id,
+                        light: *light,
+                        tiles,
+                    }) {
+                        out.push((m, false));
                     }
                 }
                 Some(st.id)
