@@ -23,7 +23,9 @@ fn dense(lit: bool) -> Scene {
         for j in 0..n {
             for i in 0..n {
                 let (x, y, z) = (i as f32, j as f32, k as f32);
-                v.push(100.0 + 40.0 * (x * 0.11).sin() * (y * 0.07).cos() + 20.0 * (z * 0.05).sin());
+                v.push(
+                    100.0 + 40.0 * (x * 0.11).sin() * (y * 0.07).cos() + 20.0 * (z * 0.05).sin(),
+                );
             }
         }
     }
@@ -64,23 +66,28 @@ fn dense(lit: bool) -> Scene {
 fn sample_loop(c: &mut Criterion) {
     let mut g = c.benchmark_group("sample_loop");
     g.sample_size(10);
-    for lit in [false, true] {
+    // One thread, no empty space to skip; the whole volume as one block (each ray runs
+    // through all of it before the next: the cache sees the volume) or the in-core plan's
+    // 16-slice blocks (every ray crosses one block before any enters the next).
+    for (lit, slices) in [(false, 128), (true, 128), (false, 16), (true, 16)] {
         let scene = dense(lit);
-        // One thread, one block (the whole volume resident), no empty space to skip.
         let mut r = Renderer::new(1).expect("pool").with_options(ScanOptions {
-            block_slices: Some(128),
+            block_slices: Some(slices),
             no_bsp: true,
             ..ScanOptions::default()
         });
+        let name = format!(
+            "{}_{}_slice_blocks",
+            if lit { "lit" } else { "unlit" },
+            slices
+        );
         let probe = r.render(&scene, "probe").expect("renders");
         eprintln!(
-            "sample loop ({}): {} volume samples per frame, {:.3} s",
-            if lit { "lit" } else { "unlit" },
-            probe.stats.volume_samples,
-            probe.stats.wall_s
+            "sample loop ({name}): {} volume samples per frame, {:.3} s",
+            probe.stats.volume_samples, probe.stats.wall_s
         );
         g.throughput(Throughput::Elements(probe.stats.volume_samples));
-        g.bench_function(if lit { "lit" } else { "unlit" }, |b| {
+        g.bench_function(&name, |b| {
             b.iter(|| r.render(&scene, "bench").expect("render"))
         });
     }
