@@ -109,7 +109,7 @@ pub(crate) struct RenderArgs {
     #[arg(long, value_name = "SECS", default_value_t = 0, requires = "preview")]
     preview_linger: u64,
     /// Shadows of shadow-casting lights: map[:RESOLUTION[:DEPTHS]] (deep shadow maps,
-    /// default 256:128), rays (exact shadow rays), off (no light casts shadows).
+    /// default 256:1024), rays (exact shadow rays), off (no light casts shadows).
     #[arg(long, value_name = "METHOD", value_parser = parse_shadows)]
     shadows: Option<ShadowFlag>,
     /// Stereo output: separate, frame-sequential, anaglyph-gray (red/cyan), anaglyph-gray-rg,
@@ -449,7 +449,7 @@ fn parse_shadows(s: &str) -> Result<ShadowFlag, String> {
         Some("rays") => ShadowFlag::Rays,
         Some("map") => {
             let res = flag_u32(parts.next(), "map resolution", 8, 8192, 256)?;
-            let bins = flag_u32(parts.next(), "map depths", 2, 4096, (res / 2).max(2))?;
+            let bins = flag_u32(parts.next(), "map depths", 2, 4096, 1024)?;
             ShadowFlag::Map(res, bins)
         }
         _ => return Err(format!("'{s}': use map[:RESOLUTION[:DEPTHS]], rays or off")),

@@ -68,7 +68,9 @@ pub struct ShadowSettings {
     pub method: ShadowMethod,
     /// Map texels per side.
     pub resolution: u32,
-    /// Transmittance samples along each texel's ray.
+    /// Transmittance samples along each texel's ray. Fine by default (1024): a dense
+    /// surface's fall-off must lie within a bin or shading shows bands a bin apart;
+    /// compression keeps only the knots the function needs, so fine bins cost little.
     pub depth_bins: u32,
 }
 
@@ -77,7 +79,7 @@ impl Default for ShadowSettings {
         ShadowSettings {
             method: ShadowMethod::Map,
             resolution: 256,
-            depth_bins: 128,
+            depth_bins: 1024,
         }
     }
 }
