@@ -608,11 +608,7 @@ impl Master {
     /// of the light's view needs — and assemble the maps here. Frames then ship each
     /// slave the tiles its regions look up.
     fn shadow_pass(&mut self, scene: &Scene) -> Result<StageState, FarmError> {
-        let casting = scene
-            .lights
-            .iter()
-            .filter(|l| l.shadows && l.kind != brewster_scene::LightKind::Headlight)
-            .count();
+        let casting = scene.lights.iter().filter(|l| l.casts_shadows()).count();
         if casting == 0 {
             self.shadow = None;
             return Ok(StageState::Skipped);

@@ -616,11 +616,8 @@ fn shadow_calculation(
     let hybrid = shadow_hybrid(scene);
     let mut kept = Vec::new();
     let mut built = 0;
-    let shadow_lights: Vec<&brewster_scene::Light> = scene
-        .lights
-        .iter()
-        .filter(|l| l.shadows && l.kind != brewster_scene::LightKind::Headlight)
-        .collect();
+    let shadow_lights: Vec<&brewster_scene::Light> =
+        scene.lights.iter().filter(|l| l.casts_shadows()).collect();
     for (n, &i) in wanted.iter().enumerate() {
         let light = shadow_lights[n];
         let key = ShadowKey::new(scene, light.kind);
@@ -775,7 +772,7 @@ pub fn shadow_layouts(scene: &Scene) -> Vec<ShadowLayout> {
         .lights
         .iter()
         .enumerate()
-        .filter(|(_, l)| l.shadows && l.kind != brewster_scene::LightKind::Headlight)
+        .filter(|(_, l)| l.casts_shadows())
         .filter_map(|(i, l)| {
             ShadowMap::layout(&l.kind, &hybrid, s.resolution, s.depth_bins).map(|(view, bins)| {
                 ShadowLayout {
@@ -916,7 +913,7 @@ impl ShadowInputs {
             scene
                 .lights
                 .iter()
-                .filter(|l| l.shadows && l.kind != brewster_scene::LightKind::Headlight)
+                .filter(|l| l.casts_shadows())
                 .map(|l| ShadowKey::new(scene, l.kind))
                 .collect(),
         )

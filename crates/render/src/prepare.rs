@@ -316,7 +316,7 @@ impl PreparedScene {
                     LightKind::Headlight => LightDir::Head,
                 },
                 color: l.color * l.intensity,
-                wants_shadows: l.shadows && l.kind != LightKind::Headlight,
+                wants_shadows: l.casts_shadows(),
                 shadow: LightShadow::None,
             })
             .collect();

@@ -97,6 +97,12 @@ pub struct Light {
 }
 
 impl Light {
+    /// True when the light casts shadows that can be seen (a headlight's fall behind
+    /// what it lights, so it never casts any).
+    pub fn casts_shadows(&self) -> bool {
+        self.shadows && self.kind != LightKind::Headlight
+    }
+
     /// A white headlight of intensity 1 without shadows: the light used when a scene
     /// names none.
     pub fn headlight() -> Light {
