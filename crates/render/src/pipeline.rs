@@ -10,6 +10,7 @@ use crate::blocks::{loading_order, padded, BlockPlan, Buckets, Footprint, Reside
 use crate::bsp::{Bsp, LeafLists, CUT_ID};
 use crate::prepare::LightShadow;
 use crate::prepare::{volume_key, world_step, PreparedScene, PreparedVolume};
+use crate::sample::Packed;
 use crate::sampling::{logo_mask, sample_frame, traced_region, Pattern, Samples, Scan};
 
 use crate::shadow::{
@@ -60,18 +61,20 @@ pub struct Renderer {
     full_read: u64,
     /// The blocks' BSP trees, built when a block is first resident, for this volume and
     /// block plan.
-    bsps: BspCache,
+    blocks: BlockCache,
     /// Shadow maps of earlier frames.
     shadows: ShadowCache,
 }
 
 /// BSP trees per block, valid for one prepared volume and one block plan.
 #[derive(Default)]
-pub(crate) struct BspCache {
+pub(crate) struct BlockCache {
     volume: usize,
     planes: Vec<usize>,
     trees: Vec<Option<Arc<Bsp>>>,
-    /// Bytes held by `trees`, and how many may be held (a share of the memory budget
+    /// Packed voxels (values with central differences) per block.
+    packs: Vec<Option<Arc<Packed>>>,
+    /// Bytes held by `trees` and `packs`, and how many may be held (a share of the memory budget
     /// when streaming; trees beyond it are built, used and dropped).
     bytes: u64,
     limit: u64,
@@ -102,7 +105,7 @@ impl Renderer {
             volume: None,
             full: None,
             full_read: 0,
-            bsps: BspCache::default(),
+            blocks: BlockCache::default(),
             shadows: ShadowCache::default(),
         })
     }
@@ -182,13 +185,14 @@ impl Renderer {
         global_startup(&mut stats);
         let logo = z_buffer_irrelevant(scene, part, &mut stats);
         let full = self.full.clone();
-        let mut bsps = std::mem::take(&mut self.bsps);
+        let mut blocks = std::mem::take(&mut self.blocks);
         let vol_id = vol.as_ref().map_or(0, |v| Arc::as_ptr(v) as usize);
-        if bsps.volume != vol_id || bsps.planes != sp.plan.planes {
-            bsps = BspCache {
+        if blocks.volume != vol_id || blocks.planes != sp.plan.planes {
+            blocks = BlockCache {
                 volume: vol_id,
                 planes: sp.plan.planes.clone(),
                 trees: vec![None; sp.plan.len()],
+                packs: vec![None; sp.plan.len()],
                 bytes: 0,
                 limit: match (sp.in_core, self.options.memory_budget) {
                     (false, Some(b)) => b / 8,
@@ -204,7 +208,7 @@ impl Renderer {
                 vol: vol.as_deref(),
                 sp: &sp,
                 full: full.as_deref(),
-                bsps: &mut bsps,
+                blocks: &mut blocks,
             };
             shadow_calculation(shadows, &mut ctx, &mut ps, &mut stats)?;
             let ps = &ps;
@@ -218,7 +222,7 @@ impl Renderer {
                 &mut stats,
             )
         });
-        self.bsps = bsps;
+        self.blocks = blocks;
         let frame = frame?;
         // A slave's map holds only the tiles its region needs: a lookup beyond them
         // would have been a guess, so the frame is refused.
@@ -262,10 +266,11 @@ impl Renderer {
         let (w, h) = (scene.settings.width, scene.settings.height);
         let sp = scan_plan(&self.options, scene, vol.as_deref(), w, h, true)?;
         self.full = None;
-        let mut bsps = BspCache {
+        let mut blocks = BlockCache {
             trees: vec![None; sp.plan.len()],
+            packs: vec![None; sp.plan.len()],
             limit: 0,
-            ..BspCache::default()
+            ..BlockCache::default()
         };
         self.pool.install(|| {
             let mut ctx = ScanCtx {
@@ -274,7 +279,7 @@ impl Renderer {
                 vol: vol.as_deref(),
                 sp: &sp,
                 full: None,
-                bsps: &mut bsps,
+                blocks: &mut blocks,
             };
             shadow_probe(&mut ctx, &ps, layout, region, &mut stats)
         })
@@ -375,7 +380,14 @@ fn scan_plan(
     } else {
         1
     };
-    let slice_bytes = (v.info.slice_len() * 4 * layers) as u64;
+    // Float voxels per layer, and the packed copy (value and differences) of the
+    // blocks in use.
+    let packed = if v.packable(scene.settings.gradient) {
+        std::mem::size_of::<brewster_math::Vec4>()
+    } else {
+        0
+    };
+    let slice_bytes = (v.info.slice_len() * (4 * layers + packed)) as u64;
     let zbuffer = w as u64 * h as u64 * CURSOR_BYTES;
     let (gaps, in_core, rows) = match (o.block_slices, o.memory_budget) {
         (Some(n), _) => {
@@ -463,7 +475,7 @@ pub(crate) struct ScanCtx<'a> {
     pub vol: Option<&'a PreparedVolume>,
     pub sp: &'a ScanPlan,
     pub full: Option<&'a Window>,
-    pub bsps: &'a mut BspCache,
+    pub blocks: &'a mut BlockCache,
 }
 
 impl ScanCtx<'_> {
@@ -483,7 +495,7 @@ impl ScanCtx<'_> {
             Target { view },
             Cached {
                 full: self.full,
-                bsps: self.bsps,
+                blocks: self.blocks,
             },
             scan,
             stats,
@@ -711,7 +723,7 @@ fn shadow_probe(
         Target { view: &layout.view },
         Cached {
             full: ctx.full,
-            bsps: ctx.bsps,
+            blocks: ctx.blocks,
         },
         &Scan {
             region,
@@ -952,7 +964,7 @@ pub(crate) struct Target<'a> {
 /// What earlier frames left resident: the whole volume (in core) and the BSP trees.
 pub(crate) struct Cached<'a> {
     pub full: Option<&'a Window>,
-    pub bsps: &'a mut BspCache,
+    pub blocks: &'a mut BlockCache,
 }
 
 /// One image row of a pass's z-buffer: the traced pixels' columns and their rays'
@@ -982,7 +994,7 @@ pub(crate) fn scan_data(
     let _s = info_span!("scan_data").entered();
     let view = target.view;
     let region = scan.region;
-    let Cached { full, bsps } = cache;
+    let Cached { full, blocks } = cache;
     stats.stage("scan_data", StageState::Ran);
     let hybrid = hybrid_box(ps, vol, stats);
     let plan = &sp.plan;
@@ -1096,14 +1108,14 @@ pub(crate) fn scan_data(
             stats.blocks_loaded += 1;
             let bsp = match (vol, window) {
                 (Some(v), Some(w)) if sp.bsp => {
-                    let tree = match &bsps.trees[j] {
+                    let tree = match &blocks.trees[j] {
                         Some(t) => t.clone(),
                         None => {
                             let _s = info_span!("create_bsp_tree", block = j).entered();
                             let t = Arc::new(Bsp::build(v, w, plan.planes[j], plan.planes[j + 1]));
-                            if bsps.bytes + t.bytes() <= bsps.limit {
-                                bsps.bytes += t.bytes();
-                                bsps.trees[j] = Some(t.clone());
+                            if blocks.bytes + t.bytes() <= blocks.limit {
+                                blocks.bytes += t.bytes();
+                                blocks.trees[j] = Some(t.clone());
                             }
                             t
                         }
@@ -1111,6 +1123,21 @@ pub(crate) fn scan_data(
                     stats.bsp_nodes += tree.len() as u64;
                     Some(tree)
                 }
+                _ => None,
+            };
+            let packed = match (vol, window) {
+                (Some(v), Some(w)) if v.packable(ps.gradient) => Some(match &blocks.packs[j] {
+                    Some(p) => p.clone(),
+                    None => {
+                        let _s = info_span!("pack_voxels", block = j).entered();
+                        let p = Arc::new(Packed::build(v, w, plan.planes[j], plan.planes[j + 1]));
+                        if blocks.bytes + p.bytes() <= blocks.limit {
+                            blocks.bytes += p.bytes();
+                            blocks.packs[j] = Some(p.clone());
+                        }
+                        p
+                    }
+                }),
                 _ => None,
             };
             let fp = &footprints[j].all;
@@ -1129,6 +1156,7 @@ pub(crate) fn scan_data(
                 j,
                 plan,
                 window,
+                packed: packed.as_deref(),
                 bsp: bsp.as_deref(),
                 lists: lists.as_ref(),
                 surfaces: &buckets.surfaces[j],

@@ -7,8 +7,58 @@
 
 use crate::blocks::Window;
 use crate::prepare::PreparedVolume;
-use brewster_math::Vec3;
+use brewster_math::{Vec3, Vec4};
 use brewster_scene::{Gradient, Interpolation};
+use rayon::prelude::*;
+
+/// A block's voxels packed with their central differences: `(value, Δx, Δy, Δz)` per
+/// voxel, where `Δx = v(x + 1) − v(x − 1)` (one-sided at the volume's faces). Trilinear
+/// interpolation is linear in the voxels, so one 4-wide blend of the 8 voxels around a
+/// sample gives its value and its central-difference gradient together: 8 reads
+/// instead of 40, and bit-identical to [`PreparedVolume::trilinear`] and
+/// [`PreparedVolume::gradient`] with [`Gradient::Central`] (the same operations on the
+/// same numbers, lane by lane). Built once per block and volume and kept while they are.
+#[derive(Debug)]
+pub(crate) struct Packed {
+    /// First and last slice held (a block's `p_j ..= p_{j+1}`: every corner of the
+    /// samples it owns).
+    pub z0: usize,
+    pub z1: usize,
+    voxels: Vec<Vec4>,
+}
+
+impl Packed {
+    /// Pack slices `z0 ..= z1` from window `w`, which must also hold the slice beyond
+    /// each end that the volume has.
+    pub fn build(vol: &PreparedVolume, w: &Window, z0: usize, z1: usize) -> Packed {
+        let [nx, ny, nz] = vol.info.dims;
+        debug_assert!(z0.saturating_sub(1) >= w.z0 && (z1 + 1).min(nz - 1) <= w.z1);
+        let data = &w.data;
+        let at = |x: usize, y: usize, z: usize| data[x + nx * (y + ny * (z - w.z0))];
+        let mut voxels = vec![Vec4::ZERO; nx * ny * (z1 - z0 + 1)];
+        // Rows in parallel: each voxel depends only on the window.
+        voxels.par_chunks_mut(nx).enumerate().for_each(|(r, row)| {
+            let (y, z) = (r % ny, z0 + r / ny);
+            let (ym, yp) = (y.saturating_sub(1), (y + 1).min(ny - 1));
+            let (zm, zp) = (z.saturating_sub(1), (z + 1).min(nz - 1));
+            for (x, out) in row.iter_mut().enumerate() {
+                let (xm, xp) = (x.saturating_sub(1), (x + 1).min(nx - 1));
+                *out = Vec4::new(
+                    at(x, y, z),
+                    at(xp, y, z) - at(xm, y, z),
+                    at(x, yp, z) - at(x, ym, z),
+                    at(x, y, zp) - at(x, y, zm),
+                );
+            }
+        });
+        Packed { z0, z1, voxels }
+    }
+
+    /// Memory held.
+    pub fn bytes(&self) -> u64 {
+        (self.voxels.len() * std::mem::size_of::<Vec4>()) as u64
+    }
+}
 
 /// Cubic B-spline weights of the four voxels `i − 1 ..= i + 2` at fraction `f`.
 #[inline(always)]
@@ -84,6 +134,37 @@ impl PreparedVolume {
         c0 + (c1 - c0) * fz
     }
 
+    /// Trilinear value and central-difference gradient (per voxel step) at `q` from a
+    /// block's [`Packed`] voxels: the same numbers as [`Self::trilinear`] and
+    /// [`Self::gradient`] with [`Gradient::Central`].
+    #[inline(always)]
+    pub fn value_gradient(&self, p: &Packed, q: Vec3) -> (f32, Vec3) {
+        let [nx, ny, nz] = self.info.dims;
+        let (x0, x1, fx) = axis(q.x, nx);
+        let (y0, y1, fy) = axis(q.y, ny);
+        let (za, zb, fz) = axis(q.z, nz);
+        debug_assert!(za >= p.z0 && zb <= p.z1, "sample outside the packed block");
+        let base = x0 + nx * (y0 + ny * (za - p.z0));
+        let (dx, dy, dz) = (x1 - x0, (y1 - y0) * nx, (zb - za) * nx * ny);
+        let v = &p.voxels[base..=base + dx + dy + dz];
+        let l = |a: Vec4, b: Vec4, f: f32| a + (b - a) * f;
+        let c00 = l(v[0], v[dx], fx);
+        let c10 = l(v[dy], v[dy + dx], fx);
+        let c01 = l(v[dz], v[dz + dx], fx);
+        let c11 = l(v[dz + dy], v[dz + dy + dx], fx);
+        let c0 = l(c00, c10, fy);
+        let c1 = l(c01, c11, fy);
+        let r = l(c0, c1, fz);
+        (r.x, Vec3::new(r.y, r.z, r.w) * 0.5)
+    }
+
+    /// True when [`Packed`] blocks reproduce this volume's reconstruction and gradient
+    /// `kind` (trilinear values, central differences).
+    #[inline]
+    pub fn packable(&self, kind: Gradient) -> bool {
+        self.interp == Interpolation::Trilinear && kind == Gradient::Central
+    }
+
     /// The nearest voxel's value of `data` at `q`.
     #[inline]
     pub fn nearest(&self, data: &[f32], z0: usize, q: Vec3) -> f32 {
@@ -148,11 +229,17 @@ impl PreparedVolume {
     #[inline]
     pub fn value_and_cell(&self, w: &Window, q: Vec3) -> (f32, u32) {
         let v = self.value(w, q);
-        let c = match &w.labels {
+        (v, self.cell_at(w, q, v))
+    }
+
+    /// The classification cell at `q`, where the reconstructed value is `v`: the label
+    /// volume's nearest label when there is one, else the value's cell.
+    #[inline]
+    pub fn cell_at(&self, w: &Window, q: Vec3, v: f32) -> u32 {
+        match &w.labels {
             Some(l) => self.class.cell(self.nearest(l, w.z0, q)),
             None => self.class.cell(v),
-        };
-        (v, c)
+        }
     }
 
     /// Gradient of the scalar field at `q` per voxel step along each axis, by the chosen
@@ -300,5 +387,91 @@ impl PreparedVolume {
     #[inline]
     pub fn midpoint_boundaries(&self) -> bool {
         self.has_labels || self.interp == Interpolation::Nearest || self.class.is_labels()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::prepare::volume_key;
+    use brewster_scene::{Classification, Scene, VolumeLayer};
+    use brewster_volume::{Grid, Range, ScalarData};
+    use proptest::prelude::*;
+    use std::sync::Arc;
+
+    /// A prepared volume of `dims` with pseudo-random voxels, and all its slices.
+    fn volume(dims: [usize; 3], seed: u32) -> (PreparedVolume, Window) {
+        let n = dims.iter().product::<usize>();
+        let data: Vec<f32> = (0..n as u32)
+            .map(|i| brewster_math::hash::uniform(seed as u64, 0, i as u64, 7, 0) * 100.0 - 20.0)
+            .collect();
+        let mut s = Scene::default();
+        s.volume = Some(VolumeLayer {
+            source: Arc::new(Grid {
+                dims,
+                spacing: Vec3::new(0.7, 1.0, 2.5),
+                origin: Vec3::ZERO,
+                data: ScalarData::F32(data.clone()),
+            }),
+            labels: None,
+            classification: Classification::ranges(&[Range {
+                from: 30.0,
+                to: f32::INFINITY,
+                material: 0,
+            }]),
+            interpolation: Interpolation::Trilinear,
+        });
+        let key = volume_key(&s, 0.5).expect("volume");
+        let v = PreparedVolume::new(&s, &[], 0.5, key).expect("volume");
+        let w = Window {
+            z0: 0,
+            z1: dims[2] - 1,
+            data,
+            labels: None,
+        };
+        (v, w)
+    }
+
+    proptest! {
+        /// A block's packed voxels give exactly (bit for bit) the trilinear value and the
+        /// central-difference gradient the unpacked window gives, inside and at the faces,
+        /// for volumes one voxel thin along any axis, and for a block packed from its own
+        /// window (one slice beyond each end) as for the whole volume.
+        #[test]
+        fn packed_blocks_reproduce_trilinear_values_and_central_gradients_exactly(
+            nx in 1usize..7, ny in 1usize..7, nz in 1usize..9, seed in 0u32..1000,
+            fx in -0.2f32..1.2, fy in -0.2f32..1.2, gaps in 1usize..4, block in 0usize..8,
+        ) {
+            let (v, full) = volume([nx, ny, nz], seed);
+            let plan = crate::blocks::BlockPlan::new(nz, gaps);
+            let j = block % plan.len();
+            let (z0, z1) = (plan.planes[j], plan.planes[j + 1]);
+            // The block's own window, as a streamed block holds it.
+            let (wa, wb) = (z0.saturating_sub(1), (z1 + 1).min(nz - 1));
+            let n = nx * ny;
+            let window = Window {
+                z0: wa,
+                z1: wb,
+                data: full.data[wa * n..(wb + 1) * n].to_vec(),
+                labels: None,
+            };
+            let packed = Packed::build(&v, &window, z0, z1);
+            for k in 0..=8 {
+                let fz = k as f32 / 8.0;
+                let qz = z0 as f32 + fz * (z1 - z0) as f32;
+                if !plan.owns(j, qz) {
+                    continue; // the next block's
+                }
+                let q = Vec3::new(fx * (nx - 1) as f32, fy * (ny - 1) as f32, qz);
+                let (value, g) = v.value_gradient(&packed, q);
+                prop_assert_eq!(value.to_bits(), v.trilinear(&full.data, 0, q).to_bits());
+                let want = v.gradient(&full, q, Gradient::Central);
+                prop_assert_eq!(
+                    [g.x.to_bits(), g.y.to_bits(), g.z.to_bits()],
+                    [want.x.to_bits(), want.y.to_bits(), want.z.to_bits()],
+                    "at {:?}: {:?} vs {:?}", q, g, want
+                );
+            }
+        }
     }
 }

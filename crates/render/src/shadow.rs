@@ -448,6 +448,7 @@ impl ExactShadows {
             j: 0,
             plan: &self.plan,
             window: w,
+            packed: None,
             bsp: None,
             lists: None,
             surfaces: &self.surfaces,

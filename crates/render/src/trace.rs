@@ -18,6 +18,7 @@ use crate::blocks::{BlockPlan, Window};
 use crate::bsp::{Bsp, LeafLists, CUT_ID};
 use crate::prepare::{LightShadow, PreparedLight};
 use crate::prepare::{PreparedScene, PreparedVolume};
+use crate::sample::Packed;
 use crate::shade::{normal_from_gradient, shade};
 use crate::stats::Counters;
 use crate::zbuffer::Entry;
@@ -148,6 +149,8 @@ pub(crate) struct BlockCtx<'a> {
     pub j: usize,
     pub plan: &'a BlockPlan,
     pub window: Option<&'a Window>,
+    /// The block's packed voxels, when the volume's reconstruction allows them.
+    pub packed: Option<&'a Packed>,
     pub bsp: Option<&'a Bsp>,
     /// The objects attached to the BSP's leaves (for large buckets).
     pub lists: Option<&'a LeafLists>,
@@ -596,8 +599,10 @@ impl Tracer<'_> {
     fn ensure_value(&mut self, s: &mut Sample) {
         if !s.valued {
             let vol = self.vol.expect("volume");
-            let w = self.blk.window.expect("resident slices");
-            s.value = vol.value(w, s.q);
+            s.value = match self.blk.packed {
+                Some(p) => vol.value_gradient(p, s.q).0,
+                None => vol.value(self.blk.window.expect("resident slices"), s.q),
+            };
             s.valued = true;
             self.counters.volume_samples += 1;
         }
@@ -631,14 +636,24 @@ impl Tracer<'_> {
         }
         let vol = self.vol.expect("sampling needs a volume");
         let w = self.blk.window.expect("sampling needs resident slices");
-        let (value, cell) = vol.value_and_cell(w, q);
+        let (value, cell, packed_g) = match self.blk.packed {
+            Some(p) => {
+                let (v, g) = vol.value_gradient(p, q);
+                (v, vol.cell_at(w, q, v), Some(g))
+            }
+            None => {
+                let (v, c) = vol.value_and_cell(w, q);
+                (v, c, None)
+            }
+        };
         self.counters.volume_samples += 1;
         let ci = vol.cell(cell);
         let visible = ci.sigma > 0.0;
         let lit =
             visible && self.ps.materials[ci.material as usize].phong && !self.ps.lights.is_empty();
         let emphasis = self.ps.boundary.filter(|_| visible);
-        let g = (lit || emphasis.is_some()).then(|| vol.gradient(w, q, self.ps.gradient));
+        let g = (lit || emphasis.is_some())
+            .then(|| packed_g.unwrap_or_else(|| vol.gradient(w, q, self.ps.gradient)));
         let normal = match (lit, g) {
             (true, Some(g)) => normal_from_gradient(g, vol.inv_spacing),
             _ => None,

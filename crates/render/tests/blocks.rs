@@ -113,11 +113,12 @@ fn a_memory_budget_picks_blocks_and_passes_and_changes_nothing() {
             ..ScanOptions::default()
         },
     ));
-    // 56×68 float slices are 15 KiB; 200 KiB holds a few slices and part of the z-buffer.
+    // 56×68 slices are 15 KiB of floats and 60 KiB packed (value and differences);
+    // 800 KiB holds a few slices and part of the z-buffer.
     let f = render(
         &s,
         ScanOptions {
-            memory_budget: Some(200 * 1024),
+            memory_budget: Some(800 * 1024),
             ..ScanOptions::default()
         },
     );
