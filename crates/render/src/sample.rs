@@ -405,22 +405,24 @@ mod tests {
         let data: Vec<f32> = (0..n as u32)
             .map(|i| brewster_math::hash::uniform(seed as u64, 0, i as u64, 7, 0) * 100.0 - 20.0)
             .collect();
-        let mut s = Scene::default();
-        s.volume = Some(VolumeLayer {
-            source: Arc::new(Grid {
-                dims,
-                spacing: Vec3::new(0.7, 1.0, 2.5),
-                origin: Vec3::ZERO,
-                data: ScalarData::F32(data.clone()),
+        let s = Scene {
+            volume: Some(VolumeLayer {
+                source: Arc::new(Grid {
+                    dims,
+                    spacing: Vec3::new(0.7, 1.0, 2.5),
+                    origin: Vec3::ZERO,
+                    data: ScalarData::F32(data.clone()),
+                }),
+                labels: None,
+                classification: Classification::ranges(&[Range {
+                    from: 30.0,
+                    to: f32::INFINITY,
+                    material: 0,
+                }]),
+                interpolation: Interpolation::Trilinear,
             }),
-            labels: None,
-            classification: Classification::ranges(&[Range {
-                from: 30.0,
-                to: f32::INFINITY,
-                material: 0,
-            }]),
-            interpolation: Interpolation::Trilinear,
-        });
+            ..Scene::default()
+        };
         let key = volume_key(&s, 0.5).expect("volume");
         let v = PreparedVolume::new(&s, &[], 0.5, key).expect("volume");
         let w = Window {
