@@ -509,8 +509,10 @@ impl Tracer<'_> {
                     s
                 }
             };
-            self.cur.prev = Some(s);
             self.cur.k_next += 1.0;
+            let mut a = s;
+            self.march(&mut a);
+            self.cur.prev = Some(a);
         }
         if self.done() {
             self.cur.entry.done = true;
@@ -647,13 +649,33 @@ impl Tracer<'_> {
             }
         };
         self.counters.volume_samples += 1;
+        self.finish_sample(t, q, value, cell, packed_g)
+    }
+
+    /// The sample at `t` (index-space `q`) of reconstructed `value` in `cell`: its
+    /// normal (from the packed gradient when there is one), boundary emphasis and
+    /// transfer-function values, as far as its material needs them.
+    #[inline]
+    fn finish_sample(
+        &self,
+        t: f32,
+        q: Vec3,
+        value: f32,
+        cell: u32,
+        packed_g: Option<Vec3>,
+    ) -> Sample {
+        let vol = self.vol.expect("sampling needs a volume");
         let ci = vol.cell(cell);
         let visible = ci.sigma > 0.0;
         let lit =
             visible && self.ps.materials[ci.material as usize].phong && !self.ps.lights.is_empty();
         let emphasis = self.ps.boundary.filter(|_| visible);
-        let g = (lit || emphasis.is_some())
-            .then(|| packed_g.unwrap_or_else(|| vol.gradient(w, q, self.ps.gradient)));
+        let g = (lit || emphasis.is_some()).then(|| {
+            packed_g.unwrap_or_else(|| {
+                let w = self.blk.window.expect("sampling needs resident slices");
+                vol.gradient(w, q, self.ps.gradient)
+            })
+        });
         let normal = match (lit, g) {
             (true, Some(g)) => normal_from_gradient(g, vol.inv_spacing),
             _ => None,
@@ -847,26 +869,71 @@ impl Tracer<'_> {
         c
     }
 
-    /// Integrate the ray between samples `a` and `b`.
-    fn integrate(&mut self, a: &mut Sample, b: &mut Sample, xs: &mut Vec<(f32, u32)>) {
-        let vol = self.vol.expect("volume");
-        let (ta, tb) = (a.t, b.t);
-        self.cuts_to(ta);
-        let next_hit = self
-            .cur
+    /// The next surface crossing's distance (∞ when none is known).
+    #[inline]
+    fn next_hit(&self) -> f32 {
+        self.cur
             .hits
             .get(self.cur.hi)
-            .map_or(f32::INFINITY, |h| h.t);
-        if a.cell == b.cell && next_hit >= tb && self.next_cut_change() >= tb {
-            // The common case: one material, nothing in between.
-            let ci = vol.cell(a.cell);
-            if ci.sigma > 0.0 && self.ps.allowed(ci.material, self.mask(), 0) {
-                let c = (self.color(a, a.cell) + self.color(b, b.cell)) * 0.5;
-                let e = mean(a.emph, b.emph, 0.5);
-                let ci = self.tf_cell(ci, a, b, 0.5);
-                let (sigma, alpha) = Self::opacity(ci, e, tb - ta, !self.has_tf());
-                self.absorb(c, sigma, alpha, ta, tb);
+            .map_or(f32::INFINITY, |h| h.t)
+    }
+
+    /// The sample loop's common case, run tight: from sample `a` on, while the next
+    /// sample lies in this block, outside empty space, in `a`'s cell, with no surface or
+    /// cut boundary before it, take it and integrate up to it — exactly what [`Self::run`]
+    /// and [`Self::integrate`] would do with it, without their per-sample bookkeeping
+    /// (only blocks with packed voxels). Leaves the last sample taken in `a`; a sample
+    /// that fails a condition is left for the general loop.
+    fn march(&mut self, a: &mut Sample) {
+        let (Some(vol), Some(p), Some(w)) = (self.vol, self.blk.packed, self.blk.window) else {
+            return;
+        };
+        let step = self.ps.step;
+        self.cuts_to(a.t);
+        let stop = self.next_hit().min(self.next_cut_change());
+        while !self.done() && self.cur.k_next <= self.cur.k_end {
+            let t = self.cur.k_next * step;
+            if t > stop {
+                return;
             }
+            let q = self.q0 + self.dq * t;
+            if !self.blk.plan.owns(self.blk.j, q.z) || self.empty_cell(q).is_some() {
+                return;
+            }
+            let (value, g) = vol.value_gradient(p, q);
+            let cell = vol.cell_at(w, q, value);
+            if cell != a.cell {
+                return;
+            }
+            self.counters.volume_samples += 1;
+            let mut b = self.finish_sample(t, q, value, cell, Some(g));
+            self.interval(a, &mut b);
+            *a = b;
+            self.cur.k_next += 1.0;
+        }
+    }
+
+    /// Integrate between samples `a` and `b` of one cell with nothing in between.
+    #[inline]
+    fn interval(&mut self, a: &mut Sample, b: &mut Sample) {
+        let vol = self.vol.expect("volume");
+        let ci = vol.cell(a.cell);
+        if ci.sigma > 0.0 && self.ps.allowed(ci.material, self.mask(), 0) {
+            let c = (self.color(a, a.cell) + self.color(b, b.cell)) * 0.5;
+            let e = mean(a.emph, b.emph, 0.5);
+            let ci = self.tf_cell(ci, a, b, 0.5);
+            let (sigma, alpha) = Self::opacity(ci, e, b.t - a.t, !self.has_tf());
+            self.absorb(c, sigma, alpha, a.t, b.t);
+        }
+    }
+
+    /// Integrate the ray between samples `a` and `b`.
+    fn integrate(&mut self, a: &mut Sample, b: &mut Sample, xs: &mut Vec<(f32, u32)>) {
+        let (ta, tb) = (a.t, b.t);
+        self.cuts_to(ta);
+        if a.cell == b.cell && self.next_hit() >= tb && self.next_cut_change() >= tb {
+            // The common case: one material, nothing in between.
+            self.interval(a, b);
             return;
         }
         self.crossings(a, b, xs);
