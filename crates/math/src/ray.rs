@@ -67,6 +67,19 @@ impl Aabb {
         }
     }
 
+    /// The box both hold (empty when they do not meet).
+    pub fn intersection(&self, o: &Aabb) -> Aabb {
+        let b = Aabb {
+            min: self.min.max(o.min),
+            max: self.max.min(o.max),
+        };
+        if b.is_empty() {
+            Aabb::EMPTY
+        } else {
+            b
+        }
+    }
+
     /// Smallest box holding `self` and `p`.
     pub fn grow(&self, p: Vec3) -> Aabb {
         Aabb {

@@ -78,7 +78,7 @@ fn cell_of(x: f32, n: usize) -> u32 {
     if n < 2 {
         0
     } else {
-        (x.clamp(0.0, (n - 1) as f32) as u32).min(n as u32 - 2)
+        (x.clamp(0.0, (n - 1) as f32) as i32 as u32).min(n as u32 - 2)
     }
 }
 

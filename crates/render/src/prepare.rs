@@ -42,6 +42,11 @@ pub(crate) struct CellInfo {
 pub(crate) struct PreparedVolume {
     pub info: VolumeInfo,
     pub inv_spacing: Vec3,
+    /// What turns an index-space gradient's direction into a world-space one without
+    /// over- or underflow: `inv_spacing` over its largest component.
+    pub normal_scale: Vec3,
+    /// The grid's axes, for interpolation.
+    pub axes: [crate::sample::Axis; 3],
     pub bounds: Aabb,
     pub class: Classification,
     pub interp: Interpolation,
@@ -93,7 +98,7 @@ impl TfTable {
     #[inline]
     pub fn lookup(&self, v: f32) -> (f32, Vec3) {
         let x = ((v - self.lo) * self.scale).clamp(0.0, (TF_ENTRIES - 1) as f32);
-        let i = (x as usize).min(TF_ENTRIES - 2);
+        let i = (x as i32 as usize).min(TF_ENTRIES - 2);
         let f = x - i as f32;
         let (a, b) = (self.entries[i], self.entries[i + 1]);
         (a.0 + (b.0 - a.0) * f, a.1 + (b.1 - a.1) * f)
@@ -160,6 +165,8 @@ impl PreparedVolume {
         Some(PreparedVolume {
             info,
             inv_spacing: Vec3::ONE / info.spacing,
+            normal_scale: (Vec3::ONE / info.spacing) / (Vec3::ONE / info.spacing).max_element(),
+            axes: info.dims.map(crate::sample::Axis::new),
             bounds: info.bounds(),
             class,
             interp: v.interpolation,
@@ -359,6 +366,21 @@ impl PreparedScene {
                     }
                 }
             }
+        }
+        // A cutting object changes only what lies inside it: voxels and visible
+        // surfaces. Where it reaches beyond them (a clip plane's half-space) it is
+        // bounded by them, so that blocks, footprints and rays away from the data never
+        // look at it.
+        let data = surfaces.iter().fold(
+            scene
+                .volume
+                .as_ref()
+                .map_or(Aabb::EMPTY, |v| v.source.info().bounds()),
+            |b, o| b.union(&o.bounds),
+        );
+        let data = crate::blocks::padded(&data);
+        for c in &mut cuts {
+            c.bounds = c.bounds.intersection(&data);
         }
         let (n_surfaces, n_cuts) = (surfaces.len(), cuts.len());
         PreparedScene {

@@ -94,30 +94,50 @@ fn stencil(x: f32, n: usize) -> ([usize; 4], f32) {
         return ([0; 4], 0.0);
     }
     let x = x.clamp(0.0, (n - 1) as f32);
-    let i = (x as usize).min(n - 2);
+    let i = (x as i32 as usize).min(n - 2);
     let c = |k: isize| (i as isize + k).clamp(0, n as isize - 1) as usize;
     ([c(-1), c(0), c(1), c(2)], x - i as f32)
 }
 
-/// Lower index, upper index and fraction along one axis of `n` voxels (clamped).
-#[inline]
-fn axis(x: f32, n: usize) -> (usize, usize, f32) {
-    if n < 2 {
-        return (0, 0, 0.0);
+/// One axis of the voxel grid as the interpolation needs it, worked out once: the
+/// largest coordinate, the largest lower corner and the step to the upper one (0 for a
+/// one-voxel axis, whose only voxel is both corners).
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct Axis {
+    lim: f32,
+    top: usize,
+    one: usize,
+}
+
+impl Axis {
+    /// The axis of `n` voxels.
+    pub fn new(n: usize) -> Axis {
+        Axis {
+            lim: n.saturating_sub(1) as f32,
+            top: n.saturating_sub(2),
+            one: usize::from(n >= 2),
+        }
     }
-    let x = x.clamp(0.0, (n - 1) as f32);
-    let i = (x as usize).min(n - 2);
-    (i, i + 1, x - i as f32)
+
+    /// Lower index, upper index and fraction at coordinate `x` (clamped to the axis;
+    /// NaN reads as 0).
+    #[inline(always)]
+    pub fn at(self, x: f32) -> (usize, usize, f32) {
+        let x = x.max(0.0).min(self.lim);
+        let i = (x as i32 as usize).min(self.top);
+        (i, i + self.one, x - i as f32)
+    }
 }
 
 impl PreparedVolume {
     /// Trilinear reconstruction of `data` (a window's slices from `z0`) at `q`.
     #[inline(always)]
     pub fn trilinear(&self, data: &[f32], z0: usize, q: Vec3) -> f32 {
-        let [nx, ny, nz] = self.info.dims;
-        let (x0, x1, fx) = axis(q.x, nx);
-        let (y0, y1, fy) = axis(q.y, ny);
-        let (z0a, z1a, fz) = axis(q.z, nz);
+        let [nx, ny, _] = self.info.dims;
+        let [ax, ay, az] = self.axes;
+        let (x0, x1, fx) = ax.at(q.x);
+        let (y0, y1, fy) = ay.at(q.y);
+        let (z0a, z1a, fz) = az.at(q.z);
         debug_assert!(z0a >= z0, "sample below the resident window");
         let row = |y: usize, z: usize| (y + ny * (z - z0)) * nx;
         let (r00, r10, r01, r11) = (row(y0, z0a), row(y1, z0a), row(y0, z1a), row(y1, z1a));
@@ -139,10 +159,11 @@ impl PreparedVolume {
     /// [`Self::gradient`] with [`Gradient::Central`].
     #[inline(always)]
     pub fn value_gradient(&self, p: &Packed, q: Vec3) -> (f32, Vec3) {
-        let [nx, ny, nz] = self.info.dims;
-        let (x0, x1, fx) = axis(q.x, nx);
-        let (y0, y1, fy) = axis(q.y, ny);
-        let (za, zb, fz) = axis(q.z, nz);
+        let [nx, ny, _] = self.info.dims;
+        let [ax, ay, az] = self.axes;
+        let (x0, x1, fx) = ax.at(q.x);
+        let (y0, y1, fy) = ay.at(q.y);
+        let (za, zb, fz) = az.at(q.z);
         debug_assert!(za >= p.z0 && zb <= p.z1, "sample outside the packed block");
         let base = x0 + nx * (y0 + ny * (za - p.z0));
         let (dx, dy, dz) = (x1 - x0, (y1 - y0) * nx, (zb - za) * nx * ny);
@@ -169,7 +190,7 @@ impl PreparedVolume {
     #[inline]
     pub fn nearest(&self, data: &[f32], z0: usize, q: Vec3) -> f32 {
         let [nx, ny, nz] = self.info.dims;
-        let c = |x: f32, n: usize| (x + 0.5).floor().clamp(0.0, (n - 1) as f32) as usize;
+        let c = |x: f32, n: usize| (x + 0.5).floor().clamp(0.0, (n - 1) as f32) as i32 as usize;
         data[c(q.x, nx) + nx * (c(q.y, ny) + ny * (c(q.z, nz) - z0))]
     }
 
@@ -284,10 +305,10 @@ impl PreparedVolume {
     /// Sobel gradients at the eight voxels around `q`, blended trilinearly.
     #[inline]
     fn sobel(&self, w: &Window, q: Vec3) -> Vec3 {
-        let [nx, ny, nz] = self.info.dims;
-        let (x0, x1, fx) = axis(q.x, nx);
-        let (y0, y1, fy) = axis(q.y, ny);
-        let (zl, zh, fz) = axis(q.z, nz);
+        let [ax, ay, az] = self.axes;
+        let (x0, x1, fx) = ax.at(q.x);
+        let (y0, y1, fy) = ay.at(q.y);
+        let (zl, zh, fz) = az.at(q.z);
         let g = |x, y, z| self.sobel_at(&w.data, w.z0, x, y, z);
         let lx = |y, z| {
             let a = g(x0, y, z);
@@ -321,9 +342,10 @@ impl PreparedVolume {
     #[inline]
     fn central_trilinear(&self, data: &[f32], z0: usize, q: Vec3) -> Vec3 {
         let [nx, ny, nz] = self.info.dims;
-        let (x0, x1, fx) = axis(q.x, nx);
-        let (y0, y1, fy) = axis(q.y, ny);
-        let (za, zb, fz) = axis(q.z, nz);
+        let [ax, ay, az] = self.axes;
+        let (x0, x1, fx) = ax.at(q.x);
+        let (y0, y1, fy) = ay.at(q.y);
+        let (za, zb, fz) = az.at(q.z);
         let (xm, xp) = (x0.saturating_sub(1), (x1 + 1).min(nx - 1));
         let (ym, yp) = (y0.saturating_sub(1), (y1 + 1).min(ny - 1));
         let (zm, zp) = (za.saturating_sub(1).max(z0), (zb + 1).min(nz - 1));

@@ -70,15 +70,16 @@ impl PreparedLight {
 }
 
 /// A unit normal from an index-space gradient (value change per voxel step) and the
-/// volume's inverse spacing, or `None` where the field is flat. Flatness is judged per
-/// voxel, so the same data is lit the same at every world scale.
+/// volume's `normal_scale` (inverse spacing over its largest component), or `None`
+/// where the field is flat. Flatness is judged per voxel, so the same data is lit the
+/// same at every world scale; the scale is at most 1, so nothing overflows.
 #[inline]
-pub(crate) fn normal_from_gradient(g: Vec3, inv_spacing: Vec3) -> Option<Vec3> {
-    let len = g.length();
-    if !(len > MIN_GRADIENT && len.is_finite()) {
+pub(crate) fn normal_from_gradient(g: Vec3, normal_scale: Vec3) -> Option<Vec3> {
+    let g2 = g.length_squared();
+    if !(g2 > MIN_GRADIENT * MIN_GRADIENT && g2.is_finite()) {
         return None;
     }
-    // Scale before normalising so that neither huge nor tiny spacings over/underflow.
-    let world = (g / len) * (inv_spacing / inv_spacing.max_element());
-    world.try_normalize().map(|n| -n)
+    let world = g * normal_scale;
+    let inv = world.length_squared().sqrt().recip();
+    (inv.is_finite() && inv > 0.0).then(|| world * -inv)
 }

@@ -677,7 +677,7 @@ impl Tracer<'_> {
             })
         });
         let normal = match (lit, g) {
-            (true, Some(g)) => normal_from_gradient(g, vol.inv_spacing),
+            (true, Some(g)) => normal_from_gradient(g, vol.normal_scale),
             _ => None,
         };
         let emph = match (emphasis, g) {
