@@ -59,6 +59,23 @@ impl BlockPlan {
             && (j + 1 == self.len() || qz < self.planes[j + 1] as f32)
     }
 
+    /// Block `j`'s slab in index-space z as `[lo, hi)`: what [`Self::owns`] answers
+    /// for every height but NaN, as two comparisons without lookups.
+    #[inline]
+    pub fn slab(&self, j: usize) -> (f32, f32) {
+        let lo = if j == 0 {
+            f32::NEG_INFINITY
+        } else {
+            self.planes[j] as f32
+        };
+        let hi = if j + 1 == self.len() {
+            f32::INFINITY
+        } else {
+            self.planes[j + 1] as f32
+        };
+        (lo, hi)
+    }
+
     /// Slices that must be resident to sample anywhere in block `j` with gradients:
     /// one slice beyond each end (four slices for a two-slice block).
     pub fn window(&self, j: usize, nz: usize) -> (usize, usize) {

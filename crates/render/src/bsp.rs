@@ -75,11 +75,8 @@ pub(crate) const CUT_ID: u32 = 1 << 31;
 /// The column cell of index-space coordinate `x` along an axis of `n` voxels.
 #[inline]
 fn cell_of(x: f32, n: usize) -> u32 {
-    if n < 2 {
-        0
-    } else {
-        (x.clamp(0.0, (n - 1) as f32) as i32 as u32).min(n as u32 - 2)
-    }
+    // Below 0 (and NaN) is cell 0; `as` saturates far above; the last cell is n − 2.
+    (x.max(0.0) as i32).min((n as i32 - 2).max(0)) as u32
 }
 
 impl Bsp {

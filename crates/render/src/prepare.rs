@@ -23,6 +23,8 @@ pub(crate) struct MaterialInfo {
     pub diffuse: f32,
     pub specular: f32,
     pub shininess: f32,
+    /// The shininess when it is a whole number up to 4096 (highlights by `powi`).
+    pub whole_shininess: Option<i32>,
 }
 
 /// A classification cell as the trace needs it.
@@ -309,6 +311,9 @@ impl PreparedScene {
                 diffuse: m.diffuse,
                 specular: m.specular,
                 shininess: m.shininess,
+                whole_shininess: (m.shininess.fract() == 0.0
+                    && (0.0..=4096.0).contains(&m.shininess))
+                .then_some(m.shininess as i32),
             })
             .collect();
         let lights = scene

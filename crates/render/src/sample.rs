@@ -33,22 +33,32 @@ impl Packed {
     pub fn build(vol: &PreparedVolume, w: &Window, z0: usize, z1: usize) -> Packed {
         let [nx, ny, nz] = vol.info.dims;
         debug_assert!(z0.saturating_sub(1) >= w.z0 && (z1 + 1).min(nz - 1) <= w.z1);
-        let data = &w.data;
-        let at = |x: usize, y: usize, z: usize| data[x + nx * (y + ny * (z - w.z0))];
+        let row = |y: usize, z: usize| {
+            let at = (y + ny * (z - w.z0)) * nx;
+            &w.data[at..at + nx]
+        };
         let mut voxels = vec![Vec4::ZERO; nx * ny * (z1 - z0 + 1)];
         // Rows in parallel: each voxel depends only on the window.
-        voxels.par_chunks_mut(nx).enumerate().for_each(|(r, row)| {
+        voxels.par_chunks_mut(nx).enumerate().for_each(|(r, out)| {
             let (y, z) = (r % ny, z0 + r / ny);
-            let (ym, yp) = (y.saturating_sub(1), (y + 1).min(ny - 1));
-            let (zm, zp) = (z.saturating_sub(1), (z + 1).min(nz - 1));
-            for (x, out) in row.iter_mut().enumerate() {
-                let (xm, xp) = (x.saturating_sub(1), (x + 1).min(nx - 1));
-                *out = Vec4::new(
-                    at(x, y, z),
-                    at(xp, y, z) - at(xm, y, z),
-                    at(x, yp, z) - at(x, ym, z),
-                    at(x, y, zp) - at(x, y, zm),
-                );
+            let c = row(y, z);
+            let (ym, yp) = (row(y.saturating_sub(1), z), row((y + 1).min(ny - 1), z));
+            let (zm, zp) = (row(y, z.saturating_sub(1)), row(y, (z + 1).min(nz - 1)));
+            let across = |x: usize, dx: f32| Vec4::new(c[x], dx, yp[x] - ym[x], zp[x] - zm[x]);
+            if nx == 1 {
+                out[0] = across(0, 0.0);
+                return;
+            }
+            out[0] = across(0, c[1] - c[0]);
+            out[nx - 1] = across(nx - 1, c[nx - 1] - c[nx - 2]);
+            // The interior without clamping: neighbours from sliding windows.
+            let inner = out[1..nx - 1]
+                .iter_mut()
+                .zip(c.windows(3))
+                .zip(ym[1..].iter().zip(&yp[1..]))
+                .zip(zm[1..].iter().zip(&zp[1..]));
+            for (((o, v), (ym, yp)), (zm, zp)) in inner {
+                *o = Vec4::new(v[1], v[2] - v[0], yp - ym, zp - zm);
             }
         });
         Packed { z0, z1, voxels }

@@ -41,10 +41,14 @@ pub(crate) fn shade(
                 }
                 direct += base * l.color * (m.diffuse * ndl);
                 if m.specular > 0.0 {
-                    let h = (ldir + to_eye).normalize_or_zero();
+                    let h = match l.dir {
+                        // The half vector of a headlight is the view direction itself.
+                        LightDir::Head => to_eye,
+                        _ => (ldir + to_eye).normalize_or_zero(),
+                    };
                     let ndh = n.dot(h);
                     let ndh = if two_sided { ndh.abs() } else { ndh.max(0.0) };
-                    direct += l.color * (m.specular * ndh.powf(m.shininess));
+                    direct += l.color * (m.specular * m.highlight(ndh));
                 }
             }
             None => direct += base * l.color * m.diffuse,
@@ -55,6 +59,19 @@ pub(crate) fn shade(
         c += direct;
     }
     c
+}
+
+impl MaterialInfo {
+    /// The specular highlight `x^shininess` for `x` in [0, 1]: by repeated
+    /// multiplication when the exponent is a whole number (the usual case, and several
+    /// times cheaper than `powf`).
+    #[inline]
+    pub fn highlight(&self, x: f32) -> f32 {
+        match self.whole_shininess {
+            Some(n) => x.powi(n),
+            None => x.powf(self.shininess),
+        }
+    }
 }
 
 impl PreparedLight {

@@ -891,26 +891,34 @@ impl Tracer<'_> {
         let step = self.ps.step;
         self.cuts_to(a.t);
         let stop = self.next_hit().min(self.next_cut_change());
+        let (lo, hi) = self.blk.plan.slab(self.blk.j);
+        // The previous and the next sample alternate between two slots (no copy per
+        // sample); `prev` is the one holding the previous.
+        let mut slots = [*a, *a];
+        let mut prev = 0;
         while !self.done() && self.cur.k_next <= self.cur.k_end {
             let t = self.cur.k_next * step;
             if t > stop {
-                return;
+                break;
             }
             let q = self.q0 + self.dq * t;
-            if !self.blk.plan.owns(self.blk.j, q.z) || self.empty_cell(q).is_some() {
-                return;
+            if !(lo <= q.z && q.z < hi) || self.empty_cell(q).is_some() {
+                break;
             }
             let (value, g) = vol.value_gradient(p, q);
             let cell = vol.cell_at(w, q, value);
             if cell != a.cell {
-                return;
+                break;
             }
             self.counters.volume_samples += 1;
-            let mut b = self.finish_sample(t, q, value, cell, Some(g));
-            self.interval(a, &mut b);
-            *a = b;
+            let [s0, s1] = &mut slots;
+            let (pa, pb) = if prev == 0 { (s0, s1) } else { (s1, s0) };
+            *pb = self.finish_sample(t, q, value, cell, Some(g));
+            self.interval(pa, pb);
+            prev ^= 1;
             self.cur.k_next += 1.0;
         }
+        *a = slots[prev];
     }
 
     /// Integrate between samples `a` and `b` of one cell with nothing in between.
