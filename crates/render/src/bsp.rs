@@ -56,6 +56,9 @@ pub(crate) struct Bsp {
     /// or `u32::MAX`. The per-sample question "is this sample's cell empty?" is one read
     /// here; the tree's leaves give the rectangles that samples are skipped across.
     uniform: Vec<u32>,
+    /// Per 2-D cell: the node index of the leaf holding it (a point's leaf is one read,
+    /// not a descent, each time a ray starts skipping).
+    leaf_of: Vec<u32>,
 }
 
 /// The geometric objects attached to a block's BSP leaves (the paper's object lists,
@@ -141,6 +144,7 @@ impl Bsp {
             cells: [cx, cy],
             leaves: 0,
             uniform: Vec::new(),
+            leaf_of: Vec::new(),
         };
         t.split(
             &uniform,
@@ -153,6 +157,16 @@ impl Bsp {
             0,
         );
         t.uniform = uniform;
+        let mut leaf_of = vec![0u32; t.uniform.len()];
+        for (i, n) in t.nodes.iter().enumerate() {
+            if let Node::Leaf { rect, .. } = n {
+                for y in rect.y0..rect.y1 {
+                    let row = (y * cx) as usize;
+                    leaf_of[row + rect.x0 as usize..row + rect.x1 as usize].fill(i as u32);
+                }
+            }
+        }
+        t.leaf_of = leaf_of;
         t
     }
 
@@ -235,20 +249,10 @@ impl Bsp {
     /// cell.
     #[inline]
     pub fn leaf(&self, qx: f32, qy: f32, dims: [usize; 3]) -> (Rect, Option<u32>) {
-        let c = [cell_of(qx, dims[0]), cell_of(qy, dims[1])];
-        let mut i = 0u32;
-        loop {
-            match self.nodes[i as usize] {
-                Node::Leaf { rect, empty, .. } => return (rect, empty),
-                Node::Split {
-                    axis,
-                    at,
-                    left,
-                    right,
-                } => {
-                    i = if c[axis as usize] < at { left } else { right };
-                }
-            }
+        let (x, y) = (cell_of(qx, dims[0]), cell_of(qy, dims[1]));
+        match self.nodes[self.leaf_of[(x + y * self.cells[0]) as usize] as usize] {
+            Node::Leaf { rect, empty, .. } => (rect, empty),
+            Node::Split { .. } => unreachable!("leaf_of names leaves only"),
         }
     }
 
@@ -345,7 +349,7 @@ impl Bsp {
 
     /// Memory held by the tree.
     pub fn bytes(&self) -> u64 {
-        (self.nodes.len() * std::mem::size_of::<Node>() + self.uniform.len() * 4) as u64
+        (self.nodes.len() * std::mem::size_of::<Node>() + self.uniform.len() * 8) as u64
     }
 }
 

@@ -664,6 +664,26 @@ impl Tracer<'_> {
         cell: u32,
         packed_g: Option<Vec3>,
     ) -> Sample {
+        let mut s = Sample {
+            t,
+            q,
+            value,
+            valued: true,
+            cell,
+            color: None,
+            normal: None,
+            emph: None,
+            tf: None,
+        };
+        self.finish_into(&mut s, packed_g);
+        s
+    }
+
+    /// [`Self::finish_sample`] in place: fill in `s`'s normal, emphasis and
+    /// transfer-function values from its value and cell (no copy of the sample).
+    #[inline]
+    fn finish_into(&self, s: &mut Sample, packed_g: Option<Vec3>) {
+        let (q, value, cell) = (s.q, s.value, s.cell);
         let vol = self.vol.expect("sampling needs a volume");
         let ci = vol.cell(cell);
         let visible = ci.sigma > 0.0;
@@ -688,17 +708,10 @@ impl Tracer<'_> {
             Some(t) if visible => Some(t.lookup(value)),
             _ => None,
         };
-        Sample {
-            t,
-            q,
-            value,
-            valued: true,
-            cell,
-            color: None,
-            normal,
-            emph,
-            tf,
-        }
+        s.color = None;
+        s.normal = normal;
+        s.emph = emph;
+        s.tf = tf;
     }
 
     /// Composite the surface crossings before `t_lim` (in order). `all_known` says the
@@ -913,7 +926,8 @@ impl Tracer<'_> {
             self.counters.volume_samples += 1;
             let [s0, s1] = &mut slots;
             let (pa, pb) = if prev == 0 { (s0, s1) } else { (s1, s0) };
-            *pb = self.finish_sample(t, q, value, cell, Some(g));
+            (pb.t, pb.q, pb.value, pb.valued, pb.cell) = (t, q, value, true, cell);
+            self.finish_into(pb, Some(g));
             self.interval(pa, pb);
             prev ^= 1;
             self.cur.k_next += 1.0;
