@@ -23,6 +23,10 @@ camera(#{ from: [90, -492, 90], at: [90, 108, 90], up: [0, 0, 1], fov: 30 });
 light(#{ headlight: true, intensity: 1.0 });
 image(#{ width: 512, height: 512, background: [0, 0, 0] });
 set("step", 0.5);
+// Early ray termination as VTK's fixed-point mapper has it: a ray stops once its
+// remaining transmittance falls below 255/32768 (VTKKWRCHelper's 0xff in 15-bit
+// fixed point). Brewster's default is 1/512.
+set("min_transmittance", 255.0 / 32768.0);
 // VTK writes its framebuffer as it is: compare in linear values.
 set("encoding", "linear");
 render("bench-head");

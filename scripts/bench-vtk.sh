@@ -40,8 +40,12 @@ for r in $(seq 1 "$RUNS"); do
     e=$(now); echo "$s $e" > "$T/brewster-$r.process"
     "$B" render "$REPEAT" --out-dir "$T/rep" --stats-json "$T/rep-$r.json" 2>/dev/null
 done
-# Brewster's converged reference: fine step, cubic reconstruction and gradient, 4×4 rays.
-"$B" render scenes/bench-head.rhai -o "$T/reference.png" --step 0.125 --interpolation cubic \
+# Brewster's converged reference: fine step, cubic reconstruction and gradient, 4×4 rays,
+# rays followed until almost nothing is left of them.
+REFERENCE=scenes/.bench-head-reference.rhai
+trap 'rm -rf "$T" "$REPEAT" "$REFERENCE"' EXIT
+sed 's/^set("min_transmittance", .*/set("min_transmittance", 1e-5);/' scenes/bench-head.rhai > "$REFERENCE"
+"$B" render "$REFERENCE" -o "$T/reference.png" --step 0.125 --interpolation cubic \
     --gradient cubic --antialias subsample:4 2>/dev/null
 C=target/release/compare
 "$C" "$T/brewster.png" "$T/vtk.png" > "$T/ssim.json"
