@@ -1108,36 +1108,32 @@ pub(crate) fn scan_data(
             stats.blocks_loaded += 1;
             let bsp = match (vol, window) {
                 (Some(v), Some(w)) if sp.bsp => {
-                    let tree = match &blocks.trees[j] {
-                        Some(t) => t.clone(),
-                        None => {
+                    let tree = keep(
+                        &mut blocks.trees[j],
+                        &mut blocks.bytes,
+                        blocks.limit,
+                        Bsp::bytes,
+                        || {
                             let _s = info_span!("create_bsp_tree", block = j).entered();
-                            let t = Arc::new(Bsp::build(v, w, plan.planes[j], plan.planes[j + 1]));
-                            if blocks.bytes + t.bytes() <= blocks.limit {
-                                blocks.bytes += t.bytes();
-                                blocks.trees[j] = Some(t.clone());
-                            }
-                            t
-                        }
-                    };
+                            Bsp::build(v, w, plan.planes[j], plan.planes[j + 1])
+                        },
+                    );
                     stats.bsp_nodes += tree.len() as u64;
                     Some(tree)
                 }
                 _ => None,
             };
             let packed = match (vol, window) {
-                (Some(v), Some(w)) if v.packable(ps.gradient) => Some(match &blocks.packs[j] {
-                    Some(p) => p.clone(),
-                    None => {
+                (Some(v), Some(w)) if v.packable(ps.gradient) => Some(keep(
+                    &mut blocks.packs[j],
+                    &mut blocks.bytes,
+                    blocks.limit,
+                    Packed::bytes,
+                    || {
                         let _s = info_span!("pack_voxels", block = j).entered();
-                        let p = Arc::new(Packed::build(v, w, plan.planes[j], plan.planes[j + 1]));
-                        if blocks.bytes + p.bytes() <= blocks.limit {
-                            blocks.bytes += p.bytes();
-                            blocks.packs[j] = Some(p.clone());
-                        }
-                        p
-                    }
-                }),
+                        Packed::build(v, w, plan.planes[j], plan.planes[j + 1])
+                    },
+                )),
                 _ => None,
             };
             let fp = &footprints[j].all;
@@ -1216,6 +1212,26 @@ impl Samples {
             self.cost.push(work);
         }
     }
+}
+
+/// A block's cached product in `slot`, or `build` it and keep it there while the cache's
+/// `bytes` stay within `limit` (beyond it the product is built, used and dropped).
+fn keep<T>(
+    slot: &mut Option<Arc<T>>,
+    bytes: &mut u64,
+    limit: u64,
+    size: impl Fn(&T) -> u64,
+    build: impl FnOnce() -> T,
+) -> Arc<T> {
+    if let Some(t) = slot {
+        return t.clone();
+    }
+    let t = Arc::new(build());
+    if *bytes + size(&t) <= limit {
+        *bytes += size(&t);
+        *slot = Some(t.clone());
+    }
+    t
 }
 
 /// Buckets with more objects than this use the BSP's object lists.

@@ -964,11 +964,7 @@ impl Tracer<'_> {
         let mut xi = 0;
         loop {
             let t_mat = xs.get(xi).map_or(f32::INFINITY, |x| x.0);
-            let t_hit = self
-                .cur
-                .hits
-                .get(self.cur.hi)
-                .map_or(f32::INFINITY, |h| h.t);
+            let t_hit = self.next_hit();
             let t_next = t_mat.min(t_hit).min(self.next_cut_change()).min(tb).max(t);
             if t_next > t {
                 self.segment(t, t_next, cell, a, b);
