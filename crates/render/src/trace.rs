@@ -557,26 +557,8 @@ impl Tracer<'_> {
             let q = self.q0 + self.dq * (k * step);
             self.blk.plan.owns(self.blk.j, q.z) && rect.contains(q.x, q.y, dims)
         };
-        let (first, end) = (self.cur.k_next, self.cur.k_end);
-        let (mut lo, mut d) = (first, 1.0f32);
-        // Gallop: lo is inside; find hi outside (or past the end).
-        let hi = loop {
-            let probe = lo + d;
-            if probe > end || !inside(probe) {
-                break probe.min(end + 1.0);
-            }
-            lo = probe;
-            d *= 2.0;
-        };
-        let mut hi = hi;
-        while hi - lo > 1.0 {
-            let mid = (lo + ((hi - lo) * 0.5).floor()).max(lo + 1.0);
-            if inside(mid) {
-                lo = mid;
-            } else {
-                hi = mid;
-            }
-        }
+        let first = self.cur.k_next;
+        let lo = last_inside(first, self.cur.k_end, inside);
         let t_last = lo * step;
         self.hits_before(t_last, true);
         self.counters.samples_skipped += (lo - first + 1.0) as u64;
@@ -905,6 +887,25 @@ impl Tracer<'_> {
         self.cuts_to(a.t);
         let stop = self.next_hit().min(self.next_cut_change());
         let (lo, hi) = self.blk.plan.slab(self.blk.j);
+        if self.cut_away() {
+            // Cutting objects remove every material here until the next cut boundary:
+            // no sample before it can change the pixel. Jump to the last one (in this
+            // block, before the boundary or a surface) and take it as the previous sample,
+            // exactly as stepping through would have left it.
+            let owned = |k: f32| {
+                let (t, qz) = (k * step, self.q0.z + self.dq.z * (k * step));
+                t <= stop && lo <= qz && qz < hi
+            };
+            let first = self.cur.k_next;
+            if first <= self.cur.k_end && owned(first) {
+                let last = last_inside(first, self.cur.k_end, owned);
+                self.counters.samples_skipped += (last - first) as u64;
+                let t = last * step;
+                *a = self.sample(t, self.q0 + self.dq * t);
+                self.cur.k_next = last + 1.0;
+            }
+            return;
+        }
         // The previous and the next sample alternate between two slots (no copy per
         // sample); `prev` is the one holding the previous.
         let mut slots = [*a, *a];
@@ -933,6 +934,19 @@ impl Tracer<'_> {
             self.cur.k_next += 1.0;
         }
         *a = slots[prev];
+    }
+
+    /// True when the cutting objects in force allow none of the volume's visible
+    /// materials (inside a clip plane's removed half-space).
+    #[inline]
+    fn cut_away(&self) -> bool {
+        let mask = self.mask();
+        mask != 0
+            && self.vol.is_some_and(|v| {
+                !v.cells
+                    .iter()
+                    .any(|c| c.sigma > 0.0 && self.ps.allowed(c.material, mask, 0))
+            })
     }
 
     /// Integrate between samples `a` and `b` of one cell with nothing in between.
@@ -1065,6 +1079,31 @@ impl Tracer<'_> {
         };
         self.absorb(c, sigma, alpha, t0, t1);
     }
+}
+
+/// The last sample index from `first` (which is inside) up to `end` for which `inside`
+/// holds, where `inside` is monotone (true, then false): by galloping, then bisection.
+#[inline]
+fn last_inside(first: f32, end: f32, inside: impl Fn(f32) -> bool) -> f32 {
+    let (mut lo, mut d) = (first, 1.0f32);
+    // Gallop: lo is inside; find hi outside (or past the end).
+    let mut hi = loop {
+        let probe = lo + d;
+        if probe > end || !inside(probe) {
+            break probe.min(end + 1.0);
+        }
+        lo = probe;
+        d *= 2.0;
+    };
+    while hi - lo > 1.0 {
+        let mid = (lo + ((hi - lo) * 0.5).floor()).max(lo + 1.0);
+        if inside(mid) {
+            lo = mid;
+        } else {
+            hi = mid;
+        }
+    }
+    lo
 }
 
 /// `a + (b − a) · u` where both are known, else whichever is.

@@ -763,16 +763,28 @@ fn a_transfer_function_slab_behind_a_clip_plane_is_beer_lambert() {
     s.settings.width = 9;
     s.settings.height = 9;
     s.settings.min_transmittance = 0.0;
-    let f = Renderer::new(1).unwrap().render(&s, "tf").unwrap();
-    let c = 40;
-    let sigma = -(0.7f32).ln() / 2.0;
-    let want = (-sigma * 30.0).exp();
-    let t = 1.0 - f.alpha[c];
-    assert!((t - want).abs() < 1e-3, "{t} vs {want}");
-    // Emission: the colour times the coverage.
-    let col = f.color[c];
-    assert!(
-        (col.x - f.alpha[c]).abs() < 1e-3 && (col.y - 0.5 * f.alpha[c]).abs() < 1e-3,
-        "{col:?}"
-    );
+    s.settings.step = 0.5;
+    // From −y the ray leaves the kept part into the removed one; from +y it crosses
+    // the removed part first. Either way 30 units count, and the samples in the removed
+    // part are skipped, not read (the volume is 40 units deep: 80 samples per ray).
+    for from in [Vec3::new(0.0, -100.0, 0.0), Vec3::new(0.0, 100.0, 0.0)] {
+        s.camera.from = from;
+        let f = Renderer::new(1).unwrap().render(&s, "tf").unwrap();
+        let c = 40;
+        let sigma = -(0.7f32).ln() / 2.0;
+        let want = (-sigma * 30.0).exp();
+        let t = 1.0 - f.alpha[c];
+        assert!((t - want).abs() < 1e-3, "from {from}: {t} vs {want}");
+        // Emission: the colour times the coverage.
+        let col = f.color[c];
+        assert!(
+            (col.x - f.alpha[c]).abs() < 1e-3 && (col.y - 0.5 * f.alpha[c]).abs() < 1e-3,
+            "{col:?}"
+        );
+        let per_ray = f.stats.volume_samples as f32 / f.stats.rays as f32;
+        assert!(
+            per_ray < 30.0 / 0.5 + 4.0,
+            "from {from}: {per_ray} samples read per ray"
+        );
+    }
 }
