@@ -1050,7 +1050,7 @@ pub(crate) fn scan_data(
             rows.push(ZRow {
                 y,
                 xs,
-                cur: vec![Cursor::default(); n],
+                cur: Vec::new(),
             });
             y += 1;
         }
@@ -1067,6 +1067,8 @@ pub(crate) fn scan_data(
         let missed: usize = rows
             .par_iter_mut()
             .map(|row| {
+                // The row's cursors, made here: in parallel, not in the pass's set-up.
+                row.cur = vec![Cursor::default(); row.xs.len() * per];
                 let mut n = 0;
                 for (i, &x) in row.xs.iter().enumerate() {
                     for k in 0..per {
@@ -1162,8 +1164,14 @@ pub(crate) fn scan_data(
             left = z_buffer_terminated(left, c.ended);
             counters = counters + c;
         }
-        for row in &mut rows {
-            out.take_row(row, ps);
+        // Each row's results are resolved (and its cursors freed) in parallel, then
+        // appended in row order.
+        let per_row: Vec<RowResults> = rows
+            .par_iter_mut()
+            .map(|row| RowResults::of(row, ps, per))
+            .collect();
+        for (row, r) in rows.iter().zip(per_row) {
+            out.take_row(row, r);
         }
     }
     stats.stage("hybrid_scanning", StageState::Ran);
@@ -1187,30 +1195,66 @@ pub(crate) fn scan_data(
     Ok(out)
 }
 
-impl Samples {
-    /// Move a finished z-buffer row's results into the scan's output.
-    fn take_row(&mut self, row: &mut ZRow, ps: &PreparedScene) {
-        let per = self.per;
-        let r = self.region;
-        for (i, &x) in row.xs.iter().enumerate() {
-            let p = ((row.y - r.y0) * r.width() + (x - r.x0)) as usize;
-            let first = self.color.len();
-            self.slot[p] = (first / per) as u32;
+/// One finished z-buffer row's results, per ray: colour over the background, coverage,
+/// depth; per pixel: work; in probe mode the rays' compressed transmittance functions
+/// (`ends`: where each ray's knots end).
+struct RowResults {
+    color: Vec<brewster_math::Vec3>,
+    alpha: Vec<f32>,
+    depth: Vec<f32>,
+    cost: Vec<u32>,
+    knots: Vec<crate::shadow::Knot>,
+    ends: Vec<u32>,
+}
+
+impl RowResults {
+    /// Resolve `row`'s cursors (`per` rays per pixel), freeing them.
+    fn of(row: &mut ZRow, ps: &PreparedScene, per: usize) -> RowResults {
+        let n = row.cur.len();
+        let mut r = RowResults {
+            color: Vec::with_capacity(n),
+            alpha: Vec::with_capacity(n),
+            depth: Vec::with_capacity(n),
+            cost: Vec::with_capacity(row.xs.len()),
+            knots: Vec::new(),
+            ends: Vec::new(),
+        };
+        for pixel in row.cur.chunks_mut(per.max(1)) {
             let mut work = 0u32;
-            for c in &mut row.cur[i * per..(i + 1) * per] {
-                self.color.push(c.entry.resolve(ps.background));
-                self.alpha.push(1.0 - c.entry.transmittance);
-                self.depth.push(c.entry.depth);
+            for c in pixel {
+                r.color.push(c.entry.resolve(ps.background));
+                r.alpha.push(1.0 - c.entry.transmittance);
+                r.depth.push(c.entry.depth);
                 work = work.saturating_add(c.work);
                 if let Some(b) = ps.probe {
                     b.finish(&mut c.deep, c.entry.transmittance);
-                    compress(&c.deep, COMPRESSION_TOLERANCE, &mut self.deep_knots);
-                    self.deep_offsets.push(self.deep_knots.len() as u32);
-                    c.deep = Vec::new();
+                    compress(&c.deep, COMPRESSION_TOLERANCE, &mut r.knots);
+                    r.ends.push(r.knots.len() as u32);
                 }
             }
-            self.cost.push(work);
+            r.cost.push(work);
         }
+        row.cur = Vec::new();
+        r
+    }
+}
+
+impl Samples {
+    /// Append a finished z-buffer row's results to the scan's output.
+    fn take_row(&mut self, row: &ZRow, r: RowResults) {
+        let per = self.per;
+        let reg = self.region;
+        for (i, &x) in row.xs.iter().enumerate() {
+            let p = ((row.y - reg.y0) * reg.width() + (x - reg.x0)) as usize;
+            self.slot[p] = ((self.color.len() + i * per) / per) as u32;
+        }
+        let base = self.deep_knots.len() as u32;
+        self.deep_offsets.extend(r.ends.iter().map(|e| base + e));
+        self.deep_knots.extend_from_slice(&r.knots);
+        self.color.extend_from_slice(&r.color);
+        self.alpha.extend_from_slice(&r.alpha);
+        self.depth.extend_from_slice(&r.depth);
+        self.cost.extend_from_slice(&r.cost);
     }
 }
 
