@@ -80,6 +80,11 @@ pub(crate) struct BlockCache {
     limit: u64,
 }
 
+/// What the block cache may hold without a memory budget: BSP trees are small, but packed
+/// voxels take 16 bytes per voxel (2.1 GB for a 512³ CT), so beyond this they are built
+/// per frame, block by block, and dropped (a 1024³ volume would otherwise need 17 GB).
+const IN_CORE_CACHE_BYTES: u64 = 4 << 30;
+
 /// Bytes one pixel's z-buffer entry costs, with room for a few surface crossings.
 const CURSOR_BYTES: u64 = std::mem::size_of::<Cursor>() as u64 + 64;
 
@@ -89,6 +94,9 @@ pub(crate) struct ScanPlan {
     in_core: bool,
     rows_per_pass: u32,
     bsp: bool,
+    /// Blocks carry packed voxels (when the reconstruction allows them and the memory
+    /// budget leaves room for them).
+    pack: bool,
 }
 
 impl Renderer {
@@ -196,7 +204,7 @@ impl Renderer {
                 bytes: 0,
                 limit: match (sp.in_core, self.options.memory_budget) {
                     (false, Some(b)) => b / 8,
-                    _ => u64::MAX,
+                    _ => IN_CORE_CACHE_BYTES,
                 },
             };
         }
@@ -372,6 +380,7 @@ fn scan_plan(
             in_core: false,
             rows_per_pass: o.pass_rows.unwrap_or(h).clamp(1, h),
             bsp: false,
+            pack: false,
         });
     };
     let nz = v.info.dims[2];
@@ -381,13 +390,21 @@ fn scan_plan(
         1
     };
     // Float voxels per layer, and the packed copy (value and differences) of the
-    // blocks in use.
-    let packed = if v.packable(scene.settings.gradient) {
-        std::mem::size_of::<brewster_math::Vec4>()
-    } else {
-        0
-    };
-    let slice_bytes = (v.info.slice_len() * (4 * layers + packed)) as u64;
+    // blocks in use — unless a budget would then hold fewer than 8 slices: packing is a
+    // speed-up, not worth thin blocks (the image is the same either way).
+    let floats = (v.info.slice_len() * 4 * layers) as u64;
+    let packed = (v.info.slice_len() * std::mem::size_of::<brewster_math::Vec4>()) as u64;
+    // And only when the whole volume's packed blocks can stay in the block cache:
+    // packing costs about what 1/8 of its voxels' samples save, so blocks packed anew
+    // every frame (a 1024³ volume: 17 GB of them) would cost more than they save.
+    let cache = o
+        .memory_budget
+        .map_or(IN_CORE_CACHE_BYTES, |b| (b / 8).min(IN_CORE_CACHE_BYTES));
+    let pack = v.packable(scene.settings.gradient)
+        && nz as u64 * packed <= cache
+        && o.memory_budget
+            .is_none_or(|b| b / 2 / (floats + packed) >= 8);
+    let slice_bytes = floats + if pack { packed } else { 0 };
     let zbuffer = w as u64 * h as u64 * CURSOR_BYTES;
     let (gaps, in_core, rows) = match (o.block_slices, o.memory_budget) {
         (Some(n), _) => {
@@ -428,6 +445,7 @@ fn scan_plan(
         in_core,
         rows_per_pass: rows.clamp(1, h),
         bsp: !o.no_bsp,
+        pack,
     })
 }
 
@@ -714,6 +732,7 @@ fn shadow_probe(
         in_core: ctx.sp.in_core,
         rows_per_pass: (budget / per_row).clamp(1, region.height() as u64) as u32,
         bsp: ctx.sp.bsp,
+        pack: ctx.sp.pack,
     };
     let s = scan_data(
         ctx.scene,
@@ -1126,7 +1145,7 @@ pub(crate) fn scan_data(
                 _ => None,
             };
             let packed = match (vol, window) {
-                (Some(v), Some(w)) if v.packable(ps.gradient) => Some(keep(
+                (Some(v), Some(w)) if sp.pack && v.packable(ps.gradient) => Some(keep(
                     &mut blocks.packs[j],
                     &mut blocks.bytes,
                     blocks.limit,
@@ -1138,6 +1157,7 @@ pub(crate) fn scan_data(
                 )),
                 _ => None,
             };
+            stats.blocks_packed += u64::from(packed.is_some());
             let fp = &footprints[j].all;
             stats.footprint_pixels += fp.pixels_in(&pass);
             let lists = match (&bsp, vol) {

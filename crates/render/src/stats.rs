@@ -57,6 +57,8 @@ pub struct FrameStats {
     pub stages: BTreeMap<&'static str, StageState>,
     /// Block visits (a block scanned in one pass counts once).
     pub blocks_loaded: u64,
+    /// Block visits that read packed voxels (value and differences together).
+    pub blocks_packed: u64,
     /// Slices per block (0 without a volume).
     pub block_slices: usize,
     /// Z-buffer passes over the image.
@@ -108,6 +110,7 @@ impl FrameStats {
             geometry_tests: 0,
             stages: STAGES.iter().map(|&s| (s, StageState::Skipped)).collect(),
             blocks_loaded: 0,
+            blocks_packed: 0,
             block_slices: 0,
             passes: 0,
             peak_resident_slices: 0,

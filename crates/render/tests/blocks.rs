@@ -113,12 +113,13 @@ fn a_memory_budget_picks_blocks_and_passes_and_changes_nothing() {
             ..ScanOptions::default()
         },
     ));
-    // 56×68 slices are 15 KiB of floats and 60 KiB packed (value and differences);
-    // 800 KiB holds a few slices and part of the z-buffer.
+    // 56×68 slices are 15 KiB of floats (and 60 KiB more packed: value and
+    // differences). 200 KiB holds a few float slices and part of the z-buffer, too
+    // little to pack blocks; 64 MiB holds the volume and its packed blocks.
     let f = render(
         &s,
         ScanOptions {
-            memory_budget: Some(800 * 1024),
+            memory_budget: Some(200 * 1024),
             ..ScanOptions::default()
         },
     );
@@ -127,6 +128,16 @@ fn a_memory_budget_picks_blocks_and_passes_and_changes_nothing() {
         "the z-buffer does not fit: several passes"
     );
     assert!(f.stats.block_slices < 72, "the volume does not fit: blocks");
+    assert_eq!(f.stats.blocks_packed, 0, "no room to pack");
+    assert!(bits(&f) == reference);
+    let f = render(
+        &s,
+        ScanOptions {
+            memory_budget: Some(64 << 20),
+            ..ScanOptions::default()
+        },
+    );
+    assert!(f.stats.blocks_packed > 0, "room to pack");
     assert!(bits(&f) == reference);
     let tiny = Renderer::new(1)
         .unwrap()
