@@ -55,14 +55,13 @@ impl BlockPlan {
         if qz.is_nan() {
             return j == 0;
         }
-        (j == 0 || self.planes[j] as f32 <= qz)
-            && (j + 1 == self.len() || qz < self.planes[j + 1] as f32)
+        self.slab(j).contains(qz)
     }
 
-    /// Block `j`'s slab in index-space z as `[lo, hi)`: what [`Self::owns`] answers
-    /// for every height but NaN, as two comparisons without lookups.
+    /// Block `j`'s slab in index-space z: what [`Self::owns`] answers for every height
+    /// but NaN, worked out once for a run of samples.
     #[inline]
-    pub fn slab(&self, j: usize) -> (f32, f32) {
+    pub fn slab(&self, j: usize) -> Slab {
         let lo = if j == 0 {
             f32::NEG_INFINITY
         } else {
@@ -73,7 +72,7 @@ impl BlockPlan {
         } else {
             self.planes[j + 1] as f32
         };
-        (lo, hi)
+        Slab { lo, hi }
     }
 
     /// Slices that must be resident to sample anywhere in block `j` with gradients:
@@ -101,6 +100,22 @@ impl BlockPlan {
             z(self.planes[j + 1])
         };
         (lo, hi)
+    }
+}
+
+/// A block's slab in index-space z, `[lo, hi)`; the first block reaches down and the
+/// last up without end.
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct Slab {
+    lo: f32,
+    hi: f32,
+}
+
+impl Slab {
+    /// True when height `qz` (not NaN) lies in the slab.
+    #[inline]
+    pub fn contains(self, qz: f32) -> bool {
+        self.lo <= qz && (qz < self.hi || self.hi == f32::INFINITY)
     }
 }
 

@@ -1145,7 +1145,7 @@ pub(crate) fn scan_data(
                 _ => None,
             };
             let packed = match (vol, window) {
-                (Some(v), Some(w)) if sp.pack && v.packable(ps.gradient) => Some(keep(
+                (Some(v), Some(w)) if sp.pack => Some(keep(
                     &mut blocks.packs[j],
                     &mut blocks.bytes,
                     blocks.limit,

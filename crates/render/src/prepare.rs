@@ -164,10 +164,11 @@ impl PreparedVolume {
                 }
             })
             .collect();
+        let inv_spacing = Vec3::ONE / info.spacing;
         Some(PreparedVolume {
             info,
-            inv_spacing: Vec3::ONE / info.spacing,
-            normal_scale: (Vec3::ONE / info.spacing) / (Vec3::ONE / info.spacing).max_element(),
+            inv_spacing,
+            normal_scale: inv_spacing / inv_spacing.max_element(),
             axes: info.dims.map(crate::sample::Axis::new),
             bounds: info.bounds(),
             class,

@@ -256,13 +256,6 @@ impl PreparedVolume {
         }
     }
 
-    /// The scalar value and classification cell at `q`.
-    #[inline]
-    pub fn value_and_cell(&self, w: &Window, q: Vec3) -> (f32, u32) {
-        let v = self.value(w, q);
-        (v, self.cell_at(w, q, v))
-    }
-
     /// The classification cell at `q`, where the reconstructed value is `v`: the label
     /// volume's nearest label when there is one, else the value's cell.
     #[inline]

@@ -582,11 +582,7 @@ impl Tracer<'_> {
     #[inline]
     fn ensure_value(&mut self, s: &mut Sample) {
         if !s.valued {
-            let vol = self.vol.expect("volume");
-            s.value = match self.blk.packed {
-                Some(p) => vol.value_gradient(p, s.q).0,
-                None => vol.value(self.blk.window.expect("resident slices"), s.q),
-            };
+            s.value = self.read_value(s.q).0;
             s.valued = true;
             self.counters.volume_samples += 1;
         }
@@ -620,18 +616,27 @@ impl Tracer<'_> {
         }
         let vol = self.vol.expect("sampling needs a volume");
         let w = self.blk.window.expect("sampling needs resident slices");
-        let (value, cell, packed_g) = match self.blk.packed {
-            Some(p) => {
-                let (v, g) = vol.value_gradient(p, q);
-                (v, vol.cell_at(w, q, v), Some(g))
-            }
-            None => {
-                let (v, c) = vol.value_and_cell(w, q);
-                (v, c, None)
-            }
-        };
+        let (value, packed_g) = self.read_value(q);
+        let cell = vol.cell_at(w, q, value);
         self.counters.volume_samples += 1;
         self.finish_sample(t, q, value, cell, packed_g)
+    }
+
+    /// The reconstructed value at `q`, with its gradient when the block's packed voxels
+    /// give it for free.
+    #[inline]
+    fn read_value(&self, q: Vec3) -> (f32, Option<Vec3>) {
+        let vol = self.vol.expect("sampling needs a volume");
+        match self.blk.packed {
+            Some(p) => {
+                let (v, g) = vol.value_gradient(p, q);
+                (v, Some(g))
+            }
+            None => (
+                vol.value(self.blk.window.expect("resident slices"), q),
+                None,
+            ),
+        }
     }
 
     /// The sample at `t` (index-space `q`) of reconstructed `value` in `cell`: its
@@ -886,7 +891,7 @@ impl Tracer<'_> {
         let step = self.ps.step;
         self.cuts_to(a.t);
         let stop = self.next_hit().min(self.next_cut_change());
-        let (lo, hi) = self.blk.plan.slab(self.blk.j);
+        let slab = self.blk.plan.slab(self.blk.j);
         if self.cut_away() {
             // Cutting objects remove every material here until the next cut boundary:
             // no sample before it can change the pixel. Jump to the last one (in this
@@ -894,7 +899,7 @@ impl Tracer<'_> {
             // exactly as stepping through would have left it.
             let owned = |k: f32| {
                 let (t, qz) = (k * step, self.q0.z + self.dq.z * (k * step));
-                t <= stop && lo <= qz && qz < hi
+                t <= stop && slab.contains(qz)
             };
             let first = self.cur.k_next;
             if first <= self.cur.k_end && owned(first) {
@@ -916,7 +921,7 @@ impl Tracer<'_> {
                 break;
             }
             let q = self.q0 + self.dq * t;
-            if !(lo <= q.z && q.z < hi) || self.empty_cell(q).is_some() {
+            if !slab.contains(q.z) || self.empty_cell(q).is_some() {
                 break;
             }
             let (value, g) = vol.value_gradient(p, q);
