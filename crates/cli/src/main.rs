@@ -227,6 +227,13 @@ fn main() -> ExitCode {
         )
         .with_writer(std::io::stderr)
         .with_target(false)
+        // BREWSTER_LOG_SPANS=1: each pipeline stage's span reports its time when it
+        // closes (with BREWSTER_LOG=info), for profiling a scene.
+        .with_span_events(if std::env::var_os("BREWSTER_LOG_SPANS").is_some() {
+            tracing_subscriber::fmt::format::FmtSpan::CLOSE
+        } else {
+            tracing_subscriber::fmt::format::FmtSpan::NONE
+        })
         .init();
     let args = match config::expand(std::env::args_os().collect()) {
         Ok(a) => a,

@@ -13,7 +13,7 @@ pub mod hash;
 mod ray;
 
 pub use camera::{CameraDesc, View};
-pub use glam::{Mat3, Mat4, UVec3, Vec2, Vec3, Vec4};
+pub use glam::{Mat3, Mat4, UVec3, Vec2, Vec3, Vec3A, Vec4};
 pub use ray::{Aabb, Ray};
 
 /// Linear interpolation `a + (b − a)·t`.

@@ -117,6 +117,13 @@ impl Slab {
     pub fn contains(self, qz: f32) -> bool {
         self.lo <= qz && (qz < self.hi || self.hi == f32::INFINITY)
     }
+
+    /// The ray parameter at which height `qz0 + dqz · t` leaves the slab (∞ if never):
+    /// where a search for the block's last sample along a ray starts.
+    #[inline]
+    pub fn exit(self, qz0: f32, dqz: f32) -> f32 {
+        crate::bsp::exit_1d(self.lo, self.hi, qz0, dqz)
+    }
 }
 
 /// Loading_Direction: the order in which blocks are visited, from the camera outwards:

@@ -353,7 +353,43 @@ impl Bsp {
     }
 }
 
+/// The ray parameter at which `q0 + dq · t` leaves `[lo, hi)` going forwards (∞ when it
+/// never does).
+#[inline]
+pub(crate) fn exit_1d(lo: f32, hi: f32, q0: f32, dq: f32) -> f32 {
+    let bound = if dq > 0.0 {
+        hi
+    } else if dq < 0.0 {
+        lo
+    } else {
+        return f32::INFINITY;
+    };
+    if bound.is_finite() {
+        (bound - q0) / dq
+    } else {
+        f32::INFINITY
+    }
+}
+
 impl Rect {
+    /// The ray parameter at which index-space `q0 + dq · t` leaves this rectangle's cells
+    /// (∞ if never; the outermost cells reach to infinity, as [`cell_of`] clamps).
+    #[inline]
+    pub fn exit(&self, q0: [f32; 2], dq: [f32; 2], dims: [usize; 3]) -> f32 {
+        let axis = |c0: u32, c1: u32, n: usize, q0: f32, dq: f32| {
+            let last = (n as i32 - 1).max(1) as u32;
+            let lo = if c0 == 0 {
+                f32::NEG_INFINITY
+            } else {
+                c0 as f32
+            };
+            let hi = if c1 >= last { f32::INFINITY } else { c1 as f32 };
+            exit_1d(lo, hi, q0, dq)
+        };
+        axis(self.x0, self.x1, dims[0], q0[0], dq[0])
+            .min(axis(self.y0, self.y1, dims[1], q0[1], dq[1]))
+    }
+
     /// True when index-space `(qx, qy)` falls into this rectangle's cells.
     #[inline]
     pub fn contains(&self, qx: f32, qy: f32, dims: [usize; 3]) -> bool {

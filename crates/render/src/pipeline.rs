@@ -78,6 +78,10 @@ pub(crate) struct BlockCache {
     /// when streaming; trees beyond it are built, used and dropped).
     bytes: u64,
     limit: u64,
+    /// Z-buffer rows' cursor vectors, kept from pass to pass and frame to frame: a
+    /// 512² frame's cursors are 75 MB, which allocated afresh each frame cost as much in
+    /// page faults as a tenth of the scan.
+    cursors: Vec<Vec<Cursor>>,
 }
 
 /// What the block cache may hold without a memory budget: BSP trees are small, but packed
@@ -206,6 +210,7 @@ impl Renderer {
                     (false, Some(b)) => b / 8,
                     _ => IN_CORE_CACHE_BYTES,
                 },
+                cursors: std::mem::take(&mut blocks.cursors),
             };
         }
         let shadows = &mut self.shadows;
@@ -1069,7 +1074,7 @@ pub(crate) fn scan_data(
             rows.push(ZRow {
                 y,
                 xs,
-                cur: Vec::new(),
+                cur: blocks.cursors.pop().unwrap_or_default(),
             });
             y += 1;
         }
@@ -1087,7 +1092,8 @@ pub(crate) fn scan_data(
             .par_iter_mut()
             .map(|row| {
                 // The row's cursors, made here: in parallel, not in the pass's set-up.
-                row.cur = vec![Cursor::default(); row.xs.len() * per];
+                row.cur.clear();
+                row.cur.resize(row.xs.len() * per, Cursor::default());
                 let mut n = 0;
                 for (i, &x) in row.xs.iter().enumerate() {
                     for k in 0..per {
@@ -1179,6 +1185,7 @@ pub(crate) fn scan_data(
                 lists: lists.as_ref(),
                 surfaces: &buckets.surfaces[j],
                 cuts: &buckets.cuts[j],
+                lean: ps.lean(),
             };
             let c = hybrid_scanning(&blk, &footprints[j], view, &scan.pattern, &mut rows);
             left = z_buffer_terminated(left, c.ended);
@@ -1193,6 +1200,7 @@ pub(crate) fn scan_data(
         for (row, r) in rows.iter().zip(per_row) {
             out.take_row(row, r);
         }
+        blocks.cursors.extend(rows.into_iter().map(|r| r.cur));
     }
     stats.stage("hybrid_scanning", StageState::Ran);
     stats.stage("z_buffer_terminated", StageState::Ran);
@@ -1254,7 +1262,8 @@ impl RowResults {
             }
             r.cost.push(work);
         }
-        row.cur = Vec::new();
+        // Emptied (what the cursors hold is freed), kept for the next pass.
+        row.cur.clear();
         r
     }
 }

@@ -280,6 +280,18 @@ pub(crate) struct PreparedScene {
     pub exact: Option<Arc<ExactShadows>>,
 }
 
+impl PreparedScene {
+    /// True when a volume sample's colour is its shading under unshadowed lights and
+    /// nothing else — no shadows, depth cueing, boundary emphasis or shadow probe: the
+    /// case the trace's lean sample loop handles.
+    pub fn lean(&self) -> bool {
+        self.depth_cue.is_none()
+            && self.boundary.is_none()
+            && self.probe.is_none()
+            && self.lights.iter().all(|l| !l.casts_shadows())
+    }
+}
+
 /// A mask of the lowest `n` bits (all 64 for `n ≥ 64`).
 fn low_bits(n: usize) -> u64 {
     if n >= 64 {

@@ -7,7 +7,7 @@
 
 use crate::blocks::Window;
 use crate::prepare::PreparedVolume;
-use brewster_math::{Vec3, Vec4};
+use brewster_math::{Vec3, Vec3A, Vec4};
 use brewster_scene::{Gradient, Interpolation};
 use rayon::prelude::*;
 
@@ -169,6 +169,13 @@ impl PreparedVolume {
     /// [`Self::gradient`] with [`Gradient::Central`].
     #[inline(always)]
     pub fn value_gradient(&self, p: &Packed, q: Vec3) -> (f32, Vec3) {
+        let (v, g) = self.value_gradient_a(p, q);
+        (v, g.into())
+    }
+
+    /// [`Self::value_gradient`] with the gradient in a SIMD vector (the lean loop's).
+    #[inline(always)]
+    pub fn value_gradient_a(&self, p: &Packed, q: Vec3) -> (f32, Vec3A) {
         let [nx, ny, _] = self.info.dims;
         let [ax, ay, az] = self.axes;
         let (x0, x1, fx) = ax.at(q.x);
@@ -186,7 +193,7 @@ impl PreparedVolume {
         let c0 = l(c00, c10, fy);
         let c1 = l(c01, c11, fy);
         let r = l(c0, c1, fz);
-        (r.x, Vec3::new(r.y, r.z, r.w) * 0.5)
+        (r.x, Vec3A::new(r.y, r.z, r.w) * 0.5)
     }
 
     /// True when [`Packed`] blocks reproduce this volume's reconstruction and gradient

@@ -3,7 +3,7 @@
 //! by its visibility (shadows, from Shadow_Calculation's maps or exact rays).
 
 use crate::prepare::{LightDir, MaterialInfo, PreparedLight};
-use brewster_math::Vec3;
+use brewster_math::{Vec3, Vec3A};
 
 /// Gradient magnitudes below this (per world unit) give no usable normal.
 const MIN_GRADIENT: f32 = 1e-6;
@@ -24,53 +24,142 @@ pub(crate) fn shade(
     two_sided: bool,
     visibility: impl Fn(&PreparedLight, Vec3) -> f32,
 ) -> Vec3 {
+    let [c] = shade_lanes(
+        m,
+        [base.into()],
+        [n.unwrap_or(Vec3::ZERO).into()],
+        [n.is_some()],
+        view_dir,
+        |_| p,
+        lights,
+        two_sided,
+        |_, l, d| visibility(l, d),
+    );
+    c.into()
+}
+
+/// [`shade`] for `L` samples at once (the trace's lean loop shades four consecutive
+/// volume samples together): each lane goes through exactly the operations the
+/// one-sample case does (glam's `Vec3A` computes lane by lane what `Vec3` does, dot
+/// products in the same order), so every lane has the bits [`shade`] gives it, and the
+/// lanes' independent work sits side by side for the processor to overlap. Lane `i`
+/// has albedo `base[i]` and, where `has_n[i]`, unit normal `n[i]`; `p(i)` is its
+/// position (asked only for point lights and shadows), `visibility(i, light,
+/// towards_light)` as in [`shade`].
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+pub(crate) fn shade_lanes<const L: usize>(
+    m: &MaterialInfo,
+    base: [Vec3A; L],
+    n: [Vec3A; L],
+    has_n: [bool; L],
+    view_dir: Vec3,
+    p: impl Fn(usize) -> Vec3,
+    lights: &[PreparedLight],
+    two_sided: bool,
+    visibility: impl Fn(usize, &PreparedLight, Vec3) -> f32,
+) -> [Vec3A; L] {
     if !m.phong {
         return base;
     }
     let to_eye = -view_dir;
-    let mut c = base * m.ambient;
+    let to_eye_a = Vec3A::from(to_eye);
+    let mut c = base;
+    for c in &mut c {
+        *c *= m.ambient;
+    }
     for l in lights {
-        let ldir = l.towards(p, to_eye);
-        let mut direct = Vec3::ZERO;
-        match n {
-            Some(n) => {
-                let ndl = n.dot(ldir);
+        let color = Vec3A::from(l.color);
+        let mut ldir = [to_eye_a; L];
+        if let LightDir::Point(_) = l.dir {
+            for (i, d) in ldir.iter_mut().enumerate() {
+                *d = l.towards(p(i), to_eye).into();
+            }
+        } else {
+            ldir = [l.towards(Vec3::ZERO, to_eye).into(); L];
+        }
+        let mut direct = [Vec3A::ZERO; L];
+        // A lane the light does not reach (facing away) takes nothing from it.
+        let mut on = [true; L];
+        let mut ndh = [0.0f32; L];
+        for i in 0..L {
+            if has_n[i] {
+                let ndl = n[i].dot(ldir[i]);
                 let ndl = if two_sided { ndl.abs() } else { ndl.max(0.0) };
                 if ndl <= 0.0 {
+                    on[i] = false;
                     continue;
                 }
-                direct += base * l.color * (m.diffuse * ndl);
-                if m.specular > 0.0 {
-                    let h = match l.dir {
-                        // The half vector of a headlight is the view direction itself.
-                        LightDir::Head => to_eye,
-                        _ => (ldir + to_eye).normalize_or_zero(),
-                    };
-                    let ndh = n.dot(h);
-                    let ndh = if two_sided { ndh.abs() } else { ndh.max(0.0) };
-                    direct += l.color * (m.specular * m.highlight(ndh));
+                direct[i] += base[i] * color * (m.diffuse * ndl);
+                let h = match l.dir {
+                    // The half vector of a headlight is the view direction itself.
+                    LightDir::Head => to_eye_a,
+                    _ => (ldir[i] + to_eye_a).normalize_or_zero(),
+                };
+                let d = n[i].dot(h);
+                ndh[i] = if two_sided { d.abs() } else { d.max(0.0) };
+            } else {
+                direct[i] += base[i] * color * m.diffuse;
+            }
+        }
+        if m.specular > 0.0 {
+            let hl = m.highlight(ndh);
+            for i in 0..L {
+                if on[i] && has_n[i] {
+                    direct[i] += color * (m.specular * hl[i]);
                 }
             }
-            None => direct += base * l.color * m.diffuse,
         }
-        if l.casts_shadows() {
-            direct *= visibility(l, ldir);
+        for i in 0..L {
+            if on[i] {
+                if l.casts_shadows() {
+                    direct[i] *= visibility(i, l, ldir[i].into());
+                }
+                c[i] += direct[i];
+            }
         }
-        c += direct;
     }
     c
 }
 
 impl MaterialInfo {
-    /// The specular highlight `x^shininess` for `x` in [0, 1]: by repeated
+    /// The specular highlight `x^shininess` for each `x` in [0, 1]: by repeated
     /// multiplication when the exponent is a whole number (the usual case, and several
     /// times cheaper than `powf`).
-    #[inline]
-    pub fn highlight(&self, x: f32) -> f32 {
+    #[inline(always)]
+    pub fn highlight<const L: usize>(&self, x: [f32; L]) -> [f32; L] {
         match self.whole_shininess {
-            Some(n) => x.powi(n),
-            None => x.powf(self.shininess),
+            Some(n) => powi(x, n),
+            None => x.map(|x| x.powf(self.shininess)),
         }
+    }
+}
+
+/// `x^n` for each lane by binary powers: the multiplications of `f32::powi` (which
+/// compiles to a call of compiler-builtins' `__powisf2`) in the same order, so the same
+/// bits, but inlined and run on all lanes at once.
+#[inline(always)]
+pub(crate) fn powi<const L: usize>(x: [f32; L], n: i32) -> [f32; L] {
+    let (mut a, mut r) = (x, [1.0f32; L]);
+    let mut b = n.unsigned_abs();
+    loop {
+        if b & 1 != 0 {
+            for i in 0..L {
+                r[i] *= a[i];
+            }
+        }
+        b >>= 1;
+        if b == 0 {
+            break;
+        }
+        for v in &mut a {
+            *v *= *v;
+        }
+    }
+    if n < 0 {
+        r.map(|r| 1.0 / r)
+    } else {
+        r
     }
 }
 
@@ -92,11 +181,184 @@ impl PreparedLight {
 /// same at every world scale; the scale is at most 1, so nothing overflows.
 #[inline]
 pub(crate) fn normal_from_gradient(g: Vec3, normal_scale: Vec3) -> Option<Vec3> {
-    let g2 = g.length_squared();
-    if !(g2 > MIN_GRADIENT * MIN_GRADIENT && g2.is_finite()) {
-        return None;
+    let ([n], [ok]) = normals_from_gradients([g.into()], normal_scale);
+    ok.then(|| n.into())
+}
+
+/// [`normal_from_gradient`] for `L` gradients at once, lane by lane the same operations
+/// (square roots and divisions side by side rather than one after another): the
+/// normals, and whether each lane has one.
+#[inline(always)]
+pub(crate) fn normals_from_gradients<const L: usize>(
+    g: [Vec3A; L],
+    normal_scale: Vec3,
+) -> ([Vec3A; L], [bool; L]) {
+    let scale = Vec3A::from(normal_scale);
+    let (mut n, mut ok) = ([Vec3A::ZERO; L], [false; L]);
+    for i in 0..L {
+        let world = g[i] * scale;
+        let inv = world.length_squared().sqrt().recip();
+        let g2 = g[i].length_squared();
+        ok[i] = g2 > MIN_GRADIENT * MIN_GRADIENT && g2.is_finite() && inv.is_finite() && inv > 0.0;
+        n[i] = world * -inv;
     }
-    let world = g * normal_scale;
-    let inv = world.length_squared().sqrt().recip();
-    (inv.is_finite() && inv > 0.0).then(|| world * -inv)
+    (n, ok)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::prepare::LightShadow;
+    use proptest::array::{uniform2, uniform3, uniform4};
+    use proptest::prelude::*;
+
+    /// The one-sample Phong as it was written before the lanes, in `Vec3` and
+    /// `f32::powi`: what every lane of [`shade_lanes`] must reproduce bit for bit.
+    #[allow(clippy::too_many_arguments)]
+    fn reference(
+        m: &MaterialInfo,
+        base: Vec3,
+        n: Option<Vec3>,
+        view_dir: Vec3,
+        p: Vec3,
+        lights: &[PreparedLight],
+        two_sided: bool,
+    ) -> Vec3 {
+        if !m.phong {
+            return base;
+        }
+        let to_eye = -view_dir;
+        let mut c = base * m.ambient;
+        for l in lights {
+            let ldir = l.towards(p, to_eye);
+            let mut direct = Vec3::ZERO;
+            match n {
+                Some(n) => {
+                    let ndl = n.dot(ldir);
+                    let ndl = if two_sided { ndl.abs() } else { ndl.max(0.0) };
+                    if ndl <= 0.0 {
+                        continue;
+                    }
+                    direct += base * l.color * (m.diffuse * ndl);
+                    if m.specular > 0.0 {
+                        let h = match l.dir {
+                            LightDir::Head => to_eye,
+                            _ => (ldir + to_eye).normalize_or_zero(),
+                        };
+                        let ndh = n.dot(h);
+                        let ndh = if two_sided { ndh.abs() } else { ndh.max(0.0) };
+                        let hl = match m.whole_shininess {
+                            Some(k) => ndh.powi(k),
+                            None => ndh.powf(m.shininess),
+                        };
+                        direct += l.color * (m.specular * hl);
+                    }
+                }
+                None => direct += base * l.color * m.diffuse,
+            }
+            c += direct;
+        }
+        c
+    }
+
+    fn unit(v: [f32; 3]) -> Vec3 {
+        Vec3::from_array(v).try_normalize().unwrap_or(Vec3::Z)
+    }
+
+    fn v3() -> impl Strategy<Value = [f32; 3]> {
+        uniform3(-1.0f32..1.0)
+    }
+
+    proptest! {
+        #[test]
+        fn powi_is_f32_powi_bit_for_bit(x in -2.0f32..2.0, n in -40i32..4096) {
+            prop_assert_eq!(powi([x], n)[0].to_bits(), x.powi(n).to_bits());
+        }
+
+        #[test]
+        fn every_lane_shades_as_the_one_sample_phong(
+            base in uniform4(uniform3(0.0f32..1.0)),
+            normals in uniform4(v3()),
+            flat in any::<[bool; 4]>(),
+            view in v3(),
+            light_dirs in uniform2(v3()),
+            point in v3(),
+            pos in uniform4(v3()),
+            (ambient, diffuse, specular) in (0.0f32..1.0, 0.0f32..1.0, 0.0f32..1.0),
+            (shininess, whole) in (1.0f32..200.0, any::<bool>()),
+            two_sided in any::<bool>(),
+        ) {
+            let shininess = if whole { shininess.round() } else { shininess };
+            let m = MaterialInfo {
+                color: Vec3::ONE,
+                sigma: 1.0,
+                surface_alpha: 1.0,
+                phong: true,
+                ambient,
+                diffuse,
+                specular,
+                shininess,
+                whole_shininess: whole.then_some(shininess as i32),
+            };
+            let light = |dir, c: f32| PreparedLight {
+                dir,
+                color: Vec3::new(c, 1.0 - c * 0.5, 0.75),
+                wants_shadows: false,
+                shadow: LightShadow::None,
+            };
+            let lights = [
+                light(LightDir::Head, 0.9),
+                light(LightDir::Fixed(unit(light_dirs[0])), 0.6),
+                light(LightDir::Point(Vec3::from_array(point) * 50.0), 0.3),
+            ];
+            let view = unit(view);
+            let n: [Option<Vec3>; 4] =
+                std::array::from_fn(|i| (!flat[i]).then(|| unit(normals[i])));
+            let p = |i: usize| Vec3::from_array(pos[i]) * 10.0;
+            let lanes = shade_lanes(
+                &m,
+                base.map(Vec3A::from_array),
+                n.map(|n| Vec3A::from(n.unwrap_or(Vec3::ZERO))),
+                n.map(|n| n.is_some()),
+                view,
+                p,
+                &lights,
+                two_sided,
+                |_, _, _| 1.0,
+            );
+            for i in 0..4 {
+                let want = reference(&m, Vec3::from_array(base[i]), n[i], view, p(i), &lights, two_sided);
+                let got = Vec3::from(lanes[i]);
+                prop_assert_eq!(got.to_array().map(f32::to_bits), want.to_array().map(f32::to_bits));
+                let one = shade(&m, Vec3::from_array(base[i]), n[i], view, p(i), &lights, two_sided, |_, _| 1.0);
+                prop_assert_eq!(one.to_array().map(f32::to_bits), want.to_array().map(f32::to_bits));
+            }
+        }
+
+        #[test]
+        fn lane_normals_are_the_one_sample_normals(
+            g in uniform4(uniform3(-300.0f32..300.0)),
+            tiny in any::<[bool; 4]>(),
+            scale in uniform3(0.1f32..1.0),
+        ) {
+            let g: [Vec3; 4] = std::array::from_fn(|i| {
+                Vec3::from_array(g[i]) * if tiny[i] { 1e-9 } else { 1.0 }
+            });
+            let scale = Vec3::from_array(scale);
+            let (n, ok) = normals_from_gradients(g.map(Vec3A::from), scale);
+            for i in 0..4 {
+                // As written before the lanes.
+                let g2 = g[i].length_squared();
+                let want = if !(g2 > MIN_GRADIENT * MIN_GRADIENT && g2.is_finite()) {
+                    None
+                } else {
+                    let world = g[i] * scale;
+                    let inv = world.length_squared().sqrt().recip();
+                    (inv.is_finite() && inv > 0.0).then(|| world * -inv)
+                };
+                let got = ok[i].then(|| Vec3::from(n[i]));
+                prop_assert_eq!(got.map(|v| v.to_array().map(f32::to_bits)), want.map(|v| v.to_array().map(f32::to_bits)));
+            }
+        }
+    }
 }

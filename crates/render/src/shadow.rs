@@ -453,6 +453,7 @@ impl ExactShadows {
             lists: None,
             surfaces: &self.surfaces,
             cuts: &self.cuts,
+            lean: false,
         };
         let mut cur = Cursor::default();
         let mut scratch = Scratch::default();

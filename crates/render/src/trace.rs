@@ -19,12 +19,15 @@ use crate::bsp::{Bsp, LeafLists, CUT_ID};
 use crate::prepare::{LightShadow, PreparedLight};
 use crate::prepare::{PreparedScene, PreparedVolume};
 use crate::sample::Packed;
-use crate::shade::{normal_from_gradient, shade};
+use crate::shade::{normal_from_gradient, normals_from_gradients, shade, shade_lanes};
 use crate::stats::Counters;
 use crate::zbuffer::Entry;
 use brewster_geometry::SurfaceHit;
-use brewster_math::{Aabb, Ray, Vec2, Vec3};
+use brewster_math::{Aabb, Ray, Vec2, Vec3, Vec3A};
 use brewster_scene::MaterialId;
+
+/// Samples the lean loop takes, shades and composites together.
+const LANES: usize = 4;
 
 /// A surface crossing with what the trace needs to composite it.
 #[derive(Clone, Copy, Debug)]
@@ -156,6 +159,8 @@ pub(crate) struct BlockCtx<'a> {
     pub lists: Option<&'a LeafLists>,
     pub surfaces: &'a [u32],
     pub cuts: &'a [u32],
+    /// [`PreparedScene::lean`], worked out once per block.
+    pub lean: bool,
 }
 
 /// Per-thread buffers reused from ray to ray.
@@ -553,12 +558,18 @@ impl Tracer<'_> {
             .bsp
             .expect("empty cells come from the BSP")
             .empty_rect(q.x, q.y, dims, cell);
+        let slab = self.blk.plan.slab(self.blk.j);
         let inside = |k: f32| {
             let q = self.q0 + self.dq * (k * step);
-            self.blk.plan.owns(self.blk.j, q.z) && rect.contains(q.x, q.y, dims)
+            slab.contains(q.z) && rect.contains(q.x, q.y, dims)
         };
         let first = self.cur.k_next;
-        let lo = last_inside(first, self.cur.k_end, inside);
+        // Where the ray leaves the leaf's rectangle or the block's slab: a guess that the
+        // search starts from (the answer is the predicate's, whatever the guess).
+        let t_exit = rect
+            .exit([self.q0.x, self.q0.y], [self.dq.x, self.dq.y], dims)
+            .min(slab.exit(self.q0.z, self.dq.z));
+        let lo = last_inside_near(first, self.cur.k_end, t_exit / step, inside);
         let t_last = lo * step;
         self.hits_before(t_last, true);
         self.counters.samples_skipped += (lo - first + 1.0) as u64;
@@ -903,12 +914,16 @@ impl Tracer<'_> {
             };
             let first = self.cur.k_next;
             if first <= self.cur.k_end && owned(first) {
-                let last = last_inside(first, self.cur.k_end, owned);
+                let t_exit = stop.min(slab.exit(self.q0.z, self.dq.z));
+                let last = last_inside_near(first, self.cur.k_end, t_exit / step, owned);
                 self.counters.samples_skipped += (last - first) as u64;
                 let t = last * step;
                 *a = self.sample(t, self.q0 + self.dq * t);
                 self.cur.k_next = last + 1.0;
             }
+            return;
+        }
+        if self.blk.lean && self.march_lean(a, vol, p, w, stop, slab) {
             return;
         }
         // The previous and the next sample alternate between two slots (no copy per
@@ -939,6 +954,146 @@ impl Tracer<'_> {
             self.cur.k_next += 1.0;
         }
         *a = slots[prev];
+    }
+
+    /// [`Self::march`] where the scene is lean ([`PreparedScene::lean`]) and `a`'s cell
+    /// is visible and allowed here: the same samples, normals, transfer-function
+    /// values, colours and composites, in the same floating-point operations as
+    /// [`Self::finish_into`], [`Self::color`] and [`Self::interval`] (so the pixel does
+    /// not depend on which loop took a sample), with everything the general functions
+    /// look up per sample — the material, the lights, the table — fetched once and the
+    /// previous sample kept in registers. Returns false (having done nothing) where it
+    /// does not apply.
+    #[inline]
+    fn march_lean(
+        &mut self,
+        a: &mut Sample,
+        vol: &PreparedVolume,
+        p: &Packed,
+        w: &Window,
+        stop: f32,
+        slab: crate::blocks::Slab,
+    ) -> bool {
+        let ci = vol.cell(a.cell);
+        if !(ci.sigma > 0.0 && self.ps.allowed(ci.material, self.mask(), 0)) {
+            return false;
+        }
+        let ps = self.ps;
+        let m = ps.materials[ci.material as usize];
+        let lit = m.phong && !ps.lights.is_empty();
+        let tf = vol.tf.as_ref();
+        let (step, dir, min_t) = (ps.step, self.ray.dir, ps.min_transmittance);
+        let (q0, dq, k_end) = (self.q0, self.dq, self.cur.k_end);
+        let ray = self.ray;
+        // The previous sample: its time, colour (cached, as `color` leaves it) and
+        // extinction.
+        let mut ta = a.t;
+        let mut col_a = Vec3A::from(self.color(a, a.cell));
+        let mut sig_a = tf.map(|t| a.tf.unwrap_or_else(|| t.lookup(a.value)).0);
+        let cell = a.cell;
+        let mut k = self.cur.k_next;
+        let (bsp, dims) = (self.blk.bsp, vol.info.dims);
+        let entry = &mut self.cur.entry;
+        loop {
+            if entry.transmittance < min_t {
+                break;
+            }
+            // Take up to LANES samples ahead, stopping at the first one the general loop
+            // would not take here; the ray may end before it reaches them all.
+            let mut n = 0;
+            let (mut ts, mut qs) = ([0.0f32; LANES], [Vec3::ZERO; LANES]);
+            let (mut vs, mut gs) = ([0.0f32; LANES], [Vec3A::ZERO; LANES]);
+            while n < LANES {
+                let kn = k + n as f32;
+                let t = kn * step;
+                if kn > k_end || t > stop {
+                    break;
+                }
+                let q = q0 + dq * t;
+                if !slab.contains(q.z) || bsp.is_some_and(|b| b.empty_at(q.x, q.y, dims).is_some())
+                {
+                    break;
+                }
+                let (value, g) = vol.value_gradient_a(p, q);
+                if vol.cell_at(w, q, value) != cell {
+                    break;
+                }
+                (ts[n], qs[n], vs[n], gs[n]) = (t, q, value, g);
+                n += 1;
+            }
+            // Their normals, transfer-function values, colours and opacities, lane by
+            // lane as `finish_into`, `color` and `interval` would work them out.
+            let (normals, has_n) = if lit {
+                normals_from_gradients(gs, vol.normal_scale)
+            } else {
+                ([Vec3A::ZERO; LANES], [false; LANES])
+            };
+            let tfs = tf.map(|tab| vs.map(|v| tab.lookup(v)));
+            let mut bases = [Vec3A::from(m.color); LANES];
+            if let Some(x) = &tfs {
+                for (b, x) in bases.iter_mut().zip(x) {
+                    *b = x.1.into();
+                }
+            }
+            let cols = shade_lanes(
+                &m,
+                bases,
+                normals,
+                has_n,
+                dir,
+                |i| ray.at(ts[i]),
+                &ps.lights,
+                true,
+                |_, _, _| 1.0,
+            );
+            let opacity: [(f32, f32); LANES] = std::array::from_fn(|i| match tfs {
+                Some(x) => {
+                    let (sa, ta) = match i {
+                        0 => (sig_a.unwrap_or(0.0), ta),
+                        _ => (x[i - 1].0, ts[i - 1]),
+                    };
+                    let s = sa + (x[i].0 - sa) * 0.5;
+                    (s, 1.0 - (-s * (ts[i] - ta)).exp())
+                }
+                None => (ci.sigma, ci.alpha_step),
+            });
+            // Composite them in order.
+            let mut taken = 0;
+            for i in 0..n {
+                if entry.transmittance < min_t {
+                    break;
+                }
+                let c = Vec3::from((col_a + cols[i]) * 0.5);
+                let (sigma, alpha) = opacity[i];
+                entry.absorb(c, sigma, alpha, ta, ts[i]);
+                (ta, col_a) = (ts[i], cols[i]);
+                taken += 1;
+            }
+            if taken > 0 {
+                // The last sample taken becomes the previous one, as `finish_into` and
+                // `color` leave it (written once per batch, not per sample).
+                let i = taken - 1;
+                sig_a = tfs.map(|x| x[i].0);
+                *a = Sample {
+                    t: ts[i],
+                    q: qs[i],
+                    value: vs[i],
+                    valued: true,
+                    cell,
+                    color: Some(cols[i].into()),
+                    normal: has_n[i].then(|| normals[i].into()),
+                    emph: None,
+                    tf: tfs.map(|x| x[i]),
+                };
+                self.counters.volume_samples += taken as u64;
+                k += taken as f32;
+            }
+            if taken < LANES {
+                break;
+            }
+        }
+        self.cur.k_next = k;
+        true
     }
 
     /// True when the cutting objects in force allow none of the volume's visible
@@ -1100,6 +1255,44 @@ fn last_inside(first: f32, end: f32, inside: impl Fn(f32) -> bool) -> f32 {
         lo = probe;
         d *= 2.0;
     };
+    while hi - lo > 1.0 {
+        let mid = (lo + ((hi - lo) * 0.5).floor()).max(lo + 1.0);
+        if inside(mid) {
+            lo = mid;
+        } else {
+            hi = mid;
+        }
+    }
+    lo
+}
+
+/// [`last_inside`] starting from `guess` (where geometry says the run ends; any value,
+/// even NaN or infinite): a couple of probes when the guess is good, and the same
+/// answer as [`last_inside`] whatever the guess, since only `inside` decides.
+#[inline]
+fn last_inside_near(first: f32, end: f32, guess: f32, inside: impl Fn(f32) -> bool) -> f32 {
+    let g = if guess.is_nan() {
+        first
+    } else {
+        guess.floor().clamp(first, end)
+    };
+    if g == first || inside(g) {
+        return last_inside(g, end, inside);
+    }
+    // `first` is inside, `g` is not: gallop down from `g`, then bisect.
+    let (mut lo, mut hi, mut d) = (first, g, 1.0f32);
+    loop {
+        let probe = hi - d;
+        if probe <= first {
+            break;
+        }
+        if inside(probe) {
+            lo = probe;
+            break;
+        }
+        hi = probe;
+        d *= 2.0;
+    }
     while hi - lo > 1.0 {
         let mid = (lo + ((hi - lo) * 0.5).floor()).max(lo + 1.0);
         if inside(mid) {
