@@ -1087,6 +1087,33 @@ pub(crate) fn scan_data(
             ..region
         };
         stats.passes += 1;
+        stats.rays_cast += rays as u64;
+        if let Some(f) = full {
+            // In core every block is resident at once: each pixel's rays go through
+            // their blocks one after the other (the same blocks, in the same order, as
+            // block by block), with the pixel's cursors kept hot instead of a z-buffer
+            // of cursors for the whole pass.
+            let parts: Vec<(usize, BlockParts)> = order
+                .iter()
+                .filter(|&&j| footprints[j].all.meets(&pass))
+                .map(|&j| {
+                    let window = vol.map(|_| f);
+                    let p = block_parts(j, window, ps, vol, sp, blocks, &buckets, stats);
+                    stats.footprint_pixels += footprints[j].all.pixels_in(&pass);
+                    (j, p)
+                })
+                .collect();
+            let blks: Vec<(BlockCtx, &Regions)> = parts
+                .iter()
+                .map(|(j, p)| (block_ctx(*j, p, ps, vol, plan, &buckets), &footprints[*j]))
+                .collect();
+            let (per_row, c) = scan_pixels(&blks, view, &scan.pattern, hybrid, &rows, ps, per);
+            counters = counters + c;
+            for (row, r) in rows.iter().zip(per_row) {
+                out.take_row(row, r);
+            }
+            continue;
+        }
         // Rays that miss all data need nothing (they keep the background).
         let missed: usize = rows
             .par_iter_mut()
@@ -1098,19 +1125,12 @@ pub(crate) fn scan_data(
                 for (i, &x) in row.xs.iter().enumerate() {
                     for k in 0..per {
                         let ray = scan.pattern.ray(view, x, row.y, k);
-                        let c = &mut row.cur[i * per + k];
-                        if hybrid.is_empty() || hybrid.clip(&ray).is_none_or(|(_, t1)| t1 < 0.0) {
-                            c.entry.done = true;
-                            n += 1;
-                        } else {
-                            c.ray = Some(ray);
-                        }
+                        n += usize::from(!start_ray(&mut row.cur[i * per + k], ray, hybrid));
                     }
                 }
                 n
             })
             .sum();
-        stats.rays_cast += rays as u64;
         let mut left = rays - missed;
         for &j in &order {
             if left == 0 {
@@ -1123,70 +1143,17 @@ pub(crate) fn scan_data(
             }
             // Voxels are read only where the block's slab of the volume is seen; where
             // the pass sees only its bucket's objects the block runs without them.
-            let window = match (vol, full, layer) {
-                (Some(_), Some(f), _) => Some(f),
-                (Some(v), None, Some(l)) if footprints[j].vol.meets(&pass) => {
+            let window = match (vol, layer) {
+                (Some(v), Some(l)) if footprints[j].vol.meets(&pass) => {
                     let (z0, z1) = plan.window(j, v.info.dims[2]);
                     resident.load(l.source.as_ref(), l.labels.as_deref(), z0, z1)?;
                     Some(&resident.window)
                 }
                 _ => None,
             };
-            stats.blocks_loaded += 1;
-            let bsp = match (vol, window) {
-                (Some(v), Some(w)) if sp.bsp => {
-                    let tree = keep(
-                        &mut blocks.trees[j],
-                        &mut blocks.bytes,
-                        blocks.limit,
-                        Bsp::bytes,
-                        || {
-                            let _s = info_span!("create_bsp_tree", block = j).entered();
-                            Bsp::build(v, w, plan.planes[j], plan.planes[j + 1])
-                        },
-                    );
-                    stats.bsp_nodes += tree.len() as u64;
-                    Some(tree)
-                }
-                _ => None,
-            };
-            let packed = match (vol, window) {
-                (Some(v), Some(w)) if sp.pack => Some(keep(
-                    &mut blocks.packs[j],
-                    &mut blocks.bytes,
-                    blocks.limit,
-                    Packed::bytes,
-                    || {
-                        let _s = info_span!("pack_voxels", block = j).entered();
-                        Packed::build(v, w, plan.planes[j], plan.planes[j + 1])
-                    },
-                )),
-                _ => None,
-            };
-            stats.blocks_packed += u64::from(packed.is_some());
-            let fp = &footprints[j].all;
-            stats.footprint_pixels += fp.pixels_in(&pass);
-            let lists = match (&bsp, vol) {
-                (Some(t), Some(v))
-                    if buckets.surfaces[j].len() + buckets.cuts[j].len() > LIST_MIN =>
-                {
-                    Some(attach_objects(t, v, ps, &buckets, j))
-                }
-                _ => None,
-            };
-            let blk = BlockCtx {
-                ps,
-                vol,
-                j,
-                plan,
-                window,
-                packed: packed.as_deref(),
-                bsp: bsp.as_deref(),
-                lists: lists.as_ref(),
-                surfaces: &buckets.surfaces[j],
-                cuts: &buckets.cuts[j],
-                lean: ps.lean(),
-            };
+            let parts = block_parts(j, window, ps, vol, sp, blocks, &buckets, stats);
+            stats.footprint_pixels += footprints[j].all.pixels_in(&pass);
+            let blk = block_ctx(j, &parts, ps, vol, plan, &buckets);
             let c = hybrid_scanning(&blk, &footprints[j], view, &scan.pattern, &mut rows);
             left = z_buffer_terminated(left, c.ended);
             counters = counters + c;
@@ -1223,6 +1190,164 @@ pub(crate) fn scan_data(
     Ok(out)
 }
 
+/// A block's products for one pass: its resident voxels, BSP tree, packed voxels and
+/// object lists (what a [`BlockCtx`] points to).
+struct BlockParts<'w> {
+    window: Option<&'w Window>,
+    bsp: Option<Arc<Bsp>>,
+    packed: Option<Arc<Packed>>,
+    lists: Option<LeafLists>,
+}
+
+/// Block_And_Bucket_Management for block `j` with its voxels in `window`: its BSP tree
+/// and packed voxels (from the cache, or built and kept), its object lists, counted in
+/// the frame's stats.
+#[allow(clippy::too_many_arguments)]
+fn block_parts<'w>(
+    j: usize,
+    window: Option<&'w Window>,
+    ps: &PreparedScene,
+    vol: Option<&PreparedVolume>,
+    sp: &ScanPlan,
+    blocks: &mut BlockCache,
+    buckets: &Buckets,
+    stats: &mut FrameStats,
+) -> BlockParts<'w> {
+    let plan = &sp.plan;
+    stats.blocks_loaded += 1;
+    let bsp = match (vol, window) {
+        (Some(v), Some(w)) if sp.bsp => {
+            let tree = keep(
+                &mut blocks.trees[j],
+                &mut blocks.bytes,
+                blocks.limit,
+                Bsp::bytes,
+                || {
+                    let _s = info_span!("create_bsp_tree", block = j).entered();
+                    Bsp::build(v, w, plan.planes[j], plan.planes[j + 1])
+                },
+            );
+            stats.bsp_nodes += tree.len() as u64;
+            Some(tree)
+        }
+        _ => None,
+    };
+    let packed = match (vol, window) {
+        (Some(v), Some(w)) if sp.pack => Some(keep(
+            &mut blocks.packs[j],
+            &mut blocks.bytes,
+            blocks.limit,
+            Packed::bytes,
+            || {
+                let _s = info_span!("pack_voxels", block = j).entered();
+                Packed::build(v, w, plan.planes[j], plan.planes[j + 1])
+            },
+        )),
+        _ => None,
+    };
+    stats.blocks_packed += u64::from(packed.is_some());
+    let lists = match (&bsp, vol) {
+        (Some(t), Some(v)) if buckets.surfaces[j].len() + buckets.cuts[j].len() > LIST_MIN => {
+            Some(attach_objects(t, v, ps, buckets, j))
+        }
+        _ => None,
+    };
+    BlockParts {
+        window,
+        bsp,
+        packed,
+        lists,
+    }
+}
+
+/// The [`BlockCtx`] of block `j` with its `parts`.
+fn block_ctx<'a>(
+    j: usize,
+    parts: &'a BlockParts<'_>,
+    ps: &'a PreparedScene,
+    vol: Option<&'a PreparedVolume>,
+    plan: &'a BlockPlan,
+    buckets: &'a Buckets,
+) -> BlockCtx<'a> {
+    BlockCtx {
+        ps,
+        vol,
+        j,
+        plan,
+        window: parts.window,
+        packed: parts.packed.as_deref(),
+        bsp: parts.bsp.as_deref(),
+        lists: parts.lists.as_ref(),
+        surfaces: &buckets.surfaces[j],
+        cuts: &buckets.cuts[j],
+        lean: ps.lean(),
+    }
+}
+
+/// Give cursor `c` its ray; false (and the cursor done) when the ray misses all data
+/// (the hybrid box), so it keeps the background.
+#[inline]
+fn start_ray(c: &mut Cursor, ray: brewster_math::Ray, hybrid: Aabb) -> bool {
+    if hybrid.is_empty() || hybrid.clip(&ray).is_none_or(|(_, t1)| t1 < 0.0) {
+        c.entry.done = true;
+        false
+    } else {
+        c.ray = Some(ray);
+        true
+    }
+}
+
+/// Hybrid_Scanning pixel by pixel (in core: every block resident): each pixel's rays
+/// start, go through `blks` in loading order wherever the pixel lies in the block's
+/// footprint, and are resolved, in parallel over rows. Every ray takes exactly the
+/// blocks, in the order and with the state, that block-by-block scanning gives it.
+fn scan_pixels(
+    blks: &[(BlockCtx, &Regions)],
+    view: &View,
+    pattern: &Pattern,
+    hybrid: Aabb,
+    rows: &[ZRow],
+    ps: &PreparedScene,
+    per: usize,
+) -> (Vec<RowResults>, Counters) {
+    let _s = info_span!("hybrid_scanning", blocks = blks.len()).entered();
+    let buckets: Vec<_> = blks.iter().map(|(b, _)| bucket_of(b)).collect();
+    let done: Vec<(RowResults, Counters)> = rows
+        .par_iter()
+        .with_max_len(2)
+        .map_init(
+            || (Scratch::default(), vec![Cursor::default(); per]),
+            |(scratch, cur), row| {
+                let mut c = Counters::default();
+                let mut r = RowResults::with_capacity(row.xs.len(), per);
+                let y = row.y;
+                for &x in &row.xs {
+                    for (k, cu) in cur.iter_mut().enumerate() {
+                        cu.reset();
+                        start_ray(cu, pattern.ray(view, x, y, k), hybrid);
+                    }
+                    for ((blk, fp), &bucket) in blks.iter().zip(&buckets) {
+                        if within(&fp.all, x, y) {
+                            scan_pixel(blk, fp, bucket, view, pattern, x, y, cur, scratch, &mut c);
+                        }
+                    }
+                    r.push_pixel(cur, ps);
+                }
+                (r, c)
+            },
+        )
+        .collect();
+    let mut total = Counters::default();
+    let results = done
+        .into_iter()
+        .map(|(r, c)| {
+            total = total + c;
+            r
+        })
+        .collect();
+    (results, total)
+}
+
 /// One finished z-buffer row's results, per ray: colour over the background, coverage,
 /// depth; per pixel: work; in probe mode the rays' compressed transmittance functions
 /// (`ends`: where each ray's knots end).
@@ -1236,35 +1361,45 @@ struct RowResults {
 }
 
 impl RowResults {
-    /// Resolve `row`'s cursors (`per` rays per pixel), freeing them.
-    fn of(row: &mut ZRow, ps: &PreparedScene, per: usize) -> RowResults {
-        let n = row.cur.len();
-        let mut r = RowResults {
+    /// Room for `pixels` pixels of `per` rays.
+    fn with_capacity(pixels: usize, per: usize) -> RowResults {
+        let n = pixels * per;
+        RowResults {
             color: Vec::with_capacity(n),
             alpha: Vec::with_capacity(n),
             depth: Vec::with_capacity(n),
-            cost: Vec::with_capacity(row.xs.len()),
+            cost: Vec::with_capacity(pixels),
             knots: Vec::new(),
             ends: Vec::new(),
-        };
+        }
+    }
+
+    /// Resolve `row`'s cursors (`per` rays per pixel), freeing them.
+    fn of(row: &mut ZRow, ps: &PreparedScene, per: usize) -> RowResults {
+        let mut r = RowResults::with_capacity(row.xs.len(), per);
         for pixel in row.cur.chunks_mut(per.max(1)) {
-            let mut work = 0u32;
-            for c in pixel {
-                r.color.push(c.entry.resolve(ps.background));
-                r.alpha.push(1.0 - c.entry.transmittance);
-                r.depth.push(c.entry.depth);
-                work = work.saturating_add(c.work);
-                if let Some(b) = ps.probe {
-                    b.finish(&mut c.deep, c.entry.transmittance);
-                    compress(&c.deep, COMPRESSION_TOLERANCE, &mut r.knots);
-                    r.ends.push(r.knots.len() as u32);
-                }
-            }
-            r.cost.push(work);
+            r.push_pixel(pixel, ps);
         }
         // Emptied (what the cursors hold is freed), kept for the next pass.
         row.cur.clear();
         r
+    }
+
+    /// Resolve one pixel's cursors (its rays).
+    fn push_pixel(&mut self, pixel: &mut [Cursor], ps: &PreparedScene) {
+        let mut work = 0u32;
+        for c in pixel {
+            self.color.push(c.entry.resolve(ps.background));
+            self.alpha.push(1.0 - c.entry.transmittance);
+            self.depth.push(c.entry.depth);
+            work = work.saturating_add(c.work);
+            if let Some(b) = ps.probe {
+                b.finish(&mut c.deep, c.entry.transmittance);
+                compress(&c.deep, COMPRESSION_TOLERANCE, &mut self.knots);
+                self.ends.push(self.knots.len() as u32);
+            }
+        }
+        self.cost.push(work);
     }
 }
 
@@ -1412,14 +1547,8 @@ fn hybrid_scanning(
     rows: &mut [ZRow],
 ) -> Counters {
     let _s = info_span!("hybrid_scanning", block = blk.j).entered();
-    let ps = blk.ps;
     let per = pattern.count();
-    let mask = |ids: &[u32]| {
-        ids.iter()
-            .fold(0u64, |m, &i| m | if i < 64 { 1 << i } else { 0 })
-    };
-    let overflow = blk.surfaces.iter().chain(blk.cuts).any(|&i| i >= 64);
-    let bucket = (mask(blk.surfaces), mask(blk.cuts), overflow);
+    let bucket = bucket_of(blk);
     // Only the rows the footprint covers, in small pieces: a block's footprint is often
     // a narrow band of the pass, and rayon's even halves would leave one thread alone
     // with it.
@@ -1443,30 +1572,61 @@ fn hybrid_scanning(
                 if x >= x1 {
                     break;
                 }
-                // Region G or H: the bucket's objects may be entered here; region V: only
-                // volume, so the cheaper path that never looks at objects.
-                let in_geo = within(&fp.geo, x, y);
-                let objects = if in_geo { bucket } else { (0, 0, false) };
-                let in_vol = within(&fp.vol, x, y);
-                for k in 0..per {
-                    let cur = &mut row.cur[i * per + k];
-                    if cur.entry.done || cur.idle_in(blk.j, blk.plan, objects, ps.step) {
-                        continue;
-                    }
-                    match (in_geo, in_vol) {
-                        (true, true) => c.region_h += 1,
-                        (true, false) => c.region_g += 1,
-                        (false, _) => c.region_v += 1,
-                    }
-                    let ray = *cur.ray.get_or_insert_with(|| pattern.ray(view, x, y, k));
-                    let before = c;
-                    advance(blk, &ray, cur, in_geo, scratch, &mut c);
-                    cur.work = cur.work.saturating_add(work_units(&before, &c));
-                }
+                let cur = &mut row.cur[i * per..(i + 1) * per];
+                scan_pixel(blk, fp, bucket, view, pattern, x, y, cur, scratch, &mut c);
             }
             c
         })
         .reduce(Counters::default, |a, b| a + b)
+}
+
+/// A block's bucket as the trace's idle test reads it: masks of its surfaces and
+/// cutting objects (the first 64), and whether it holds more.
+fn bucket_of(blk: &BlockCtx) -> (u64, u64, bool) {
+    let mask = |ids: &[u32]| {
+        ids.iter()
+            .fold(0u64, |m, &i| m | if i < 64 { 1 << i } else { 0 })
+    };
+    let overflow = blk.surfaces.iter().chain(blk.cuts).any(|&i| i >= 64);
+    (mask(blk.surfaces), mask(blk.cuts), overflow)
+}
+
+/// Advance the rays of pixel `(x, y)` (its cursors `cur`) through block `blk`, the pixel
+/// lying in the block's footprint `fp`: each live ray the block can change.
+#[allow(clippy::too_many_arguments)]
+#[inline]
+fn scan_pixel(
+    blk: &BlockCtx,
+    fp: &Regions,
+    bucket: (u64, u64, bool),
+    view: &View,
+    pattern: &Pattern,
+    x: u32,
+    y: u32,
+    cur: &mut [Cursor],
+    scratch: &mut Scratch,
+    c: &mut Counters,
+) {
+    let ps = blk.ps;
+    // Region G or H: the bucket's objects may be entered here; region V: only volume,
+    // so the cheaper path that never looks at objects.
+    let in_geo = within(&fp.geo, x, y);
+    let objects = if in_geo { bucket } else { (0, 0, false) };
+    let in_vol = within(&fp.vol, x, y);
+    for (k, cur) in cur.iter_mut().enumerate() {
+        if cur.entry.done || cur.idle_in(blk.j, blk.plan, objects, ps.step) {
+            continue;
+        }
+        match (in_geo, in_vol) {
+            (true, true) => c.region_h += 1,
+            (true, false) => c.region_g += 1,
+            (false, _) => c.region_v += 1,
+        }
+        let ray = *cur.ray.get_or_insert_with(|| pattern.ray(view, x, y, k));
+        let before = *c;
+        advance(blk, &ray, cur, in_geo, scratch, c);
+        cur.work = cur.work.saturating_add(work_units(&before, c));
+    }
 }
 
 /// The price of what one pixel did in one block, in work units: the cost map the farm

@@ -129,6 +129,23 @@ fn bit(i: u32) -> u64 {
 }
 
 impl Cursor {
+    /// Back to a fresh cursor, keeping its lists' allocations (a cursor reused from
+    /// pixel to pixel).
+    pub fn reset(&mut self) {
+        let mut hits = std::mem::take(&mut self.hits);
+        let mut cuts = std::mem::take(&mut self.cuts);
+        let mut deep = std::mem::take(&mut self.deep);
+        hits.clear();
+        cuts.clear();
+        deep.clear();
+        *self = Cursor {
+            hits,
+            cuts,
+            deep,
+            ..Cursor::default()
+        };
+    }
+
     /// True when block `j` cannot change this pixel: its bucket holds no object, every
     /// known crossing has been composited, and the next sample lies in another block.
     #[inline]
@@ -975,31 +992,15 @@ impl Tracer<'_> {
         slab: crate::blocks::Slab,
     ) -> bool {
         let ci = vol.cell(a.cell);
-        if !(ci.sigma > 0.0 && self.ps.allowed(ci.material, self.mask(), 0)) {
-            return false;
-        }
-        let ps = self.ps;
-        let m = ps.materials[ci.material as usize];
-        let lit = m.phong && !ps.lights.is_empty();
-        let tf = vol.tf.as_ref();
-        let (step, dir, min_t) = (ps.step, self.ray.dir, ps.min_transmittance);
-        let (q0, dq, k_end) = (self.q0, self.dq, self.cur.k_end);
-        let ray = self.ray;
-        // The previous sample: its time, colour (cached, as `color` leaves it) and
-        // extinction.
-        let mut ta = a.t;
-        let mut col_a = Vec3A::from(self.color(a, a.cell));
-        let mut sig_a = tf.map(|t| a.tf.unwrap_or_else(|| t.lookup(a.value)).0);
         let cell = a.cell;
-        let mut k = self.cur.k_next;
+        let (step, k_end) = (self.ps.step, self.cur.k_end);
+        let (q0, dq) = (self.q0, self.dq);
         let (bsp, dims) = (self.blk.bsp, vol.info.dims);
-        let entry = &mut self.cur.entry;
-        loop {
-            if entry.transmittance < min_t {
-                break;
-            }
-            // Take up to LANES samples ahead, stopping at the first one the general loop
-            // would not take here; the ray may end before it reaches them all.
+        // Up to LANES samples from index `k` on, stopping at the first one the general
+        // loop would not take here (past the block, the ray's end or `stop`, in empty
+        // space, in another cell): how many, and their times, positions, values and
+        // gradients.
+        let gather = |k: f32| {
             let mut n = 0;
             let (mut ts, mut qs) = ([0.0f32; LANES], [Vec3::ZERO; LANES]);
             let (mut vs, mut gs) = ([0.0f32; LANES], [Vec3A::ZERO; LANES]);
@@ -1021,6 +1022,61 @@ impl Tracer<'_> {
                 (ts[n], qs[n], vs[n], gs[n]) = (t, q, value, g);
                 n += 1;
             }
+            (n, ts, qs, vs, gs)
+        };
+        if ci.sigma <= 0.0 {
+            // An invisible cell: its samples need no normal, colour or composite
+            // (`finish_into` leaves them bare, `interval` adds nothing); only their values
+            // and cells are read, to find where the cell ends.
+            let mut k = self.cur.k_next;
+            if self.done() {
+                return true;
+            }
+            loop {
+                let (n, ts, qs, vs, _) = gather(k);
+                if n > 0 {
+                    *a = Sample {
+                        t: ts[n - 1],
+                        q: qs[n - 1],
+                        value: vs[n - 1],
+                        valued: true,
+                        cell,
+                        color: None,
+                        normal: None,
+                        emph: None,
+                        tf: None,
+                    };
+                    self.counters.volume_samples += n as u64;
+                    k += n as f32;
+                }
+                if n < LANES {
+                    break;
+                }
+            }
+            self.cur.k_next = k;
+            return true;
+        }
+        if !self.ps.allowed(ci.material, self.mask(), 0) {
+            return false;
+        }
+        let ps = self.ps;
+        let m = ps.materials[ci.material as usize];
+        let lit = m.phong && !ps.lights.is_empty();
+        let tf = vol.tf.as_ref();
+        let (dir, min_t) = (self.ray.dir, ps.min_transmittance);
+        let ray = self.ray;
+        // The previous sample: its time, colour (cached, as `color` leaves it) and
+        // extinction.
+        let mut ta = a.t;
+        let mut col_a = Vec3A::from(self.color(a, a.cell));
+        let mut sig_a = tf.map(|t| a.tf.unwrap_or_else(|| t.lookup(a.value)).0);
+        let mut k = self.cur.k_next;
+        let entry = &mut self.cur.entry;
+        loop {
+            if entry.transmittance < min_t {
+                break;
+            }
+            let (n, ts, qs, vs, gs) = gather(k);
             // Their normals, transfer-function values, colours and opacities, lane by
             // lane as `finish_into`, `color` and `interval` would work them out.
             let (normals, has_n) = if lit {
