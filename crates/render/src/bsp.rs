@@ -78,8 +78,12 @@ pub(crate) const CUT_ID: u32 = 1 << 31;
 /// The column cell of index-space coordinate `x` along an axis of `n` voxels.
 #[inline]
 fn cell_of(x: f32, n: usize) -> u32 {
-    // Below 0 (and NaN) is cell 0; `as` saturates far above; the last cell is n − 2.
-    (x.max(0.0) as i32).min((n as i32 - 2).max(0)) as u32
+    // Below 0 (and NaN) is cell 0; the last cell is n − 2.
+    let top = (n as i32 - 2).max(0);
+    let x = x.max(0.0).min(top as f32);
+    // SAFETY: `x` is finite and in [0, top]: the conversion is exact (without `as`'s
+    // checks for NaN and overflow; this runs twice per sample).
+    unsafe { x.to_int_unchecked::<i32>() as u32 }
 }
 
 impl Bsp {

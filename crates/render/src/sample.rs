@@ -134,7 +134,10 @@ impl Axis {
     #[inline(always)]
     pub fn at(self, x: f32) -> (usize, usize, f32) {
         let x = x.max(0.0).min(self.lim);
-        let i = (x as i32 as usize).min(self.top);
+        // SAFETY: `x` is finite and in [0, lim] (NaN became 0), and an axis is far
+        // shorter than 2³¹ voxels, so the conversion is exact (and skips `as`'s checks
+        // for NaN and overflow, which cost a sixth of the sample loop).
+        let i = (unsafe { x.to_int_unchecked::<i32>() } as usize).min(self.top);
         (i, i + self.one, x - i as f32)
     }
 }
@@ -184,12 +187,19 @@ impl PreparedVolume {
         debug_assert!(za >= p.z0 && zb <= p.z1, "sample outside the packed block");
         let base = x0 + nx * (y0 + ny * (za - p.z0));
         let (dx, dy, dz) = (x1 - x0, (y1 - y0) * nx, (zb - za) * nx * ny);
-        let v = &p.voxels[base..=base + dx + dy + dz];
+        let last = dx + dy + dz;
+        let v = &p.voxels[base..=base + last];
+        let at = |i: usize| {
+            debug_assert!(i <= last);
+            // SAFETY: every index read is a sum of some of dx, dy and dz, so at most
+            // `last`, and `v` holds `last + 1` voxels (checked by the slice above).
+            unsafe { *v.get_unchecked(i) }
+        };
         let l = |a: Vec4, b: Vec4, f: f32| a + (b - a) * f;
-        let c00 = l(v[0], v[dx], fx);
-        let c10 = l(v[dy], v[dy + dx], fx);
-        let c01 = l(v[dz], v[dz + dx], fx);
-        let c11 = l(v[dz + dy], v[dz + dy + dx], fx);
+        let c00 = l(at(0), at(dx), fx);
+        let c10 = l(at(dy), at(dy + dx), fx);
+        let c01 = l(at(dz), at(dz + dx), fx);
+        let c11 = l(at(dz + dy), at(dz + dy + dx), fx);
         let c0 = l(c00, c10, fy);
         let c1 = l(c01, c11, fy);
         let r = l(c0, c1, fz);

@@ -29,6 +29,15 @@ use brewster_scene::MaterialId;
 /// Samples the lean loop takes, shades and composites together.
 const LANES: usize = 4;
 
+/// A batch of the lean loop's samples: times, positions, values, gradients.
+#[derive(Default)]
+struct Batch {
+    t: [f32; LANES],
+    q: [Vec3; LANES],
+    v: [f32; LANES],
+    g: [Vec3A; LANES],
+}
+
 /// A surface crossing with what the trace needs to composite it.
 #[derive(Clone, Copy, Debug)]
 struct Hit {
@@ -996,14 +1005,27 @@ impl Tracer<'_> {
         let (step, k_end) = (self.ps.step, self.cur.k_end);
         let (q0, dq) = (self.q0, self.dq);
         let (bsp, dims) = (self.blk.bsp, vol.info.dims);
-        // Up to LANES samples from index `k` on, stopping at the first one the general
-        // loop would not take here (past the block, the ray's end or `stop`, in empty
-        // space, in another cell): how many, and their times, positions, values and
-        // gradients.
-        let gather = |k: f32| {
+        // Whether value `v` at `q` falls into `cell`: for plain values (no labels) the
+        // cell's two edges, exactly `cell_at`'s count of edges at or below `v`.
+        let edges = vol.class.edges();
+        let plain = w.labels.is_none() && !vol.class.is_labels();
+        let c = cell as usize;
+        let (lo, hi) = (
+            c.checked_sub(1).and_then(|i| edges.get(i).copied()),
+            edges.get(c).copied(),
+        );
+        let in_cell = |q: Vec3, v: f32| {
+            if plain {
+                lo.is_none_or(|e| e <= v) && hi.is_none_or(|e| !(e <= v))
+            } else {
+                vol.cell_at(w, q, v) == cell
+            }
+        };
+        // Up to LANES samples from index `k` on into `b`, stopping at the first one the
+        // general loop would not take here (past the block, the ray's end or `stop`, in
+        // empty space, in another cell); returns how many.
+        let gather = |k: f32, b: &mut Batch| {
             let mut n = 0;
-            let (mut ts, mut qs) = ([0.0f32; LANES], [Vec3::ZERO; LANES]);
-            let (mut vs, mut gs) = ([0.0f32; LANES], [Vec3A::ZERO; LANES]);
             while n < LANES {
                 let kn = k + n as f32;
                 let t = kn * step;
@@ -1016,14 +1038,15 @@ impl Tracer<'_> {
                     break;
                 }
                 let (value, g) = vol.value_gradient_a(p, q);
-                if vol.cell_at(w, q, value) != cell {
+                if !in_cell(q, value) {
                     break;
                 }
-                (ts[n], qs[n], vs[n], gs[n]) = (t, q, value, g);
+                (b.t[n], b.q[n], b.v[n], b.g[n]) = (t, q, value, g);
                 n += 1;
             }
-            (n, ts, qs, vs, gs)
+            n
         };
+        let mut b = Batch::default();
         if ci.sigma <= 0.0 {
             // An invisible cell: its samples need no normal, colour or composite
             // (`finish_into` leaves them bare, `interval` adds nothing); only their values
@@ -1033,12 +1056,12 @@ impl Tracer<'_> {
                 return true;
             }
             loop {
-                let (n, ts, qs, vs, _) = gather(k);
+                let n = gather(k, &mut b);
                 if n > 0 {
                     *a = Sample {
-                        t: ts[n - 1],
-                        q: qs[n - 1],
-                        value: vs[n - 1],
+                        t: b.t[n - 1],
+                        q: b.q[n - 1],
+                        value: b.v[n - 1],
                         valued: true,
                         cell,
                         color: None,
@@ -1076,21 +1099,26 @@ impl Tracer<'_> {
             if entry.transmittance < min_t {
                 break;
             }
-            let (n, ts, qs, vs, gs) = gather(k);
+            let n = gather(k, &mut b);
             // Their normals, transfer-function values, colours and opacities, lane by
             // lane as `finish_into`, `color` and `interval` would work them out.
             let (normals, has_n) = if lit {
-                normals_from_gradients(gs, vol.normal_scale)
+                normals_from_gradients(b.g, vol.normal_scale)
             } else {
                 ([Vec3A::ZERO; LANES], [false; LANES])
             };
-            let tfs = tf.map(|tab| vs.map(|v| tab.lookup(v)));
-            let mut bases = [Vec3A::from(m.color); LANES];
-            if let Some(x) = &tfs {
-                for (b, x) in bases.iter_mut().zip(x) {
-                    *b = x.1.into();
+            let mut sig = [ci.sigma; LANES];
+            let mut albedo = [m.color; LANES];
+            if let Some(tab) = tf {
+                for i in 0..LANES {
+                    (sig[i], albedo[i]) = tab.lookup(b.v[i]);
                 }
             }
+            let mut bases = [Vec3A::ZERO; LANES];
+            for i in 0..LANES {
+                bases[i] = albedo[i].into();
+            }
+            let ts = b.t;
             let cols = shade_lanes(
                 &m,
                 bases,
@@ -1102,17 +1130,14 @@ impl Tracer<'_> {
                 true,
                 |_, _, _| 1.0,
             );
-            let opacity: [(f32, f32); LANES] = std::array::from_fn(|i| match tfs {
-                Some(x) => {
-                    let (sa, ta) = match i {
-                        0 => (sig_a.unwrap_or(0.0), ta),
-                        _ => (x[i - 1].0, ts[i - 1]),
-                    };
-                    let s = sa + (x[i].0 - sa) * 0.5;
-                    (s, 1.0 - (-s * (ts[i] - ta)).exp())
+            let mut opacity = [(ci.sigma, ci.alpha_step); LANES];
+            if let Some(sa) = sig_a {
+                for i in 0..LANES {
+                    let (sa, ta) = if i == 0 { (sa, ta) } else { (sig[i - 1], ts[i - 1]) };
+                    let s = sa + (sig[i] - sa) * 0.5;
+                    opacity[i] = (s, 1.0 - (-s * (ts[i] - ta)).exp());
                 }
-                None => (ci.sigma, ci.alpha_step),
-            });
+            }
             // Composite them in order.
             let mut taken = 0;
             for i in 0..n {
@@ -1129,17 +1154,17 @@ impl Tracer<'_> {
                 // The last sample taken becomes the previous one, as `finish_into` and
                 // `color` leave it (written once per batch, not per sample).
                 let i = taken - 1;
-                sig_a = tfs.map(|x| x[i].0);
+                sig_a = tf.map(|_| sig[i]);
                 *a = Sample {
                     t: ts[i],
-                    q: qs[i],
-                    value: vs[i],
+                    q: b.q[i],
+                    value: b.v[i],
                     valued: true,
                     cell,
                     color: Some(cols[i].into()),
                     normal: has_n[i].then(|| normals[i].into()),
                     emph: None,
-                    tf: tfs.map(|x| x[i]),
+                    tf: tf.map(|_| (sig[i], albedo[i])),
                 };
                 self.counters.volume_samples += taken as u64;
                 k += taken as f32;
