@@ -3,16 +3,19 @@
 //! * [`Ray`] and [`Aabb`] (robust slab clipping),
 //! * [`View`]: the paper's camera transform `T2 · S · Rz · Ry · Rx · T1` (§4, eqs. 4–7),
 //!   built from a [`CameraDesc`] with the "up"/"right" alignment rule,
-//! * [`hash`]: the deterministic random source addressed by (frame, field, pixel, sample).
+//! * [`hash`]: the deterministic random source addressed by (frame, field, pixel, sample),
+//! * [`exp`]: `e^x` with the same bits on every machine (opacities of volume segments).
 //!
 //! New numeric kernels that several crates need go here; anything that knows about voxels,
 //! shapes or materials does not.
 
 pub mod camera;
+mod exp;
 pub mod hash;
 mod ray;
 
 pub use camera::{CameraDesc, View};
+pub use exp::{exp, exp_lanes};
 pub use glam::{Mat3, Mat4, UVec3, Vec2, Vec3, Vec3A, Vec4};
 pub use ray::{Aabb, Ray};
 

@@ -160,7 +160,7 @@ impl PreparedVolume {
                 CellInfo {
                     material: m,
                     sigma,
-                    alpha_step: 1.0 - (-sigma * step).exp(),
+                    alpha_step: 1.0 - brewster_math::exp(-sigma * step),
                 }
             })
             .collect();

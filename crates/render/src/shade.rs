@@ -91,13 +91,19 @@ pub(crate) fn shade_lanes<const L: usize>(
                     continue;
                 }
                 direct[i] += base[i] * color * (m.diffuse * ndl);
-                let h = match l.dir {
-                    // The half vector of a headlight is the view direction itself.
-                    LightDir::Head => to_eye_a,
-                    _ => (ldir[i] + to_eye_a).normalize_or_zero(),
+                ndh[i] = match l.dir {
+                    // The half vector of a headlight is the view direction itself, which
+                    // is also its direction: n · h is n · l, already at hand.
+                    LightDir::Head => ndl,
+                    _ => {
+                        let d = n[i].dot((ldir[i] + to_eye_a).normalize_or_zero());
+                        if two_sided {
+                            d.abs()
+                        } else {
+                            d.max(0.0)
+                        }
+                    }
                 };
-                let d = n[i].dot(h);
-                ndh[i] = if two_sided { d.abs() } else { d.max(0.0) };
             } else {
                 direct[i] += base[i] * color * m.diffuse;
             }

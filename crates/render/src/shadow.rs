@@ -46,7 +46,7 @@ impl DeepBins {
             if tb <= t0 {
                 deep.push(before);
             } else if tb < t1 {
-                deep.push(before * (-sigma * (tb - t0)).exp());
+                deep.push(before * brewster_math::exp(-sigma * (tb - t0)));
             } else {
                 break;
             }

@@ -23,7 +23,7 @@ use crate::shade::{normal_from_gradient, normals_from_gradients, shade, shade_la
 use crate::stats::Counters;
 use crate::zbuffer::Entry;
 use brewster_geometry::SurfaceHit;
-use brewster_math::{Aabb, Ray, Vec2, Vec3, Vec3A};
+use brewster_math::{exp, exp_lanes, Aabb, Ray, Vec2, Vec3, Vec3A};
 use brewster_scene::MaterialId;
 
 /// Samples the lean loop takes, shades and composites together.
@@ -879,10 +879,10 @@ impl Tracer<'_> {
         match e {
             Some(e) => {
                 let sigma = ci.sigma * e;
-                (sigma, 1.0 - (-sigma * len).exp())
+                (sigma, 1.0 - exp(-sigma * len))
             }
             None if full => (ci.sigma, ci.alpha_step),
-            None => (ci.sigma, 1.0 - (-ci.sigma * len).exp()),
+            None => (ci.sigma, 1.0 - exp(-ci.sigma * len)),
         }
     }
 
@@ -1132,10 +1132,19 @@ impl Tracer<'_> {
             );
             let mut opacity = [(ci.sigma, ci.alpha_step); LANES];
             if let Some(sa) = sig_a {
+                let mut arg = [0.0f32; LANES];
                 for i in 0..LANES {
-                    let (sa, ta) = if i == 0 { (sa, ta) } else { (sig[i - 1], ts[i - 1]) };
+                    let (sa, ta) = if i == 0 {
+                        (sa, ta)
+                    } else {
+                        (sig[i - 1], ts[i - 1])
+                    };
                     let s = sa + (sig[i] - sa) * 0.5;
-                    opacity[i] = (s, 1.0 - (-s * (ts[i] - ta)).exp());
+                    (opacity[i].0, arg[i]) = (s, -s * (ts[i] - ta));
+                }
+                let e = exp_lanes(arg);
+                for i in 0..LANES {
+                    opacity[i].1 = 1.0 - e[i];
                 }
             }
             // Composite them in order.
