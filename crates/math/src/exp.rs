@@ -27,7 +27,7 @@ pub fn exp_lanes<const L: usize>(x: [f32; L]) -> [f32; L] {
     let mut out = [0.0f32; L];
     for i in 0..L {
         let xi = x[i];
-        let xc = xi.max(X_MIN).min(X_MAX);
+        let xc = xi.clamp(X_MIN, X_MAX);
         let n = (xc * std::f32::consts::LOG2_E + ROUND) - ROUND;
         let r = (xc - n * LN2_HI) - n * LN2_LO;
         let z = r * r;
