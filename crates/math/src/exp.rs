@@ -36,7 +36,7 @@ pub fn exp_lanes<const L: usize>(x: [f32; L]) -> [f32; L] {
             * r
             + 1.666_666_5e-1)
             * r
-            + 5.000_000_1e-1)
+            + 0.5)
             * z
             + r
             + 1.0;
