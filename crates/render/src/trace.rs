@@ -1016,7 +1016,11 @@ impl Tracer<'_> {
         );
         let in_cell = |q: Vec3, v: f32| {
             if plain {
-                lo.is_none_or(|e| e <= v) && hi.is_none_or(|e| !(e <= v))
+                // (`!(e <= v)`: above the upper edge, or NaN as `cell_at` counts it)
+                lo.is_none_or(|e| e <= v)
+                    && hi.is_none_or(|e| {
+                        matches!(e.partial_cmp(&v), Some(std::cmp::Ordering::Greater) | None)
+                    })
             } else {
                 vol.cell_at(w, q, v) == cell
             }
