@@ -137,8 +137,9 @@ impl Axis {
         // SAFETY: `x` is finite and in [0, lim] (NaN became 0), and an axis is far
         // shorter than 2³¹ voxels, so the conversion is exact (and skips `as`'s checks
         // for NaN and overflow, which cost a sixth of the sample loop).
-        let i = (unsafe { x.to_int_unchecked::<i32>() } as usize).min(self.top);
-        (i, i + self.one, x - i as f32)
+        let i = unsafe { x.to_int_unchecked::<i32>() }.min(self.top as i32);
+        // (The fraction from the `i32`: one conversion, where a `usize` takes several.)
+        (i as usize, i as usize + self.one, x - i as f32)
     }
 }
 

@@ -29,6 +29,75 @@ use brewster_scene::MaterialId;
 /// Samples the lean loop takes, shades and composites together.
 const LANES: usize = 4;
 
+/// What the lean loop's gathering reads, copied out of the tracer so that it sits in
+/// registers: the ray in index space, where its samples may go, the cell they must stay in.
+#[derive(Clone, Copy)]
+struct Run<'a> {
+    vol: &'a PreparedVolume,
+    p: &'a Packed,
+    w: &'a Window,
+    q0: Vec3,
+    dq: Vec3,
+    step: f32,
+    k_end: f32,
+    stop: f32,
+    slab: crate::blocks::Slab,
+    bsp: Option<&'a Bsp>,
+    dims: [usize; 3],
+    cell: u32,
+    /// Values without labels: the cell is known from its two edges.
+    plain: bool,
+    lo: Option<f32>,
+    hi: Option<f32>,
+}
+
+impl Run<'_> {
+    /// Whether value `v` at `q` falls into the run's cell: for plain values the cell's two
+    /// edges, exactly `cell_at`'s count of edges at or below `v`.
+    #[inline(always)]
+    fn in_cell(&self, q: Vec3, v: f32) -> bool {
+        if self.plain {
+            // (`!(e <= v)`: above the upper edge, or NaN as `cell_at` counts it)
+            self.lo.is_none_or(|e| e <= v)
+                && self.hi.is_none_or(|e| {
+                    matches!(e.partial_cmp(&v), Some(std::cmp::Ordering::Greater) | None)
+                })
+        } else {
+            self.vol.cell_at(self.w, q, v) == self.cell
+        }
+    }
+
+    /// Up to LANES samples from index `k` on into `b`, stopping at the first one the
+    /// general loop would not take here (past the block, the ray's end or `stop`, in
+    /// empty space, in another cell); returns how many.
+    #[inline(always)]
+    fn gather(&self, k: f32, b: &mut Batch) -> usize {
+        let mut n = 0;
+        while n < LANES {
+            let kn = k + n as f32;
+            let t = kn * self.step;
+            if kn > self.k_end || t > self.stop {
+                break;
+            }
+            let q = self.q0 + self.dq * t;
+            if !self.slab.contains(q.z)
+                || self
+                    .bsp
+                    .is_some_and(|b| b.empty_at(q.x, q.y, self.dims).is_some())
+            {
+                break;
+            }
+            let (value, g) = self.vol.value_gradient_a(self.p, q);
+            if !self.in_cell(q, value) {
+                break;
+            }
+            (b.t[n], b.q[n], b.v[n], b.g[n]) = (t, q, value, g);
+            n += 1;
+        }
+        n
+    }
+}
+
 /// A batch of the lean loop's samples: times, positions, values, gradients.
 #[derive(Default)]
 struct Batch {
@@ -1005,51 +1074,26 @@ impl Tracer<'_> {
         let (step, k_end) = (self.ps.step, self.cur.k_end);
         let (q0, dq) = (self.q0, self.dq);
         let (bsp, dims) = (self.blk.bsp, vol.info.dims);
-        // Whether value `v` at `q` falls into `cell`: for plain values (no labels) the
-        // cell's two edges, exactly `cell_at`'s count of edges at or below `v`.
         let edges = vol.class.edges();
-        let plain = w.labels.is_none() && !vol.class.is_labels();
         let c = cell as usize;
-        let (lo, hi) = (
-            c.checked_sub(1).and_then(|i| edges.get(i).copied()),
-            edges.get(c).copied(),
-        );
-        let in_cell = |q: Vec3, v: f32| {
-            if plain {
-                // (`!(e <= v)`: above the upper edge, or NaN as `cell_at` counts it)
-                lo.is_none_or(|e| e <= v)
-                    && hi.is_none_or(|e| {
-                        matches!(e.partial_cmp(&v), Some(std::cmp::Ordering::Greater) | None)
-                    })
-            } else {
-                vol.cell_at(w, q, v) == cell
-            }
+        let run = Run {
+            vol,
+            p,
+            w,
+            q0,
+            dq,
+            step,
+            k_end,
+            stop,
+            slab,
+            bsp,
+            dims,
+            cell,
+            plain: w.labels.is_none() && !vol.class.is_labels(),
+            lo: c.checked_sub(1).and_then(|i| edges.get(i).copied()),
+            hi: edges.get(c).copied(),
         };
-        // Up to LANES samples from index `k` on into `b`, stopping at the first one the
-        // general loop would not take here (past the block, the ray's end or `stop`, in
-        // empty space, in another cell); returns how many.
-        let gather = |k: f32, b: &mut Batch| {
-            let mut n = 0;
-            while n < LANES {
-                let kn = k + n as f32;
-                let t = kn * step;
-                if kn > k_end || t > stop {
-                    break;
-                }
-                let q = q0 + dq * t;
-                if !slab.contains(q.z) || bsp.is_some_and(|b| b.empty_at(q.x, q.y, dims).is_some())
-                {
-                    break;
-                }
-                let (value, g) = vol.value_gradient_a(p, q);
-                if !in_cell(q, value) {
-                    break;
-                }
-                (b.t[n], b.q[n], b.v[n], b.g[n]) = (t, q, value, g);
-                n += 1;
-            }
-            n
-        };
+        let gather = |k: f32, b: &mut Batch| run.gather(k, b);
         let mut b = Batch::default();
         if ci.sigma <= 0.0 {
             // An invisible cell: its samples need no normal, colour or composite
