@@ -68,7 +68,7 @@ pub(crate) struct TfTable {
     /// Entries per unit of value.
     scale: f32,
     /// Extinction per world unit and linear colour, per entry.
-    entries: Vec<(f32, Vec3)>,
+    entries: Box<[(f32, Vec3); TF_ENTRIES]>,
     /// The largest extinction (what the TF cell's `CellInfo` holds).
     pub max_sigma: f32,
 }
@@ -88,6 +88,10 @@ impl TfTable {
             })
             .collect();
         let max_sigma = entries.iter().map(|e| e.0).fold(0.0, f32::max);
+        let entries: Box<[(f32, Vec3); TF_ENTRIES]> = entries
+            .into_boxed_slice()
+            .try_into()
+            .expect("TF_ENTRIES entries");
         TfTable {
             lo,
             scale,
@@ -100,8 +104,10 @@ impl TfTable {
     #[inline]
     pub fn lookup(&self, v: f32) -> (f32, Vec3) {
         let x = ((v - self.lo) * self.scale).clamp(0.0, (TF_ENTRIES - 1) as f32);
-        let i = (x as i32 as usize).min(TF_ENTRIES - 2);
+        // (NaN converts to 0; the index's range is known, so the reads are unchecked.)
+        let i = (x as i32).clamp(0, TF_ENTRIES as i32 - 2);
         let f = x - i as f32;
+        let i = i as usize;
         let (a, b) = (self.entries[i], self.entries[i + 1]);
         (a.0 + (b.0 - a.0) * f, a.1 + (b.1 - a.1) * f)
     }
