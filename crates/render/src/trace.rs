@@ -1148,6 +1148,9 @@ impl Tracer<'_> {
                 break;
             }
             let n = gather(k, &mut b);
+            if n == 0 {
+                break;
+            }
             // Their normals, transfer-function values, colours and opacities, lane by
             // lane as `finish_into`, `color` and `interval` would work them out.
             let (normals, has_n) = if lit {
