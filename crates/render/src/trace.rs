@@ -1388,7 +1388,7 @@ impl Tracer<'_> {
 fn last_inside(first: f32, end: f32, inside: impl Fn(f32) -> bool) -> f32 {
     let (mut lo, mut d) = (first, 1.0f32);
     // Gallop: lo is inside; find hi outside (or past the end).
-    let mut hi = loop {
+    let hi = loop {
         let probe = lo + d;
         if probe > end || !inside(probe) {
             break probe.min(end + 1.0);
@@ -1396,6 +1396,13 @@ fn last_inside(first: f32, end: f32, inside: impl Fn(f32) -> bool) -> f32 {
         lo = probe;
         d *= 2.0;
     };
+    bisect(lo, hi, inside)
+}
+
+/// The last index inside between `lo` (inside) and `hi` (outside, or past the end), by
+/// bisection: the end of both searches for a monotone run.
+#[inline]
+fn bisect(mut lo: f32, mut hi: f32, inside: impl Fn(f32) -> bool) -> f32 {
     while hi - lo > 1.0 {
         let mid = (lo + ((hi - lo) * 0.5).floor()).max(lo + 1.0);
         if inside(mid) {
@@ -1434,15 +1441,7 @@ fn last_inside_near(first: f32, end: f32, guess: f32, inside: impl Fn(f32) -> bo
         hi = probe;
         d *= 2.0;
     }
-    while hi - lo > 1.0 {
-        let mid = (lo + ((hi - lo) * 0.5).floor()).max(lo + 1.0);
-        if inside(mid) {
-            lo = mid;
-        } else {
-            hi = mid;
-        }
-    }
-    lo
+    bisect(lo, hi, inside)
 }
 
 /// `a + (b − a) · u` where both are known, else whichever is.
