@@ -1051,14 +1051,14 @@ impl Tracer<'_> {
         *a = slots[prev];
     }
 
-    /// [`Self::march`] where the scene is lean ([`PreparedScene::lean`]) and `a`'s cell
-    /// is visible and allowed here: the same samples, normals, transfer-function
-    /// values, colours and composites, in the same floating-point operations as
-    /// [`Self::finish_into`], [`Self::color`] and [`Self::interval`] (so the pixel does
-    /// not depend on which loop took a sample), with everything the general functions
-    /// look up per sample — the material, the lights, the table — fetched once and the
-    /// previous sample kept in registers. Returns false (having done nothing) where it
-    /// does not apply.
+    /// [`Self::march`] where the scene is lean ([`PreparedScene::lean`]): four samples at
+    /// a time, the same samples, normals, transfer-function values, colours and
+    /// composites, in the same floating-point operations as [`Self::finish_into`],
+    /// [`Self::color`] and [`Self::interval`] (so the pixel does not depend on which loop
+    /// took a sample), with everything the general functions look up per sample — the
+    /// material, the lights, the table — fetched once and the previous sample kept in
+    /// registers; in an invisible cell only values and cells are read. Returns false
+    /// (having done nothing) for a visible cell the cutting objects in force remove.
     #[inline]
     fn march_lean(
         &mut self,
