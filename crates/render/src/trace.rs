@@ -152,6 +152,26 @@ struct Sample {
     tf: Option<(f32, Vec3)>,
 }
 
+impl Sample {
+    /// A sample at `t` (index-space `q`) in `cell` with nothing worked out yet: its value
+    /// if read (`None` where empty space was skipped), no colour, normal, emphasis or
+    /// transfer-function values.
+    #[inline(always)]
+    fn bare(t: f32, q: Vec3, value: Option<f32>, cell: u32) -> Sample {
+        Sample {
+            t,
+            q,
+            value: value.unwrap_or(0.0),
+            valued: value.is_some(),
+            cell,
+            color: None,
+            normal: None,
+            emph: None,
+            tf: None,
+        }
+    }
+}
+
 /// A pixel's resumable ray state: its z-buffer entry and where its trace stands.
 #[derive(Clone, Debug, Default)]
 pub(crate) struct Cursor {
@@ -669,17 +689,7 @@ impl Tracer<'_> {
         self.hits_before(t_last, true);
         self.counters.samples_skipped += (lo - first + 1.0) as u64;
         let q = self.q0 + self.dq * t_last;
-        self.cur.prev = Some(Sample {
-            t: t_last,
-            q,
-            value: 0.0,
-            valued: false,
-            cell,
-            color: None,
-            normal: None,
-            emph: None,
-            tf: None,
-        });
+        self.cur.prev = Some(Sample::bare(t_last, q, None, cell));
         self.cur.k_next = lo + 1.0;
     }
 
@@ -708,17 +718,7 @@ impl Tracer<'_> {
         if let Some(cell) = self.empty_cell(q) {
             // In an empty region of the block: the cell is known, nothing to read.
             self.counters.samples_skipped += 1;
-            return Sample {
-                t,
-                q,
-                value: 0.0,
-                valued: false,
-                cell,
-                color: None,
-                normal: None,
-                emph: None,
-                tf: None,
-            };
+            return Sample::bare(t, q, None, cell);
         }
         let vol = self.vol.expect("sampling needs a volume");
         let w = self.blk.window.expect("sampling needs resident slices");
@@ -757,17 +757,7 @@ impl Tracer<'_> {
         cell: u32,
         packed_g: Option<Vec3>,
     ) -> Sample {
-        let mut s = Sample {
-            t,
-            q,
-            value,
-            valued: true,
-            cell,
-            color: None,
-            normal: None,
-            emph: None,
-            tf: None,
-        };
+        let mut s = Sample::bare(t, q, Some(value), cell);
         self.finish_into(&mut s, packed_g);
         s
     }
@@ -1106,17 +1096,7 @@ impl Tracer<'_> {
             loop {
                 let n = gather(k, &mut b);
                 if n > 0 {
-                    *a = Sample {
-                        t: b.t[n - 1],
-                        q: b.q[n - 1],
-                        value: b.v[n - 1],
-                        valued: true,
-                        cell,
-                        color: None,
-                        normal: None,
-                        emph: None,
-                        tf: None,
-                    };
+                    *a = Sample::bare(b.t[n - 1], b.q[n - 1], Some(b.v[n - 1]), cell);
                     self.counters.volume_samples += n as u64;
                     k += n as f32;
                 }
