@@ -1083,7 +1083,6 @@ impl Tracer<'_> {
             lo: c.checked_sub(1).and_then(|i| edges.get(i).copied()),
             hi: edges.get(c).copied(),
         };
-        let gather = |k: f32, b: &mut Batch| run.gather(k, b);
         let mut b = Batch::default();
         if ci.sigma <= 0.0 {
             // An invisible cell: its samples need no normal, colour or composite
@@ -1094,7 +1093,7 @@ impl Tracer<'_> {
                 return true;
             }
             loop {
-                let n = gather(k, &mut b);
+                let n = run.gather(k, &mut b);
                 if n > 0 {
                     *a = Sample::bare(b.t[n - 1], b.q[n - 1], Some(b.v[n - 1]), cell);
                     self.counters.volume_samples += n as u64;
@@ -1127,7 +1126,7 @@ impl Tracer<'_> {
             if entry.transmittance < min_t {
                 break;
             }
-            let n = gather(k, &mut b);
+            let n = run.gather(k, &mut b);
             if n == 0 {
                 break;
             }
