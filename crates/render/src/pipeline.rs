@@ -1074,7 +1074,7 @@ pub(crate) fn scan_data(
             rows.push(ZRow {
                 y,
                 xs,
-                cur: blocks.cursors.pop().unwrap_or_default(),
+                cur: Vec::new(),
             });
             y += 1;
         }
@@ -1098,9 +1098,11 @@ pub(crate) fn scan_data(
                 .filter(|&&j| footprints[j].all.meets(&pass))
                 .map(|&j| {
                     let window = vol.map(|_| f);
-                    let p = block_parts(j, window, ps, vol, sp, blocks, &buckets, stats);
-                    stats.footprint_pixels += footprints[j].all.pixels_in(&pass);
-                    (j, p)
+                    let fp = &footprints[j].all;
+                    (
+                        j,
+                        block_parts(j, window, fp, &pass, ps, vol, sp, blocks, &buckets, stats),
+                    )
                 })
                 .collect();
             let blks: Vec<(BlockCtx, &Regions)> = parts
@@ -1113,6 +1115,10 @@ pub(crate) fn scan_data(
                 out.take_row(row, r);
             }
             continue;
+        }
+        // The pass's z-buffer of cursors, in vectors kept from earlier passes and frames.
+        for row in &mut rows {
+            row.cur = blocks.cursors.pop().unwrap_or_default();
         }
         // Rays that miss all data need nothing (they keep the background).
         let missed: usize = rows
@@ -1151,8 +1157,8 @@ pub(crate) fn scan_data(
                 }
                 _ => None,
             };
-            let parts = block_parts(j, window, ps, vol, sp, blocks, &buckets, stats);
-            stats.footprint_pixels += footprints[j].all.pixels_in(&pass);
+            let fp = &footprints[j].all;
+            let parts = block_parts(j, window, fp, &pass, ps, vol, sp, blocks, &buckets, stats);
             let blk = block_ctx(j, &parts, ps, vol, plan, &buckets);
             let c = hybrid_scanning(&blk, &footprints[j], view, &scan.pattern, &mut rows);
             left = z_buffer_terminated(left, c.ended);
@@ -1201,11 +1207,13 @@ struct BlockParts<'w> {
 
 /// Block_And_Bucket_Management for block `j` with its voxels in `window`: its BSP tree
 /// and packed voxels (from the cache, or built and kept), its object lists, counted in
-/// the frame's stats.
+/// the frame's stats with its footprint `fp`'s pixels in `pass`.
 #[allow(clippy::too_many_arguments)]
 fn block_parts<'w>(
     j: usize,
     window: Option<&'w Window>,
+    fp: &Footprint,
+    pass: &Region,
     ps: &PreparedScene,
     vol: Option<&PreparedVolume>,
     sp: &ScanPlan,
@@ -1215,6 +1223,7 @@ fn block_parts<'w>(
 ) -> BlockParts<'w> {
     let plan = &sp.plan;
     stats.blocks_loaded += 1;
+    stats.footprint_pixels += fp.pixels_in(pass);
     let bsp = match (vol, window) {
         (Some(v), Some(w)) if sp.bsp => {
             let tree = keep(
