@@ -45,10 +45,8 @@ struct Run<'a> {
     bsp: Option<&'a Bsp>,
     dims: [usize; 3],
     cell: u32,
-    /// Values without labels: the cell is known from its two edges.
-    plain: bool,
-    lo: Option<f32>,
-    hi: Option<f32>,
+    /// For values without a label volume, the cell's edges (`Classification::bounds`).
+    bounds: Option<(Option<f32>, Option<f32>)>,
 }
 
 impl Run<'_> {
@@ -56,14 +54,15 @@ impl Run<'_> {
     /// edges, exactly `cell_at`'s count of edges at or below `v`.
     #[inline(always)]
     fn in_cell(&self, q: Vec3, v: f32) -> bool {
-        if self.plain {
+        match self.bounds {
             // (`!(e <= v)`: above the upper edge, or NaN as `cell_at` counts it)
-            self.lo.is_none_or(|e| e <= v)
-                && self.hi.is_none_or(|e| {
-                    matches!(e.partial_cmp(&v), Some(std::cmp::Ordering::Greater) | None)
-                })
-        } else {
-            self.vol.cell_at(self.w, q, v) == self.cell
+            Some((lo, hi)) => {
+                lo.is_none_or(|e| e <= v)
+                    && hi.is_none_or(|e| {
+                        matches!(e.partial_cmp(&v), Some(std::cmp::Ordering::Greater) | None)
+                    })
+            }
+            None => self.vol.cell_at(self.w, q, v) == self.cell,
         }
     }
 
@@ -1064,8 +1063,6 @@ impl Tracer<'_> {
         let (step, k_end) = (self.ps.step, self.cur.k_end);
         let (q0, dq) = (self.q0, self.dq);
         let (bsp, dims) = (self.blk.bsp, vol.info.dims);
-        let edges = vol.class.edges();
-        let c = cell as usize;
         let run = Run {
             vol,
             p,
@@ -1079,9 +1076,7 @@ impl Tracer<'_> {
             bsp,
             dims,
             cell,
-            plain: w.labels.is_none() && !vol.class.is_labels(),
-            lo: c.checked_sub(1).and_then(|i| edges.get(i).copied()),
-            hi: edges.get(c).copied(),
+            bounds: vol.class.bounds(cell).filter(|_| w.labels.is_none()),
         };
         let mut b = Batch::default();
         if ci.sigma <= 0.0 {

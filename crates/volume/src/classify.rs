@@ -281,6 +281,22 @@ impl Classification {
         }
     }
 
+    /// The edges around value cell `c` — the last edge at or below its values and the
+    /// first above them (`None`: unbounded) — so that `cell(v) == c` exactly when
+    /// `lo <= v` and not `hi <= v`; `None` for a label table, whose cells are not value
+    /// intervals, and for a cell past the last. Lets a sample loop test one cell with two
+    /// comparisons.
+    pub fn bounds(&self, c: u32) -> Option<(Option<f32>, Option<f32>)> {
+        let c = c as usize;
+        if self.labels || c > self.edges.len() {
+            return None;
+        }
+        Some((
+            c.checked_sub(1).and_then(|i| self.edges.get(i).copied()),
+            self.edges.get(c).copied(),
+        ))
+    }
+
     /// Number of cells (value intervals, or label table entries).
     pub fn cell_count(&self) -> usize {
         self.cells.len()
@@ -344,6 +360,7 @@ pub fn otsu3(hist: &[u64], lo: f32, hi: f32) -> (f32, f32) {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use std::cmp::Ordering;
 
     fn c() -> Classification {
         Classification::ranges(&[
@@ -363,6 +380,28 @@ mod tests {
                 material: 3,
             },
         ])
+    }
+
+    #[test]
+    fn a_cells_bounds_hold_exactly_its_values() {
+        let c = c();
+        let values = [
+            -1e9, 0.0, 39.99, 40.0, 40.01, 119.99, 120.0, 199.0, 200.0, 256.0, 1e9,
+        ];
+        let n = c.cell_count() as u32;
+        for cell in 0..n {
+            let (lo, hi) = c.bounds(cell).expect("value cells");
+            for v in values
+                .into_iter()
+                .chain([f32::NAN, f32::INFINITY, f32::NEG_INFINITY])
+            {
+                let above = |e: f32| matches!(e.partial_cmp(&v), Some(Ordering::Greater) | None);
+                let inside = lo.is_none_or(|e| e <= v) && hi.is_none_or(above);
+                assert_eq!(inside, c.cell(v) == cell, "cell {cell}, value {v}");
+            }
+        }
+        assert_eq!(c.bounds(n), None);
+        assert_eq!(Classification::labels(vec![EMPTY, 4]).bounds(1), None);
     }
 
     #[test]
