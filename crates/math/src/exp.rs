@@ -27,7 +27,10 @@ pub fn exp_lanes<const L: usize>(x: [f32; L]) -> [f32; L] {
     let mut out = [0.0f32; L];
     for i in 0..L {
         let xi = x[i];
-        let xc = xi.clamp(X_MIN, X_MAX);
+        // Clamped by comparisons that also send NaN to X_MIN (NaN is answered below),
+        // so that `n` is always a whole number in range.
+        let xc = if xi > X_MIN { xi } else { X_MIN };
+        let xc = if xc < X_MAX { xc } else { X_MAX };
         let n = (xc * std::f32::consts::LOG2_E + ROUND) - ROUND;
         let r = (xc - n * LN2_HI) - n * LN2_LO;
         let z = r * r;
@@ -41,7 +44,11 @@ pub fn exp_lanes<const L: usize>(x: [f32; L]) -> [f32; L] {
             + r
             + 1.0;
         // 2ⁿ from its exponent bits (n is a whole number in [−126, 128]; 128 gives ∞).
-        let scale = f32::from_bits(((n as i32 + 127) as u32) << 23);
+        // SAFETY: `n` is a whole number in [−126, 128] (xc is finite and clamped), so
+        // the conversion is exact; unlike `as`, it needs no NaN or overflow checks, and
+        // the four lanes convert in one instruction.
+        let n = unsafe { n.to_int_unchecked::<i32>() };
+        let scale = f32::from_bits(((n + 127) as u32) << 23);
         let e = p * scale;
         out[i] = if xi.is_nan() {
             xi

@@ -49,6 +49,8 @@ pub(crate) struct PreparedVolume {
     pub normal_scale: Vec3,
     /// The grid's axes, for interpolation.
     pub axes: [crate::sample::Axis; 3],
+    /// The same axes side by side (the packed voxels' corner lookup).
+    pub lattice: crate::sample::Lattice,
     pub bounds: Aabb,
     pub class: Classification,
     pub interp: Interpolation,
@@ -176,6 +178,7 @@ impl PreparedVolume {
             inv_spacing,
             normal_scale: inv_spacing / inv_spacing.max_element(),
             axes: info.dims.map(crate::sample::Axis::new),
+            lattice: crate::sample::Lattice::new(info.dims),
             bounds: info.bounds(),
             class,
             interp: v.interpolation,

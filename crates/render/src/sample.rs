@@ -133,13 +133,82 @@ impl Axis {
     /// NaN reads as 0).
     #[inline(always)]
     pub fn at(self, x: f32) -> (usize, usize, f32) {
-        let x = x.max(0.0).min(self.lim);
+        // The clamp written as the comparisons [`Lattice::corner`] makes four lanes at a
+        // time (NaN and −0 become +0), so both give the same fraction bits.
+        let x = if x > 0.0 { x } else { 0.0 };
+        let x = if x < self.lim { x } else { self.lim };
         // SAFETY: `x` is finite and in [0, lim] (NaN became 0), and an axis is far
         // shorter than 2³¹ voxels, so the conversion is exact (and skips `as`'s checks
         // for NaN and overflow, which cost a sixth of the sample loop).
         let i = unsafe { x.to_int_unchecked::<i32>() }.min(self.top as i32);
         // (The fraction from the `i32`: one conversion, where a `usize` takes several.)
         (i as usize, i as usize + self.one, x - i as f32)
+    }
+}
+
+/// The three [`Axis`]es of a grid side by side, for finding a sample's lower corner in
+/// one pass of 4-wide operations (the lean loop's gathering does it for every sample):
+/// the same clamps, indices and fractions as [`Axis::at`] on each axis.
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct Lattice {
+    /// Each axis's largest coordinate and largest lower corner.
+    lim: Vec3A,
+    top: Vec3A,
+    /// Voxels from a lower corner to the upper one along x, y and z (0 on a one-voxel
+    /// axis), and along y and z per index step.
+    pub steps: [usize; 3],
+    row: usize,
+    slice: usize,
+}
+
+impl Lattice {
+    /// The lattice of a grid of `dims` voxels.
+    pub fn new(dims: [usize; 3]) -> Lattice {
+        let a = dims.map(Axis::new);
+        let (row, slice) = (dims[0], dims[0] * dims[1]);
+        Lattice {
+            lim: Vec3A::new(a[0].lim, a[1].lim, a[2].lim),
+            top: Vec3A::new(a[0].top as f32, a[1].top as f32, a[2].top as f32),
+            steps: [a[0].one, a[1].one * row, a[2].one * slice],
+            row,
+            slice,
+        }
+    }
+
+    /// The lower corner of index-space `q` as a voxel offset from slice `z0` (at or below
+    /// the corner), and the fractions towards the upper corner: [`Axis::at`] on each axis.
+    #[inline(always)]
+    pub fn corner(&self, q: Vec3A, z0: usize) -> (usize, Vec3A) {
+        // `max`/`min` are the comparisons `x > 0 ? x : 0` and `x < lim ? x : lim`, as
+        // `Axis::at` writes them.
+        let x = q.max(Vec3A::ZERO).min(self.lim);
+        let [i, j, k] = trunc3(x.min(self.top));
+        let f = x - Vec3A::new(i as f32, j as f32, k as f32);
+        let (i, j, k) = (i as usize, j as usize, k as usize);
+        (i + self.row * j + self.slice * (k - z0), f)
+    }
+}
+
+/// The whole parts of three lanes in `[0, 2³¹)`, by one 4-wide conversion.
+#[inline(always)]
+fn trunc3(x: Vec3A) -> [i32; 3] {
+    #[cfg(target_arch = "x86_64")]
+    {
+        use std::arch::x86_64::{_mm_cvtsi128_si32, _mm_cvttps_epi32, _mm_shuffle_epi32};
+        // SAFETY: SSE2, which every x86-64 processor has; the lanes are in range, so the
+        // conversion is exact (the same as `as i32`).
+        unsafe {
+            let v = _mm_cvttps_epi32(x.into());
+            [
+                _mm_cvtsi128_si32(v),
+                _mm_cvtsi128_si32(_mm_shuffle_epi32::<0x55>(v)),
+                _mm_cvtsi128_si32(_mm_shuffle_epi32::<0xaa>(v)),
+            ]
+        }
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    {
+        [x.x as i32, x.y as i32, x.z as i32]
     }
 }
 
@@ -173,21 +242,24 @@ impl PreparedVolume {
     /// [`Self::gradient`] with [`Gradient::Central`].
     #[inline(always)]
     pub fn value_gradient(&self, p: &Packed, q: Vec3) -> (f32, Vec3) {
-        let (v, g) = self.value_gradient_a(p, q);
+        let (v, g) = self.value_gradient_a(p, q.into());
         (v, g.into())
     }
 
     /// [`Self::value_gradient`] with the gradient in a SIMD vector (the lean loop's).
     #[inline(always)]
-    pub fn value_gradient_a(&self, p: &Packed, q: Vec3) -> (f32, Vec3A) {
-        let [nx, ny, _] = self.info.dims;
-        let [ax, ay, az] = self.axes;
-        let (x0, x1, fx) = ax.at(q.x);
-        let (y0, y1, fy) = ay.at(q.y);
-        let (za, zb, fz) = az.at(q.z);
-        debug_assert!(za >= p.z0 && zb <= p.z1, "sample outside the packed block");
-        let base = x0 + nx * (y0 + ny * (za - p.z0));
-        let (dx, dy, dz) = (x1 - x0, (y1 - y0) * nx, (zb - za) * nx * ny);
+    pub fn value_gradient_a(&self, p: &Packed, q: Vec3A) -> (f32, Vec3A) {
+        let l = &self.lattice;
+        debug_assert!(
+            {
+                let (za, zb, _) = self.axes[2].at(q.z);
+                za >= p.z0 && zb <= p.z1
+            },
+            "sample outside the packed block"
+        );
+        let (base, f) = l.corner(q, p.z0);
+        let (fx, fy, fz) = (f.x, f.y, f.z);
+        let [dx, dy, dz] = l.steps;
         let last = dx + dy + dz;
         let v = &p.voxels[base..=base + last];
         let at = |i: usize| {
@@ -477,7 +549,40 @@ mod tests {
         (v, w)
     }
 
+    /// Coordinates that test the clamps: ordinary ones, the axis's ends, beyond them,
+    /// −0, infinities and NaN.
+    fn coordinate() -> impl Strategy<Value = f32> {
+        prop_oneof![
+            4 => -3.0f32..12.0,
+            1 => prop::sample::select(vec![
+                0.0f32, -0.0, 1.0, 5.0, 6.0, 7.0, f32::INFINITY, f32::NEG_INFINITY, f32::NAN,
+                -1e-30, 1e30,
+            ]),
+        ]
+    }
+
     proptest! {
+        /// The lattice finds every axis's lower corner and fraction exactly as that
+        /// axis's [`Axis::at`] does (bit for bit, NaN, −0 and infinities included), for
+        /// axes of one voxel and more.
+        #[test]
+        fn a_lattice_corner_is_each_axis_at(
+            dims in prop::array::uniform3(1usize..9),
+            q in prop::array::uniform3(coordinate()),
+        ) {
+            let lattice = Lattice::new(dims);
+            let (base, f) = lattice.corner(Vec3A::from_array(q), 0);
+            let at: Vec<_> = (0..3).map(|a| Axis::new(dims[a]).at(q[a])).collect();
+            prop_assert_eq!(base, at[0].0 + dims[0] * (at[1].0 + dims[1] * at[2].0));
+            prop_assert_eq!(
+                [f.x.to_bits(), f.y.to_bits(), f.z.to_bits()],
+                [at[0].2.to_bits(), at[1].2.to_bits(), at[2].2.to_bits()]
+            );
+            let steps = [at[0].1 - at[0].0, (at[1].1 - at[1].0) * dims[0],
+                (at[2].1 - at[2].0) * dims[0] * dims[1]];
+            prop_assert_eq!(lattice.steps, steps);
+        }
+
         /// A block's packed voxels give exactly (bit for bit) the trilinear value and the
         /// central-difference gradient the unpacked window gives, inside and at the faces,
         /// for volumes one voxel thin along any axis, and for a block packed from its own

@@ -36,8 +36,8 @@ struct Run<'a> {
     vol: &'a PreparedVolume,
     p: &'a Packed,
     w: &'a Window,
-    q0: Vec3,
-    dq: Vec3,
+    q0: Vec3A,
+    dq: Vec3A,
     step: f32,
     k_end: f32,
     stop: f32,
@@ -53,7 +53,7 @@ impl Run<'_> {
     /// Whether value `v` at `q` falls into the run's cell: for plain values the cell's two
     /// edges, exactly `cell_at`'s count of edges at or below `v`.
     #[inline(always)]
-    fn in_cell(&self, q: Vec3, v: f32) -> bool {
+    fn in_cell(&self, q: Vec3A, v: f32) -> bool {
         match self.bounds {
             // (`!(e <= v)`: above the upper edge, or NaN as `cell_at` counts it)
             Some((lo, hi)) => {
@@ -62,7 +62,7 @@ impl Run<'_> {
                         matches!(e.partial_cmp(&v), Some(std::cmp::Ordering::Greater) | None)
                     })
             }
-            None => self.vol.cell_at(self.w, q, v) == self.cell,
+            None => self.vol.cell_at(self.w, q.into(), v) == self.cell,
         }
     }
 
@@ -101,7 +101,7 @@ impl Run<'_> {
 #[derive(Default)]
 struct Batch {
     t: [f32; LANES],
-    q: [Vec3; LANES],
+    q: [Vec3A; LANES],
     v: [f32; LANES],
     g: [Vec3A; LANES],
 }
@@ -254,7 +254,7 @@ impl Cursor {
             && cuts & !self.settled_cuts == 0
             && self.hi == self.hits.len()
             && (self.k_next > self.k_end
-                || plan.owner(self.qz0 + self.dqz * (self.k_next * step)) != j)
+                || !plan.owns(j, self.qz0 + self.dqz * (self.k_next * step)))
     }
 }
 
@@ -455,7 +455,8 @@ impl Tracer<'_> {
         self.counters.object_checks += 1;
         match bounds.clip(self.ray) {
             Some((t0, t1)) if t1 >= 0.0 => {
-                if self.owner(t0.max(0.0)) == self.blk.j {
+                let t = t0.max(0.0);
+                if self.blk.plan.owns(self.blk.j, self.q0.z + self.dq.z * t) {
                     Due::Now
                 } else {
                     Due::Later
@@ -1067,8 +1068,8 @@ impl Tracer<'_> {
             vol,
             p,
             w,
-            q0,
-            dq,
+            q0: q0.into(),
+            dq: dq.into(),
             step,
             k_end,
             stop,
@@ -1090,7 +1091,7 @@ impl Tracer<'_> {
             loop {
                 let n = run.gather(k, &mut b);
                 if n > 0 {
-                    *a = Sample::bare(b.t[n - 1], b.q[n - 1], Some(b.v[n - 1]), cell);
+                    *a = Sample::bare(b.t[n - 1], b.q[n - 1].into(), Some(b.v[n - 1]), cell);
                     self.counters.volume_samples += n as u64;
                     k += n as f32;
                 }
@@ -1191,7 +1192,7 @@ impl Tracer<'_> {
                 sig_a = tf.map(|_| sig[i]);
                 *a = Sample {
                     t: ts[i],
-                    q: b.q[i],
+                    q: b.q[i].into(),
                     value: b.v[i],
                     valued: true,
                     cell,
