@@ -16,7 +16,7 @@ mod ray;
 
 pub use camera::{CameraDesc, View};
 pub use exp::{exp, exp_lanes};
-pub use glam::{Mat3, Mat4, UVec3, Vec2, Vec3, Vec3A, Vec4};
+pub use glam::{BVec4A, Mat3, Mat4, UVec3, Vec2, Vec3, Vec3A, Vec4};
 pub use ray::{Aabb, Ray};
 
 /// Linear interpolation `a + (b − a)·t`.

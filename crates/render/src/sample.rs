@@ -246,9 +246,18 @@ impl PreparedVolume {
         (v, g.into())
     }
 
-    /// [`Self::value_gradient`] with the gradient in a SIMD vector (the lean loop's).
+    /// [`Self::value_gradient`] with the gradient in a SIMD vector.
     #[inline(always)]
     pub fn value_gradient_a(&self, p: &Packed, q: Vec3A) -> (f32, Vec3A) {
+        let r = self.blend(p, q);
+        (r.x, Vec3A::new(r.y, r.z, r.w) * 0.5)
+    }
+
+    /// The trilinear blend of the packed voxels around `q`: the value, then the central
+    /// differences across two voxel steps (half of them is the gradient), as the lean
+    /// loop takes them.
+    #[inline(always)]
+    pub fn blend(&self, p: &Packed, q: Vec3A) -> Vec4 {
         let l = &self.lattice;
         debug_assert!(
             {
@@ -275,8 +284,7 @@ impl PreparedVolume {
         let c11 = l(at(dz + dy), at(dz + dy + dx), fx);
         let c0 = l(c00, c10, fy);
         let c1 = l(c01, c11, fy);
-        let r = l(c0, c1, fz);
-        (r.x, Vec3A::new(r.y, r.z, r.w) * 0.5)
+        l(c0, c1, fz)
     }
 
     /// True when [`Packed`] blocks reproduce this volume's reconstruction and gradient

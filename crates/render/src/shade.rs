@@ -3,7 +3,7 @@
 //! by its visibility (shadows, from Shadow_Calculation's maps or exact rays).
 
 use crate::prepare::{LightDir, MaterialInfo, PreparedLight};
-use brewster_math::{Vec3, Vec3A};
+use brewster_math::{BVec4A, Mat4, Vec3, Vec3A, Vec4};
 
 /// Gradient magnitudes below this (per world unit) give no usable normal.
 const MIN_GRADIENT: f32 = 1e-6;
@@ -126,6 +126,207 @@ pub(crate) fn shade_lanes<const L: usize>(
         }
     }
     c
+}
+
+/// Three-component vectors of four samples, one SIMD register per component (structure
+/// of arrays): the lean loop's gradients, normals and colours, so that a dot product of
+/// four samples is five operations rather than twenty. Every operation is the one the
+/// one-sample code does, lane by lane in the same order (a dot product is
+/// `(x·x' + y·y') + z·z'`, as glam's), so every lane keeps its bits.
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct Vec3x4 {
+    pub x: Vec4,
+    pub y: Vec4,
+    pub z: Vec4,
+}
+
+impl Vec3x4 {
+    pub const ZERO: Vec3x4 = Vec3x4 {
+        x: Vec4::ZERO,
+        y: Vec4::ZERO,
+        z: Vec4::ZERO,
+    };
+
+    /// The vectors of four `(w, x, y, z)` lanes (a packed voxel blend: value first), and
+    /// their first components.
+    #[inline(always)]
+    pub fn from_wxyz(r: [Vec4; 4]) -> (Vec4, Vec3x4) {
+        let t = Mat4::from_cols(r[0], r[1], r[2], r[3]).transpose();
+        let v = Vec3x4 {
+            x: t.y_axis,
+            y: t.z_axis,
+            z: t.w_axis,
+        };
+        (t.x_axis, v)
+    }
+
+    /// Four vectors, one per lane.
+    #[inline(always)]
+    pub fn from_lanes(v: [Vec3A; 4]) -> Vec3x4 {
+        let [a, b, c, d] = v.map(widen);
+        let t = Mat4::from_cols(a, b, c, d).transpose();
+        Vec3x4 {
+            x: t.x_axis,
+            y: t.y_axis,
+            z: t.z_axis,
+        }
+    }
+
+    /// The four lanes' vectors.
+    #[inline(always)]
+    pub fn lanes(self) -> [Vec3A; 4] {
+        let t = Mat4::from_cols(self.x, self.y, self.z, Vec4::ZERO).transpose();
+        [t.x_axis, t.y_axis, t.z_axis, t.w_axis].map(Vec3A::from_vec4)
+    }
+
+    /// Each component times `s`.
+    #[inline(always)]
+    pub fn scale(self, s: Vec4) -> Vec3x4 {
+        Vec3x4 {
+            x: self.x * s,
+            y: self.y * s,
+            z: self.z * s,
+        }
+    }
+
+    /// Component by component with one vector for every lane.
+    #[inline(always)]
+    fn mul(self, v: Vec3) -> Vec3x4 {
+        Vec3x4 {
+            x: self.x * v.x,
+            y: self.y * v.y,
+            z: self.z * v.z,
+        }
+    }
+
+    #[inline(always)]
+    fn add(self, o: Vec3x4) -> Vec3x4 {
+        Vec3x4 {
+            x: self.x + o.x,
+            y: self.y + o.y,
+            z: self.z + o.z,
+        }
+    }
+
+    /// Each lane's dot product with `d`.
+    #[inline(always)]
+    fn dot(self, d: Vec3) -> Vec4 {
+        (self.x * d.x + self.y * d.y) + self.z * d.z
+    }
+
+    #[inline(always)]
+    fn length_squared(self) -> Vec4 {
+        (self.x * self.x + self.y * self.y) + self.z * self.z
+    }
+
+    /// `a` in the lanes of `mask`, `b` elsewhere.
+    #[inline(always)]
+    fn select(mask: BVec4A, a: Vec3x4, b: Vec3x4) -> Vec3x4 {
+        Vec3x4 {
+            x: Vec4::select(mask, a.x, b.x),
+            y: Vec4::select(mask, a.y, b.y),
+            z: Vec4::select(mask, a.z, b.z),
+        }
+    }
+}
+
+/// `v` in a 4-wide register (its fourth lane is of no use): on x86-64 the register it
+/// is already in.
+#[inline(always)]
+fn widen(v: Vec3A) -> Vec4 {
+    #[cfg(target_arch = "x86_64")]
+    {
+        Vec4::from(std::arch::x86_64::__m128::from(v))
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    {
+        v.extend(0.0)
+    }
+}
+
+/// Each lane's square root, correctly rounded as `f32::sqrt` (glam has no `Vec4::sqrt`).
+#[inline(always)]
+fn sqrt4(v: Vec4) -> Vec4 {
+    #[cfg(target_arch = "x86_64")]
+    {
+        // SAFETY: SSE2, which every x86-64 processor has.
+        Vec4::from(unsafe { std::arch::x86_64::_mm_sqrt_ps(v.into()) })
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    {
+        Vec4::from_array(v.to_array().map(f32::sqrt))
+    }
+}
+
+/// True when [`shade_x4`] can light with `lights`: none of them is a point light (each
+/// shines from one direction along a ray) and none casts shadows.
+pub(crate) fn directional(lights: &[PreparedLight]) -> bool {
+    lights
+        .iter()
+        .all(|l| !matches!(l.dir, LightDir::Point(_)) && !l.casts_shadows())
+}
+
+/// [`shade_lanes`] for four volume samples (two-sided) in [`Vec3x4`]s, where the lights
+/// are [`directional`]: the same operations lane by lane, so the same bits, in a quarter
+/// of the instructions for everything but the per-component products.
+#[inline(always)]
+pub(crate) fn shade_x4(
+    m: &MaterialInfo,
+    base: Vec3x4,
+    n: Vec3x4,
+    has_n: BVec4A,
+    view_dir: Vec3,
+    lights: &[PreparedLight],
+) -> Vec3x4 {
+    if !m.phong {
+        return base;
+    }
+    debug_assert!(directional(lights));
+    let to_eye = -view_dir;
+    let mut c = base.scale(Vec4::splat(m.ambient));
+    for l in lights {
+        let ldir = l.towards(Vec3::ZERO, to_eye);
+        // Where there is a normal: its lighting, and whether the light reaches it.
+        let ndl = n.dot(ldir).abs();
+        let on = !has_n | !ndl.cmple(Vec4::ZERO);
+        let factor = Vec4::select(has_n, m.diffuse * ndl, Vec4::splat(m.diffuse));
+        let bc = base.mul(l.color);
+        let mut direct = Vec3x4::ZERO.add(bc.scale(factor));
+        if m.specular > 0.0 {
+            let ndh = match l.dir {
+                // A headlight's half vector is its direction (see `shade_lanes`).
+                LightDir::Head => ndl,
+                _ => {
+                    let h = (Vec3A::from(ldir) + Vec3A::from(to_eye)).normalize_or_zero();
+                    n.dot(h.into()).abs()
+                }
+            };
+            let hl = Vec4::from_array(m.highlight(ndh.to_array()));
+            let spec = Vec3x4 {
+                x: Vec4::splat(l.color.x),
+                y: Vec4::splat(l.color.y),
+                z: Vec4::splat(l.color.z),
+            }
+            .scale(m.specular * hl);
+            direct = Vec3x4::select(on & has_n, direct.add(spec), direct);
+        }
+        c = Vec3x4::select(on, c.add(direct), c);
+    }
+    c
+}
+
+/// [`normals_from_gradients`] for four gradients in a [`Vec3x4`]: the same operations
+/// lane by lane; the normals, and the lanes that have one.
+#[inline(always)]
+pub(crate) fn normals_x4(g: Vec3x4, normal_scale: Vec3) -> (Vec3x4, BVec4A) {
+    let world = g.mul(normal_scale);
+    let inv = sqrt4(world.length_squared()).recip();
+    let g2 = g.length_squared();
+    let ok = g2.cmpgt(Vec4::splat(MIN_GRADIENT * MIN_GRADIENT))
+        & g2.is_finite_mask()
+        & inv.is_finite_mask()
+        & inv.cmpgt(Vec4::ZERO);
+    (world.scale(-inv), ok)
 }
 
 impl MaterialInfo {
@@ -339,6 +540,113 @@ mod tests {
                 let one = shade(&m, Vec3::from_array(base[i]), n[i], view, p(i), &lights, two_sided, |_, _| 1.0);
                 prop_assert_eq!(one.to_array().map(f32::to_bits), want.to_array().map(f32::to_bits));
             }
+        }
+
+        #[test]
+        fn four_lanes_in_registers_shade_as_the_lanes(
+            base in uniform4(uniform3(0.0f32..1.0)),
+            normals in uniform4(v3()),
+            flat in any::<[bool; 4]>(),
+            view in v3(),
+            light_dir in v3(),
+            which in 0usize..4,
+            (ambient, diffuse, specular) in (0.0f32..1.0, 0.0f32..1.0, 0.0f32..1.0),
+            (shininess, whole, phong) in (1.0f32..200.0, any::<bool>(), any::<bool>()),
+        ) {
+            let shininess = if whole { shininess.round() } else { shininess };
+            let m = MaterialInfo {
+                color: Vec3::ONE,
+                sigma: 1.0,
+                surface_alpha: 1.0,
+                phong,
+                ambient,
+                diffuse,
+                specular,
+                shininess,
+                whole_shininess: whole.then_some(shininess as i32),
+            };
+            let light = |dir, c: f32| PreparedLight {
+                dir,
+                color: Vec3::new(c, 1.0 - c * 0.5, 0.75),
+                wants_shadows: false,
+                shadow: LightShadow::None,
+            };
+            let all = [
+                light(LightDir::Head, 0.9),
+                light(LightDir::Fixed(unit(light_dir)), 0.6),
+            ];
+            // None, either light, or both.
+            let lights: Vec<PreparedLight> = match which {
+                0 => vec![],
+                1 => vec![all[0].clone()],
+                2 => vec![all[1].clone()],
+                _ => all.to_vec(),
+            };
+            prop_assert!(directional(&lights));
+            let view = unit(view);
+            let n: [Vec3A; 4] = std::array::from_fn(|i| unit(normals[i]).into());
+            let has_n = flat.map(|f| !f);
+            let want = shade_lanes(
+                &m, base.map(Vec3A::from_array), n, has_n, view, |_| Vec3::ZERO, &lights,
+                true, |_, _, _| 1.0,
+            );
+            let got = shade_x4(
+                &m,
+                Vec3x4::from_lanes(base.map(Vec3A::from_array)),
+                Vec3x4::from_lanes(n),
+                BVec4A::from_array(has_n),
+                view,
+                &lights,
+            )
+            .lanes();
+            for i in 0..4 {
+                prop_assert_eq!(
+                    Vec3::from(got[i]).to_array().map(f32::to_bits),
+                    Vec3::from(want[i]).to_array().map(f32::to_bits),
+                    "lane {}", i
+                );
+            }
+        }
+
+        #[test]
+        fn four_normals_in_registers_are_the_lane_normals(
+            g in uniform4(uniform3(-300.0f32..300.0)),
+            tiny in any::<[bool; 4]>(),
+            odd in any::<[bool; 4]>(),
+            scale in uniform3(0.1f32..1.0),
+        ) {
+            // Ordinary, tiny (no normal) and non-finite gradients.
+            let g: [Vec3A; 4] = std::array::from_fn(|i| {
+                let v = Vec3A::from_array(g[i]) * if tiny[i] { 1e-9 } else { 1.0 };
+                if odd[i] { v * f32::INFINITY } else { v }
+            });
+            let scale = Vec3::from_array(scale);
+            let (want, want_ok) = normals_from_gradients(g, scale);
+            let (got, ok) = normals_x4(Vec3x4::from_lanes(g), scale);
+            let got = got.lanes();
+            for i in 0..4 {
+                prop_assert_eq!(ok.test(i), want_ok[i]);
+                if want_ok[i] {
+                    prop_assert_eq!(
+                        Vec3::from(got[i]).to_array().map(f32::to_bits),
+                        Vec3::from(want[i]).to_array().map(f32::to_bits)
+                    );
+                }
+            }
+        }
+
+        #[test]
+        fn four_lanes_go_into_registers_and_back_unchanged(
+            v in uniform4(uniform3(-1e6f32..1e6)),
+            w in uniform4(-1e6f32..1e6),
+        ) {
+            let lanes = v.map(Vec3A::from_array);
+            let back = Vec3x4::from_lanes(lanes).lanes();
+            prop_assert_eq!(back.map(|l| l.to_array()), v);
+            let r: [Vec4; 4] = std::array::from_fn(|i| Vec4::new(w[i], v[i][0], v[i][1], v[i][2]));
+            let (first, rest) = Vec3x4::from_wxyz(r);
+            prop_assert_eq!(first.to_array(), w);
+            prop_assert_eq!(rest.lanes().map(|l| l.to_array()), v);
         }
 
         #[test]

@@ -19,11 +19,12 @@ use crate::bsp::{Bsp, LeafLists, CUT_ID};
 use crate::prepare::{LightShadow, PreparedLight};
 use crate::prepare::{PreparedScene, PreparedVolume};
 use crate::sample::Packed;
-use crate::shade::{normal_from_gradient, normals_from_gradients, shade, shade_lanes};
+use crate::shade::{directional, normal_from_gradient, normals_from_gradients, normals_x4};
+use crate::shade::{shade, shade_lanes, shade_x4, Vec3x4};
 use crate::stats::Counters;
 use crate::zbuffer::Entry;
 use brewster_geometry::SurfaceHit;
-use brewster_math::{exp, exp_lanes, Aabb, Ray, Vec2, Vec3, Vec3A};
+use brewster_math::{exp, exp_lanes, Aabb, BVec4A, Ray, Vec2, Vec3, Vec3A, Vec4};
 use brewster_scene::MaterialId;
 
 /// Samples the lean loop takes, shades and composites together.
@@ -86,24 +87,25 @@ impl Run<'_> {
             {
                 break;
             }
-            let (value, g) = self.vol.value_gradient_a(self.p, q);
-            if !self.in_cell(q, value) {
+            let r = self.vol.blend(self.p, q);
+            if !self.in_cell(q, r.x) {
                 break;
             }
-            (b.t[n], b.q[n], b.v[n], b.g[n]) = (t, q, value, g);
+            (b.t[n], b.q[n], b.v[n], b.r[n]) = (t, q, r.x, r);
             n += 1;
         }
         n
     }
 }
 
-/// A batch of the lean loop's samples: times, positions, values, gradients.
+/// A batch of the lean loop's samples: times, positions, values, and the packed blends
+/// their values and gradients come from ([`PreparedVolume::blend`]).
 #[derive(Default)]
 struct Batch {
     t: [f32; LANES],
     q: [Vec3A; LANES],
     v: [f32; LANES],
-    g: [Vec3A; LANES],
+    r: [Vec4; LANES],
 }
 
 /// A surface crossing with what the trace needs to composite it.
@@ -1108,6 +1110,7 @@ impl Tracer<'_> {
         let ps = self.ps;
         let m = ps.materials[ci.material as usize];
         let lit = m.phong && !ps.lights.is_empty();
+        let soa = directional(&ps.lights);
         let tf = vol.tf.as_ref();
         let (dir, min_t) = (self.ray.dir, ps.min_transmittance);
         let ray = self.ray;
@@ -1127,11 +1130,17 @@ impl Tracer<'_> {
                 break;
             }
             // Their normals, transfer-function values, colours and opacities, lane by
-            // lane as `finish_into`, `color` and `interval` would work them out.
-            let (normals, has_n) = if lit {
-                normals_from_gradients(b.g, vol.normal_scale)
+            // lane as `finish_into`, `color` and `interval` would work them out: four
+            // lanes to a register where the lights allow it.
+            let (_, g) = Vec3x4::from_wxyz(b.r);
+            let g = g.scale(Vec4::splat(0.5));
+            let (normals, has_n) = if !lit {
+                (Vec3x4::ZERO, BVec4A::FALSE)
+            } else if soa {
+                normals_x4(g, vol.normal_scale)
             } else {
-                ([Vec3A::ZERO; LANES], [false; LANES])
+                let (n, ok) = normals_from_gradients(g.lanes(), vol.normal_scale);
+                (Vec3x4::from_lanes(n), BVec4A::from_array(ok))
             };
             let mut sig = [ci.sigma; LANES];
             let mut albedo = [m.color; LANES];
@@ -1140,22 +1149,24 @@ impl Tracer<'_> {
                     (sig[i], albedo[i]) = tab.lookup(b.v[i]);
                 }
             }
-            let mut bases = [Vec3A::ZERO; LANES];
-            for i in 0..LANES {
-                bases[i] = albedo[i].into();
-            }
             let ts = b.t;
-            let cols = shade_lanes(
-                &m,
-                bases,
-                normals,
-                has_n,
-                dir,
-                |i| ray.at(ts[i]),
-                &ps.lights,
-                true,
-                |_, _, _| 1.0,
-            );
+            let cols = if soa {
+                let base = Vec3x4::from_lanes(albedo.map(Vec3A::from));
+                shade_x4(&m, base, normals, has_n, dir, &ps.lights).lanes()
+            } else {
+                let has_n = std::array::from_fn(|i| has_n.test(i));
+                shade_lanes(
+                    &m,
+                    albedo.map(Vec3A::from),
+                    normals.lanes(),
+                    has_n,
+                    dir,
+                    |i| ray.at(ts[i]),
+                    &ps.lights,
+                    true,
+                    |_, _, _| 1.0,
+                )
+            };
             let mut opacity = [(ci.sigma, ci.alpha_step); LANES];
             if let Some(sa) = sig_a {
                 let mut arg = [0.0f32; LANES];
@@ -1197,7 +1208,7 @@ impl Tracer<'_> {
                     valued: true,
                     cell,
                     color: Some(cols[i].into()),
-                    normal: has_n[i].then(|| normals[i].into()),
+                    normal: has_n.test(i).then(|| normals.lanes()[i].into()),
                     emph: None,
                     tf: tf.map(|_| (sig[i], albedo[i])),
                 };
