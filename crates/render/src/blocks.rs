@@ -49,17 +49,8 @@ impl BlockPlan {
         interior.partition_point(|&p| p as f32 <= qz)
     }
 
-    /// `owner(qz) == j`, answered with two comparisons instead of a search.
-    #[inline]
-    pub fn owns(&self, j: usize, qz: f32) -> bool {
-        if qz.is_nan() {
-            return j == 0;
-        }
-        self.slab(j).contains(qz)
-    }
-
-    /// Block `j`'s slab in index-space z: what [`Self::owns`] answers for every height
-    /// but NaN, worked out once for a run of samples.
+    /// Block `j`'s slab in index-space z, worked out once for a block's rays:
+    /// [`Slab::owns`] answers `owner(qz) == j` with two comparisons instead of a search.
     #[inline]
     pub fn slab(&self, j: usize) -> Slab {
         let lo = if j == 0 {
@@ -72,7 +63,11 @@ impl BlockPlan {
         } else {
             self.planes[j + 1] as f32
         };
-        Slab { lo, hi }
+        Slab {
+            lo,
+            hi,
+            first: j == 0,
+        }
     }
 
     /// Slices that must be resident to sample anywhere in block `j` with gradients:
@@ -109,9 +104,21 @@ impl BlockPlan {
 pub(crate) struct Slab {
     lo: f32,
     hi: f32,
+    /// The first block's slab, which also owns NaN heights.
+    first: bool,
 }
 
 impl Slab {
+    /// Whether this slab's block owns height `qz` (`owner(qz)` is the block).
+    #[inline]
+    pub fn owns(self, qz: f32) -> bool {
+        if qz.is_nan() {
+            self.first
+        } else {
+            self.contains(qz)
+        }
+    }
+
     /// True when height `qz` (not NaN) lies in the slab.
     #[inline]
     pub fn contains(self, qz: f32) -> bool {
@@ -457,7 +464,7 @@ mod tests {
             if on_plane {
                 qz = plan.planes[k as usize % plan.planes.len()] as f32;
             }
-            let owners: Vec<usize> = (0..plan.len()).filter(|&j| plan.owns(j, qz)).collect();
+            let owners: Vec<usize> = (0..plan.len()).filter(|&j| plan.slab(j).owns(qz)).collect();
             prop_assert_eq!(owners.len(), 1, "qz {} owned by {:?}", qz, owners);
             prop_assert_eq!(owners[0], plan.owner(qz));
             let next = qz + dz.abs();
@@ -489,7 +496,7 @@ mod tests {
                 let qz = i as f32 * 0.07 - 1.0;
                 for j in 0..plan.len() {
                     assert_eq!(
-                        plan.owns(j, qz),
+                        plan.slab(j).owns(qz),
                         plan.owner(qz) == j,
                         "{:?} j {j} qz {qz}",
                         plan.planes

@@ -1283,6 +1283,7 @@ fn block_ctx<'a>(
         vol,
         j,
         plan,
+        slab: plan.slab(j),
         window: parts.window,
         packed: parts.packed.as_deref(),
         bsp: parts.bsp.as_deref(),
@@ -1623,7 +1624,7 @@ fn scan_pixel(
     let objects = if in_geo { bucket } else { (0, 0, false) };
     let in_vol = within(&fp.vol, x, y);
     for (k, cur) in cur.iter_mut().enumerate() {
-        if cur.entry.done || cur.idle_in(blk.j, blk.plan, objects, ps.step) {
+        if cur.entry.done || cur.idle_in(blk.slab, objects, ps.step) {
             continue;
         }
         match (in_geo, in_vol) {

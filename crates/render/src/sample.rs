@@ -617,7 +617,7 @@ mod tests {
             for k in 0..=8 {
                 let fz = k as f32 / 8.0;
                 let qz = z0 as f32 + fz * (z1 - z0) as f32;
-                if !plan.owns(j, qz) {
+                if !plan.slab(j).owns(qz) {
                     continue; // the next block's
                 }
                 let q = Vec3::new(fx * (nx - 1) as f32, fy * (ny - 1) as f32, qz);

@@ -147,6 +147,16 @@ impl Vec3x4 {
         z: Vec4::ZERO,
     };
 
+    /// The same vector in every lane.
+    #[inline(always)]
+    pub fn splat(v: Vec3) -> Vec3x4 {
+        Vec3x4 {
+            x: Vec4::splat(v.x),
+            y: Vec4::splat(v.y),
+            z: Vec4::splat(v.z),
+        }
+    }
+
     /// The vectors of four `(w, x, y, z)` lanes (a packed voxel blend: value first), and
     /// their first components.
     #[inline(always)]
@@ -302,12 +312,7 @@ pub(crate) fn shade_x4(
                 }
             };
             let hl = Vec4::from_array(m.highlight(ndh.to_array()));
-            let spec = Vec3x4 {
-                x: Vec4::splat(l.color.x),
-                y: Vec4::splat(l.color.y),
-                z: Vec4::splat(l.color.z),
-            }
-            .scale(m.specular * hl);
+            let spec = Vec3x4::splat(l.color).scale(m.specular * hl);
             direct = Vec3x4::select(on & has_n, direct.add(spec), direct);
         }
         c = Vec3x4::select(on, c.add(direct), c);
@@ -322,9 +327,12 @@ pub(crate) fn normals_x4(g: Vec3x4, normal_scale: Vec3) -> (Vec3x4, BVec4A) {
     let world = g.mul(normal_scale);
     let inv = sqrt4(world.length_squared()).recip();
     let g2 = g.length_squared();
+    // (`|x| < ∞` is `f32::is_finite`; glam's `is_finite_mask` is the same but is not
+    // inlined.)
+    let finite = |v: Vec4| v.abs().cmplt(Vec4::INFINITY);
     let ok = g2.cmpgt(Vec4::splat(MIN_GRADIENT * MIN_GRADIENT))
-        & g2.is_finite_mask()
-        & inv.is_finite_mask()
+        & finite(g2)
+        & finite(inv)
         & inv.cmpgt(Vec4::ZERO);
     (world.scale(-inv), ok)
 }

@@ -447,6 +447,7 @@ impl ExactShadows {
             vol,
             j: 0,
             plan: &self.plan,
+            slab: self.plan.slab(0),
             window: w,
             packed: None,
             bsp: None,

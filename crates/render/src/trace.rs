@@ -14,7 +14,7 @@
 //! (trilinear) or at the midpoint (nearest, labels). Everything an interval needs is a
 //! sample quantity, so an interval may straddle two blocks.
 
-use crate::blocks::{BlockPlan, Window};
+use crate::blocks::{BlockPlan, Slab, Window};
 use crate::bsp::{Bsp, LeafLists, CUT_ID};
 use crate::prepare::{LightShadow, PreparedLight};
 use crate::prepare::{PreparedScene, PreparedVolume};
@@ -42,7 +42,7 @@ struct Run<'a> {
     step: f32,
     k_end: f32,
     stop: f32,
-    slab: crate::blocks::Slab,
+    slab: Slab,
     bsp: Option<&'a Bsp>,
     dims: [usize; 3],
     cell: u32,
@@ -248,15 +248,14 @@ impl Cursor {
     /// True when block `j` cannot change this pixel: its bucket holds no object, every
     /// known crossing has been composited, and the next sample lies in another block.
     #[inline]
-    pub fn idle_in(&self, j: usize, plan: &BlockPlan, bucket: (u64, u64, bool), step: f32) -> bool {
+    pub fn idle_in(&self, slab: Slab, bucket: (u64, u64, bool), step: f32) -> bool {
         let (surfaces, cuts, overflow) = bucket;
         self.started
             && !overflow
             && surfaces & !self.settled_surfaces == 0
             && cuts & !self.settled_cuts == 0
             && self.hi == self.hits.len()
-            && (self.k_next > self.k_end
-                || !plan.owns(j, self.qz0 + self.dqz * (self.k_next * step)))
+            && (self.k_next > self.k_end || !slab.owns(self.qz0 + self.dqz * (self.k_next * step)))
     }
 }
 
@@ -267,6 +266,8 @@ pub(crate) struct BlockCtx<'a> {
     pub vol: Option<&'a PreparedVolume>,
     pub j: usize,
     pub plan: &'a BlockPlan,
+    /// Block `j`'s slab (`plan.slab(j)`, worked out once).
+    pub slab: Slab,
     pub window: Option<&'a Window>,
     /// The block's packed voxels, when the volume's reconstruction allows them.
     pub packed: Option<&'a Packed>,
@@ -458,7 +459,7 @@ impl Tracer<'_> {
         match bounds.clip(self.ray) {
             Some((t0, t1)) if t1 >= 0.0 => {
                 let t = t0.max(0.0);
-                if self.blk.plan.owns(self.blk.j, self.q0.z + self.dq.z * t) {
+                if self.blk.slab.owns(self.q0.z + self.dq.z * t) {
                     Due::Now
                 } else {
                     Due::Later
@@ -588,7 +589,7 @@ impl Tracer<'_> {
         while !self.done() && self.cur.k_next <= self.cur.k_end {
             let t = self.cur.k_next * step;
             let q = self.q0 + self.dq * t;
-            if !self.blk.plan.owns(self.blk.j, q.z) {
+            if !self.blk.slab.owns(q.z) {
                 let owner = self.blk.plan.owner(q.z);
                 debug_assert!(
                     !self.reached(owner),
@@ -675,7 +676,7 @@ impl Tracer<'_> {
             .bsp
             .expect("empty cells come from the BSP")
             .empty_rect(q.x, q.y, dims, cell);
-        let slab = self.blk.plan.slab(self.blk.j);
+        let slab = self.blk.slab;
         let inside = |k: f32| {
             let q = self.q0 + self.dq * (k * step);
             slab.contains(q.z) && rect.contains(q.x, q.y, dims)
@@ -989,7 +990,7 @@ impl Tracer<'_> {
         let step = self.ps.step;
         self.cuts_to(a.t);
         let stop = self.next_hit().min(self.next_cut_change());
-        let slab = self.blk.plan.slab(self.blk.j);
+        let slab = self.blk.slab;
         if self.cut_away() {
             // Cutting objects remove every material here until the next cut boundary:
             // no sample before it can change the pixel. Jump to the last one (in this
@@ -1059,7 +1060,7 @@ impl Tracer<'_> {
         p: &Packed,
         w: &Window,
         stop: f32,
-        slab: crate::blocks::Slab,
+        slab: Slab,
     ) -> bool {
         let ci = vol.cell(a.cell);
         let cell = a.cell;
@@ -1390,7 +1391,9 @@ fn last_inside(first: f32, end: f32, inside: impl Fn(f32) -> bool) -> f32 {
 #[inline]
 fn bisect(mut lo: f32, mut hi: f32, inside: impl Fn(f32) -> bool) -> f32 {
     while hi - lo > 1.0 {
-        let mid = (lo + ((hi - lo) * 0.5).floor()).max(lo + 1.0);
+        // (`lo` and `hi` are whole numbers, so half their distance is whole or a half:
+        // truncating it is `floor` without a library call.)
+        let mid = (lo + ((hi - lo) * 0.5) as i64 as f32).max(lo + 1.0);
         if inside(mid) {
             lo = mid;
         } else {
