@@ -52,9 +52,12 @@ pub(crate) struct Bsp {
     cells: [u32; 2],
     /// Number of leaves.
     leaves: u32,
-    /// Per 2-D cell: the single invisible classification cell all its values fall into,
-    /// or `u32::MAX`. The per-sample question "is this sample's cell empty?" is one read
-    /// here; the tree's leaves give the rectangles that samples are skipped across.
+    /// Per 2-D cell: the invisible classification cell of its leaf if the leaf is empty,
+    /// or `u32::MAX`. The per-sample question "is this sample in empty space?" is one
+    /// read here; the leaves give the rectangles that samples are skipped across. (A
+    /// uniform cell inside a leaf that holds data is not empty space here: such cells lie
+    /// scattered along tissue edges, where a skip would cover one or two samples at
+    /// several times the cost of reading them.)
     uniform: Vec<u32>,
     /// Per 2-D cell: the node index of the leaf holding it (a point's leaf is one read,
     /// not a descent, each time a ray starts skipping).
@@ -170,12 +173,16 @@ impl Bsp {
                 }
             }
         }
+        for (u, &leaf) in t.uniform.iter_mut().zip(&leaf_of) {
+            if let Node::Leaf { empty: None, .. } = t.nodes[leaf as usize] {
+                *u = u32::MAX;
+            }
+        }
         t.leaf_of = leaf_of;
         t
     }
 
-    /// The invisible cell every value around `(qx, qy)` falls into, if its 2-D cell is
-    /// uniform (finer than the leaves: a leaf is empty only if all its cells are).
+    /// The invisible cell every value around `(qx, qy)` falls into, if its leaf is empty.
     #[inline]
     pub fn empty_at(&self, qx: f32, qy: f32, dims: [usize; 3]) -> Option<u32> {
         let (x, y) = (cell_of(qx, dims[0]), cell_of(qy, dims[1]));
@@ -184,19 +191,11 @@ impl Bsp {
     }
 
     /// The rectangle of 2-D cells around `(qx, qy)` in which every cell is the empty
-    /// `cell`: its leaf when the leaf is, else the cell alone.
+    /// `cell` (where [`Self::empty_at`] answers `cell`): its leaf's.
     pub fn empty_rect(&self, qx: f32, qy: f32, dims: [usize; 3], cell: u32) -> Rect {
         let (rect, empty) = self.leaf(qx, qy, dims);
-        if empty == Some(cell) {
-            return rect;
-        }
-        let (x, y) = (cell_of(qx, dims[0]), cell_of(qy, dims[1]));
-        Rect {
-            x0: x,
-            y0: y,
-            x1: x + 1,
-            y1: y + 1,
-        }
+        debug_assert_eq!(empty, Some(cell), "empty_rect outside an empty leaf");
+        rect
     }
 
     /// Build the subtree for `r`, returning its node index.
