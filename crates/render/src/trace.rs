@@ -27,8 +27,13 @@ use brewster_geometry::SurfaceHit;
 use brewster_math::{exp, exp_lanes, Aabb, BVec4A, Ray, Vec2, Vec3, Vec3A, Vec4};
 use brewster_scene::MaterialId;
 
-/// Samples the lean loop takes, shades and composites together.
-const LANES: usize = 4;
+/// Samples the lean loop takes, shades and composites together. The loop is bound by
+/// the latency of its chain (voxel reads, blend, normal, shading, opacity), not by its
+/// instructions: eight samples, two four-wide registers' worth, give the processor more
+/// independent work to overlap than four (8 % faster on one core; 12 and 16 are not).
+const LANES: usize = 8;
+/// The lean loop's lanes in four-wide registers.
+const QUADS: usize = LANES / 4;
 
 /// What the lean loop's gathering reads, copied out of the tracer so that it sits in
 /// registers: the ray in index space, where its samples may go, the cell they must stay in.
@@ -1133,16 +1138,7 @@ impl Tracer<'_> {
             // Their normals, transfer-function values, colours and opacities, lane by
             // lane as `finish_into`, `color` and `interval` would work them out: four
             // lanes to a register where the lights allow it.
-            let (_, g) = Vec3x4::from_wxyz(b.r);
-            let g = g.scale(Vec4::splat(0.5));
-            let (normals, has_n) = if !lit {
-                (Vec3x4::ZERO, BVec4A::FALSE)
-            } else if soa {
-                normals_x4(g, vol.normal_scale)
-            } else {
-                let (n, ok) = normals_from_gradients(g.lanes(), vol.normal_scale);
-                (Vec3x4::from_lanes(n), BVec4A::from_array(ok))
-            };
+            let ts = b.t;
             let mut sig = [ci.sigma; LANES];
             let mut albedo = [m.color; LANES];
             if let Some(tab) = tf {
@@ -1150,24 +1146,41 @@ impl Tracer<'_> {
                     (sig[i], albedo[i]) = tab.lookup(b.v[i]);
                 }
             }
-            let ts = b.t;
-            let cols = if soa {
-                let base = Vec3x4::from_lanes(albedo.map(Vec3A::from));
-                shade_x4(&m, base, normals, has_n, dir, &ps.lights).lanes()
-            } else {
-                let has_n = std::array::from_fn(|i| has_n.test(i));
-                shade_lanes(
-                    &m,
-                    albedo.map(Vec3A::from),
-                    normals.lanes(),
-                    has_n,
-                    dir,
-                    |i| ray.at(ts[i]),
-                    &ps.lights,
-                    true,
-                    |_, _, _| 1.0,
-                )
-            };
+            let mut cols = [Vec3A::ZERO; LANES];
+            let mut normals = [Vec3x4::ZERO; QUADS];
+            let mut has_n = [BVec4A::FALSE; QUADS];
+            for h in 0..QUADS {
+                let four = |a: &[Vec4]| [a[4 * h], a[4 * h + 1], a[4 * h + 2], a[4 * h + 3]];
+                let (_, g) = Vec3x4::from_wxyz(four(&b.r));
+                let g = g.scale(Vec4::splat(0.5));
+                (normals[h], has_n[h]) = if !lit {
+                    (Vec3x4::ZERO, BVec4A::FALSE)
+                } else if soa {
+                    normals_x4(g, vol.normal_scale)
+                } else {
+                    let (n, ok) = normals_from_gradients(g.lanes(), vol.normal_scale);
+                    (Vec3x4::from_lanes(n), BVec4A::from_array(ok))
+                };
+                let alb: [Vec3A; 4] = std::array::from_fn(|i| albedo[4 * h + i].into());
+                let c = if soa {
+                    let base = Vec3x4::from_lanes(alb);
+                    shade_x4(&m, base, normals[h], has_n[h], dir, &ps.lights).lanes()
+                } else {
+                    let hn = std::array::from_fn(|i| has_n[h].test(i));
+                    shade_lanes(
+                        &m,
+                        alb,
+                        normals[h].lanes(),
+                        hn,
+                        dir,
+                        |i| ray.at(ts[4 * h + i]),
+                        &ps.lights,
+                        true,
+                        |_, _, _| 1.0,
+                    )
+                };
+                cols[4 * h..4 * h + 4].copy_from_slice(&c);
+            }
             let mut opacity = [(ci.sigma, ci.alpha_step); LANES];
             if let Some(sa) = sig_a {
                 let mut arg = [0.0f32; LANES];
@@ -1209,7 +1222,9 @@ impl Tracer<'_> {
                     valued: true,
                     cell,
                     color: Some(cols[i].into()),
-                    normal: has_n.test(i).then(|| normals.lanes()[i].into()),
+                    normal: has_n[i / 4]
+                        .test(i % 4)
+                        .then(|| normals[i / 4].lanes()[i % 4].into()),
                     emph: None,
                     tf: tf.map(|_| (sig[i], albedo[i])),
                 };
