@@ -1331,10 +1331,24 @@ fn scan_pixels(
                 let mut c = Counters::default();
                 let mut r = RowResults::with_capacity(row.xs.len(), per);
                 let y = row.y;
+                // The columns some block's footprint covers: elsewhere no block scans the
+                // pixel, which keeps the background without its rays even being made.
+                let (a, b) = blks.iter().fold((u32::MAX, 0), |(a, b), (_, fp)| {
+                    let (fa, fb) = fp.all.spans[y as usize];
+                    if fa < fb {
+                        (a.min(fa), b.max(fb))
+                    } else {
+                        (a, b)
+                    }
+                });
                 for &x in &row.xs {
                     for (k, cu) in cur.iter_mut().enumerate() {
                         cu.reset();
-                        start_ray(cu, pattern.ray(view, x, y, k), hybrid);
+                        if x >= a && x < b {
+                            start_ray(cu, pattern.ray(view, x, y, k), hybrid);
+                        } else {
+                            cu.entry.done = true;
+                        }
                     }
                     for ((blk, fp), &bucket) in blks.iter().zip(&buckets) {
                         if within(&fp.all, x, y) {

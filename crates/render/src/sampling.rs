@@ -12,6 +12,7 @@ use crate::stats::FrameStats;
 use crate::{Frame, Region, RenderError};
 use brewster_math::{hash::uniform, Ray, Vec3, View};
 use brewster_scene::{Antialias, Interleave, Logo, Settings};
+use rayon::prelude::*;
 
 /// Where a scan's rays start inside their pixel.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -266,39 +267,51 @@ pub(crate) fn sample_frame(
     if let Some(l) = &settings.logo {
         composite_logo(l, region, &mut est, stats);
     }
-    let n = est.len();
-    let mut f = Frame {
+    // The frame's planes, each copied out in parallel.
+    let ((color, alpha), (depth, cost)) = rayon::join(
+        || {
+            rayon::join(
+                || est.par_iter().map(|p| p.color).collect(),
+                || est.par_iter().map(|p| p.alpha).collect(),
+            )
+        },
+        || {
+            rayon::join(
+                || est.par_iter().map(|p| p.depth).collect(),
+                || est.par_iter().map(|p| p.cost).collect(),
+            )
+        },
+    );
+    Ok(Frame {
         width: region.width(),
         height: region.height(),
         region,
-        color: Vec::with_capacity(n),
-        alpha: Vec::with_capacity(n),
-        depth: Vec::with_capacity(n),
-        cost: Vec::with_capacity(n),
+        color,
+        alpha,
+        depth,
+        cost,
         stats: FrameStats::new("", 0, 0),
-    };
-    for p in est {
-        f.color.push(p.color);
-        f.alpha.push(p.alpha);
-        f.depth.push(p.depth);
-        f.cost.push(p.cost);
-    }
-    Ok(f)
+    })
 }
 
 /// Copy the estimates of the traced pixels of `s` inside `region` for which `keep`
 /// holds (it gets the pixel's index in `region`).
-fn fill(s: &Samples, region: Region, est: &mut [Pixel], keep: impl Fn(usize) -> bool) {
-    for y in region.y0..region.y1 {
-        for x in region.x0..region.x1 {
-            let p = ((y - region.y0) * region.width() + (x - region.x0)) as usize;
-            if let Some(i) = s.index(x, y) {
-                if keep(p) {
-                    est[p] = s.pixel(i).0;
+fn fill(s: &Samples, region: Region, est: &mut [Pixel], keep: impl Fn(usize) -> bool + Sync) {
+    let w = region.width() as usize;
+    // Rows in parallel (each pixel is its own).
+    est.par_chunks_mut(w.max(1))
+        .enumerate()
+        .for_each(|(r, row)| {
+            let y = region.y0 + r as u32;
+            for (c, e) in row.iter_mut().enumerate() {
+                let p = r * w + c;
+                if let Some(i) = s.index(region.x0 + c as u32, y) {
+                    if keep(p) {
+                        *e = s.pixel(i).0;
+                    }
                 }
             }
-        }
-    }
+        });
 }
 
 /// Adaptive oversampling: a centre ray per pixel (and its neighbours); a pixel that
