@@ -1088,6 +1088,7 @@ pub(crate) fn scan_data(
         };
         stats.passes += 1;
         stats.rays_cast += rays as u64;
+        out.reserve(rays);
         if let Some(f) = full {
             // In core every block is resident at once: each pixel's rays go through
             // their blocks one after the other (the same blocks, in the same order, as

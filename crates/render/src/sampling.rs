@@ -128,6 +128,15 @@ impl Samples {
         }
     }
 
+    /// Room for `rays` more rays' results (a pass's), so that appending its rows does
+    /// not grow the vectors step by step.
+    pub fn reserve(&mut self, rays: usize) {
+        self.color.reserve(rays);
+        self.alpha.reserve(rays);
+        self.depth.reserve(rays);
+        self.cost.reserve(rays / self.per.max(1));
+    }
+
     /// The traced-pixel index of image pixel `(x, y)`, if the scan traced it.
     #[inline]
     pub fn index(&self, x: u32, y: u32) -> Option<usize> {
