@@ -476,6 +476,39 @@ mod tests {
         c
     }
 
+    /// A test material (`shininess` rounded when `whole`).
+    fn material(
+        phong: bool,
+        ambient: f32,
+        diffuse: f32,
+        specular: f32,
+        shininess: f32,
+        whole: bool,
+    ) -> MaterialInfo {
+        let shininess = if whole { shininess.round() } else { shininess };
+        MaterialInfo {
+            color: Vec3::ONE,
+            sigma: 1.0,
+            surface_alpha: 1.0,
+            phong,
+            ambient,
+            diffuse,
+            specular,
+            shininess,
+            whole_shininess: whole.then_some(shininess as i32),
+        }
+    }
+
+    /// An unshadowed test light of a colour made from `c`.
+    fn light(dir: LightDir, c: f32) -> PreparedLight {
+        PreparedLight {
+            dir,
+            color: Vec3::new(c, 1.0 - c * 0.5, 0.75),
+            wants_shadows: false,
+            shadow: LightShadow::None,
+        }
+    }
+
     fn unit(v: [f32; 3]) -> Vec3 {
         Vec3::from_array(v).try_normalize().unwrap_or(Vec3::Z)
     }
@@ -503,24 +536,7 @@ mod tests {
             (shininess, whole) in (1.0f32..200.0, any::<bool>()),
             two_sided in any::<bool>(),
         ) {
-            let shininess = if whole { shininess.round() } else { shininess };
-            let m = MaterialInfo {
-                color: Vec3::ONE,
-                sigma: 1.0,
-                surface_alpha: 1.0,
-                phong: true,
-                ambient,
-                diffuse,
-                specular,
-                shininess,
-                whole_shininess: whole.then_some(shininess as i32),
-            };
-            let light = |dir, c: f32| PreparedLight {
-                dir,
-                color: Vec3::new(c, 1.0 - c * 0.5, 0.75),
-                wants_shadows: false,
-                shadow: LightShadow::None,
-            };
+            let m = material(true, ambient, diffuse, specular, shininess, whole);
             let lights = [
                 light(LightDir::Head, 0.9),
                 light(LightDir::Fixed(unit(light_dirs[0])), 0.6),
@@ -561,24 +577,7 @@ mod tests {
             (ambient, diffuse, specular) in (0.0f32..1.0, 0.0f32..1.0, 0.0f32..1.0),
             (shininess, whole, phong) in (1.0f32..200.0, any::<bool>(), any::<bool>()),
         ) {
-            let shininess = if whole { shininess.round() } else { shininess };
-            let m = MaterialInfo {
-                color: Vec3::ONE,
-                sigma: 1.0,
-                surface_alpha: 1.0,
-                phong,
-                ambient,
-                diffuse,
-                specular,
-                shininess,
-                whole_shininess: whole.then_some(shininess as i32),
-            };
-            let light = |dir, c: f32| PreparedLight {
-                dir,
-                color: Vec3::new(c, 1.0 - c * 0.5, 0.75),
-                wants_shadows: false,
-                shadow: LightShadow::None,
-            };
+            let m = material(phong, ambient, diffuse, specular, shininess, whole);
             let all = [
                 light(LightDir::Head, 0.9),
                 light(LightDir::Fixed(unit(light_dir)), 0.6),
