@@ -1323,9 +1323,12 @@ fn scan_pixels(
 ) -> (Vec<RowResults>, Counters) {
     let _s = info_span!("hybrid_scanning", blocks = blks.len()).entered();
     let buckets: Vec<_> = blks.iter().map(|(b, _)| bucket_of(b)).collect();
+    // Consecutive rows on one thread read mostly the same voxels: pieces of up to 8 rows
+    // (faster than 2 here), smaller where that would leave fewer than 8 per thread.
+    let piece = (rows.len() / (rayon::current_num_threads() * 8)).clamp(1, 8);
     let done: Vec<(RowResults, Counters)> = rows
         .par_iter()
-        .with_max_len(2)
+        .with_max_len(piece)
         .map_init(
             || (Scratch::default(), vec![Cursor::default(); per]),
             |(scratch, cur), row| {
