@@ -1292,6 +1292,7 @@ fn block_ctx<'a>(
         surfaces: &buckets.surfaces[j],
         cuts: &buckets.cuts[j],
         lean: ps.lean(),
+        directional: crate::shade::directional(&ps.lights),
     }
 }
 

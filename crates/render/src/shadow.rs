@@ -455,6 +455,7 @@ impl ExactShadows {
             surfaces: &self.surfaces,
             cuts: &self.cuts,
             lean: false,
+            directional: false,
         };
         let mut cur = Cursor::default();
         let mut scratch = Scratch::default();

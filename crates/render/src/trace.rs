@@ -19,7 +19,7 @@ use crate::bsp::{Bsp, LeafLists, CUT_ID};
 use crate::prepare::{LightShadow, PreparedLight};
 use crate::prepare::{PreparedScene, PreparedVolume};
 use crate::sample::Packed;
-use crate::shade::{directional, normal_from_gradient, normals_from_gradients, normals_x4};
+use crate::shade::{normal_from_gradient, normals_from_gradients, normals_x4};
 use crate::shade::{shade, shade_lanes, shade_x4, Vec3x4};
 use crate::stats::Counters;
 use crate::zbuffer::Entry;
@@ -283,6 +283,9 @@ pub(crate) struct BlockCtx<'a> {
     pub cuts: &'a [u32],
     /// [`PreparedScene::lean`], worked out once per block.
     pub lean: bool,
+    /// [`crate::shade::directional`] of the scene's lights (the lean loop shades in four-wide
+    /// registers), worked out once per block.
+    pub directional: bool,
 }
 
 /// Per-thread buffers reused from ray to ray.
@@ -1116,7 +1119,7 @@ impl Tracer<'_> {
         let ps = self.ps;
         let m = ps.materials[ci.material as usize];
         let lit = m.phong && !ps.lights.is_empty();
-        let soa = directional(&ps.lights);
+        let soa = self.blk.directional;
         let tf = vol.tf.as_ref();
         let (dir, min_t) = (self.ray.dir, ps.min_transmittance);
         let ray = self.ray;
