@@ -242,15 +242,8 @@ impl PreparedVolume {
     /// [`Self::gradient`] with [`Gradient::Central`].
     #[inline(always)]
     pub fn value_gradient(&self, p: &Packed, q: Vec3) -> (f32, Vec3) {
-        let (v, g) = self.value_gradient_a(p, q.into());
-        (v, g.into())
-    }
-
-    /// [`Self::value_gradient`] with the gradient in a SIMD vector.
-    #[inline(always)]
-    pub fn value_gradient_a(&self, p: &Packed, q: Vec3A) -> (f32, Vec3A) {
-        let r = self.blend(p, q);
-        (r.x, Vec3A::new(r.y, r.z, r.w) * 0.5)
+        let r = self.blend(p, q.into());
+        (r.x, (Vec3A::new(r.y, r.z, r.w) * 0.5).into())
     }
 
     /// The trilinear blend of the packed voxels around `q`: the value, then the central
