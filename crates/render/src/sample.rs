@@ -212,6 +212,29 @@ fn trunc3(x: Vec3A) -> [i32; 3] {
     }
 }
 
+/// The whole parts of four lanes in `[0, 2³¹)` (exactly `as i32`), by one 4-wide
+/// conversion, and the same numbers as floats.
+#[inline(always)]
+pub(crate) fn trunc4(x: Vec4) -> ([i32; 4], Vec4) {
+    #[cfg(target_arch = "x86_64")]
+    {
+        use std::arch::x86_64::{_mm_cvtepi32_ps, _mm_cvttps_epi32, _mm_storeu_si128};
+        // SAFETY: SSE2, which every x86-64 processor has; the lanes are in range, so the
+        // conversions are exact.
+        unsafe {
+            let v = _mm_cvttps_epi32(x.into());
+            let mut i = [0i32; 4];
+            _mm_storeu_si128(i.as_mut_ptr().cast(), v);
+            (i, Vec4::from(_mm_cvtepi32_ps(v)))
+        }
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    {
+        let i = x.to_array().map(|x| x as i32);
+        (i, Vec4::from_array(i.map(|i| i as f32)))
+    }
+}
+
 impl PreparedVolume {
     /// Trilinear reconstruction of `data` (a window's slices from `z0`) at `q`.
     #[inline(always)]

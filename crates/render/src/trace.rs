@@ -72,6 +72,12 @@ impl Run<'_> {
         }
     }
 
+    /// The index-space position at ray distance `t`, as the gathering works it out.
+    #[inline(always)]
+    fn at(&self, t: f32) -> Vec3A {
+        self.q0 + self.dq * t
+    }
+
     /// Up to LANES samples from index `k` on into `b`, stopping at the first one the
     /// general loop would not take here (past the block, the ray's end or `stop`, in
     /// empty space, in another cell); returns how many.
@@ -84,7 +90,7 @@ impl Run<'_> {
             if kn > self.k_end || t > self.stop {
                 break;
             }
-            let q = self.q0 + self.dq * t;
+            let q = self.at(t);
             if !self.slab.contains(q.z)
                 || self
                     .bsp
@@ -96,21 +102,27 @@ impl Run<'_> {
             if !self.in_cell(q, r.x) {
                 break;
             }
-            (b.t[n], b.q[n], b.v[n], b.r[n]) = (t, q, r.x, r);
+            (b.t[n], b.r[n]) = (t, r);
             n += 1;
         }
         n
     }
 }
 
-/// A batch of the lean loop's samples: times, positions, values, and the packed blends
-/// their values and gradients come from ([`PreparedVolume::blend`]).
+/// A batch of the lean loop's samples: their times and the packed blends their values
+/// and gradients come from ([`PreparedVolume::blend`]; the value is the first lane).
 #[derive(Default)]
 struct Batch {
     t: [f32; LANES],
-    q: [Vec3A; LANES],
-    v: [f32; LANES],
     r: [Vec4; LANES],
+}
+
+impl Batch {
+    /// Quad `h`'s four blends.
+    #[inline(always)]
+    fn quad(&self, h: usize) -> [Vec4; 4] {
+        std::array::from_fn(|i| self.r[4 * h + i])
+    }
 }
 
 /// A surface crossing with what the trace needs to composite it.
@@ -1091,24 +1103,28 @@ impl Tracer<'_> {
             bounds: vol.class.bounds(cell).filter(|_| w.labels.is_none()),
         };
         let mut b = Batch::default();
+        let mut k = self.cur.k_next;
         if ci.sigma <= 0.0 {
             // An invisible cell: its samples need no normal, colour or composite
             // (`finish_into` leaves them bare, `interval` adds nothing); only their values
             // and cells are read, to find where the cell ends.
-            let mut k = self.cur.k_next;
             if self.done() {
                 return true;
             }
+            let (k0, mut last) = (k, None);
             loop {
                 let n = run.gather(k, &mut b);
                 if n > 0 {
-                    *a = Sample::bare(b.t[n - 1], b.q[n - 1].into(), Some(b.v[n - 1]), cell);
-                    self.counters.volume_samples += n as u64;
+                    last = Some((b.t[n - 1], b.r[n - 1].x));
                     k += n as f32;
                 }
                 if n < LANES {
                     break;
                 }
+            }
+            if let Some((t, v)) = last {
+                *a = Sample::bare(t, run.at(t).into(), Some(v), cell);
+                self.counters.volume_samples += (k - k0) as u64;
             }
             self.cur.k_next = k;
             return true;
@@ -1124,11 +1140,12 @@ impl Tracer<'_> {
         let (dir, min_t) = (self.ray.dir, ps.min_transmittance);
         let ray = self.ray;
         // The previous sample: its time, colour (cached, as `color` leaves it) and
-        // extinction.
+        // extinction; the packed blend of the last sample taken, once one is.
         let mut ta = a.t;
         let mut col_a = Vec3A::from(self.color(a, a.cell));
         let mut sig_a = tf.map(|t| a.tf.unwrap_or_else(|| t.lookup(a.value)).0);
-        let mut k = self.cur.k_next;
+        let mut r_a = None;
+        let k0 = k;
         let entry = &mut self.cur.entry;
         loop {
             if entry.transmittance < min_t {
@@ -1138,25 +1155,28 @@ impl Tracer<'_> {
             if n == 0 {
                 break;
             }
-            // Their normals, transfer-function values, colours and opacities, lane by
+            // Their transfer-function values, normals, colours and opacities, lane by
             // lane as `finish_into`, `color` and `interval` would work them out: four
-            // lanes to a register where the lights allow it.
+            // lanes to a register (where the lights allow it), and only the quads that
+            // hold samples.
             let ts = b.t;
-            let mut sig = [ci.sigma; LANES];
-            let mut albedo = [m.color; LANES];
-            if let Some(tab) = tf {
-                for i in 0..LANES {
-                    (sig[i], albedo[i]) = tab.lookup(b.v[i]);
-                }
-            }
             let mut cols = [Vec3A::ZERO; LANES];
-            let mut normals = [Vec3x4::ZERO; QUADS];
-            let mut has_n = [BVec4A::FALSE; QUADS];
+            let mut sig = [ci.sigma; LANES];
             for h in 0..QUADS {
-                let four = |a: &[Vec4]| [a[4 * h], a[4 * h + 1], a[4 * h + 2], a[4 * h + 3]];
-                let (_, g) = Vec3x4::from_wxyz(four(&b.r));
+                if 4 * h >= n {
+                    break;
+                }
+                let (values, g) = Vec3x4::from_wxyz(b.quad(h));
+                let base = match tf {
+                    Some(tab) => {
+                        let (s4, c4) = tab.lookup_x4(values);
+                        sig[4 * h..4 * h + 4].copy_from_slice(&s4.to_array());
+                        c4
+                    }
+                    None => Vec3x4::splat(m.color),
+                };
                 let g = g.scale(Vec4::splat(0.5));
-                (normals[h], has_n[h]) = if !lit {
+                let (normals, has_n) = if !lit {
                     (Vec3x4::ZERO, BVec4A::FALSE)
                 } else if soa {
                     normals_x4(g, vol.normal_scale)
@@ -1164,17 +1184,14 @@ impl Tracer<'_> {
                     let (n, ok) = normals_from_gradients(g.lanes(), vol.normal_scale);
                     (Vec3x4::from_lanes(n), BVec4A::from_array(ok))
                 };
-                let alb: [Vec3A; 4] = std::array::from_fn(|i| albedo[4 * h + i].into());
                 let c = if soa {
-                    let base = Vec3x4::from_lanes(alb);
-                    shade_x4(&m, base, normals[h], has_n[h], dir, &ps.lights).lanes()
+                    shade_x4(&m, base, normals, has_n, dir, &ps.lights).lanes()
                 } else {
-                    let hn = std::array::from_fn(|i| has_n[h].test(i));
                     shade_lanes(
                         &m,
-                        alb,
-                        normals[h].lanes(),
-                        hn,
+                        base.lanes(),
+                        normals.lanes(),
+                        std::array::from_fn(|i| has_n.test(i)),
                         dir,
                         |i| ray.at(ts[4 * h + i]),
                         &ps.lights,
@@ -1214,29 +1231,33 @@ impl Tracer<'_> {
                 taken += 1;
             }
             if taken > 0 {
-                // The last sample taken becomes the previous one, as `finish_into` and
-                // `color` leave it (written once per batch, not per sample).
-                let i = taken - 1;
-                sig_a = tf.map(|_| sig[i]);
-                *a = Sample {
-                    t: ts[i],
-                    q: b.q[i].into(),
-                    value: b.v[i],
-                    valued: true,
-                    cell,
-                    color: Some(cols[i].into()),
-                    normal: has_n[i / 4]
-                        .test(i % 4)
-                        .then(|| normals[i / 4].lanes()[i % 4].into()),
-                    emph: None,
-                    tf: tf.map(|_| (sig[i], albedo[i])),
-                };
-                self.counters.volume_samples += taken as u64;
+                sig_a = tf.map(|_| sig[taken - 1]);
+                r_a = Some(b.r[taken - 1]);
                 k += taken as f32;
             }
             if taken < LANES {
                 break;
             }
+        }
+        if let Some(r) = r_a {
+            // The last sample taken becomes the previous one, as `finish_into` and
+            // `color` leave it: its normal and transfer-function values from its blend
+            // by the one-sample functions (the same bits as its lane's).
+            let (value, g) = (r.x, Vec3::new(r.y, r.z, r.w) * 0.5);
+            *a = Sample {
+                t: ta,
+                q: run.at(ta).into(),
+                value,
+                valued: true,
+                cell,
+                color: Some(col_a.into()),
+                normal: lit
+                    .then(|| normal_from_gradient(g, vol.normal_scale))
+                    .flatten(),
+                emph: None,
+                tf: tf.map(|t| t.lookup(value)),
+            };
+            self.counters.volume_samples += (k - k0) as u64;
         }
         self.cur.k_next = k;
         true
