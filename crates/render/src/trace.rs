@@ -1219,16 +1219,11 @@ impl Tracer<'_> {
                 }
             }
             // Composite them in order.
-            let mut taken = 0;
-            for i in 0..n {
-                if entry.transmittance < min_t {
-                    break;
-                }
-                let c = Vec3::from((col_a + cols[i]) * 0.5);
-                let (sigma, alpha) = opacity[i];
-                entry.absorb(c, sigma, alpha, ta, ts[i]);
-                (ta, col_a) = (ts[i], cols[i]);
-                taken += 1;
+            let c: [Vec3A; LANES] =
+                std::array::from_fn(|i| (if i == 0 { col_a } else { cols[i - 1] } + cols[i]) * 0.5);
+            let taken = entry.absorb_lanes(n, min_t, &c, &opacity, ta, &ts);
+            if taken > 0 {
+                (ta, col_a) = (ts[taken - 1], cols[taken - 1]);
             }
             if taken > 0 {
                 sig_a = tf.map(|_| sig[taken - 1]);

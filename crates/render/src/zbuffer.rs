@@ -2,7 +2,7 @@
 //! colour, transmittance, depth — reduced to a colour when the pixel ends. The rest of the
 //! resumable state (where the trace stands) is the `Cursor` of `trace.rs`.
 
-use brewster_math::Vec3;
+use brewster_math::{Vec3, Vec3A};
 
 /// Transmittance at which the depth of "first significant hit" is recorded.
 pub const DEPTH_THRESHOLD: f32 = 0.5;
@@ -43,6 +43,53 @@ impl Entry {
             let t = t0 + (before / DEPTH_THRESHOLD).ln() / sigma.max(f32::MIN_POSITIVE);
             self.depth = t.clamp(t0, t1);
         }
+    }
+
+    /// Successive [`Self::absorb`]s of the first `n` of `L` segments — segment `i` of
+    /// colour `color[i]`, extinction and opacity `opacity[i]`, from `t1[i − 1]` (`t0` for
+    /// the first) to `t1[i]` — each taken only while the transmittance is at least
+    /// `min_t`, as the lean loop stops; returns how many were taken. The same operations
+    /// in the same order, so the same bits, but the transmittances' chain of products is
+    /// worked out first and the colour's sums then follow it, rather than every
+    /// segment's colour waiting on the product before it (the one serial chain of a ray).
+    #[inline(always)]
+    pub fn absorb_lanes<const L: usize>(
+        &mut self,
+        n: usize,
+        min_t: f32,
+        color: &[Vec3A; L],
+        opacity: &[(f32, f32); L],
+        t0: f32,
+        t1: &[f32; L],
+    ) -> usize {
+        let mut before = [0.0f32; L];
+        let mut tr = self.transmittance;
+        let mut m = 0;
+        // (NaN goes on, as the one-by-one loop's `tr < min_t` test lets it.)
+        while m < n.min(L) && tr.partial_cmp(&min_t) != Some(std::cmp::Ordering::Less) {
+            before[m] = tr;
+            tr *= 1.0 - opacity[m].1;
+            m += 1;
+        }
+        let mut c = Vec3A::from(self.color);
+        for i in 0..m {
+            c += color[i] * (opacity[i].1 * before[i]);
+        }
+        self.color = c.into();
+        self.transmittance = tr;
+        if self.depth == f32::INFINITY {
+            for i in 0..m {
+                let after = if i + 1 < m { before[i + 1] } else { tr };
+                if after <= DEPTH_THRESHOLD {
+                    let (t0, t1, sigma) =
+                        (if i == 0 { t0 } else { t1[i - 1] }, t1[i], opacity[i].0);
+                    let t = t0 + (before[i] / DEPTH_THRESHOLD).ln() / sigma.max(f32::MIN_POSITIVE);
+                    self.depth = t.clamp(t0, t1);
+                    break;
+                }
+            }
+        }
+        m
     }
 
     /// Composite a surface crossing at `t` with opacity `alpha`.
@@ -95,6 +142,44 @@ mod props {
     use proptest::prelude::*;
 
     proptest! {
+        /// A run of segments composited at once is the same, bit for bit, as one after
+        /// another with the lean loop's stop (transmittance below `min_t`), including the
+        /// depth where the transmittance first falls to the threshold.
+        #[test]
+        fn a_run_of_segments_is_the_segments_one_by_one(
+            start in 0.0f32..1.0,
+            segs in proptest::array::uniform8((0.0f32..3.0, 0.0f32..1.0, 0.0f32..1.0, 0.01f32..2.0)),
+            n in 0usize..=8,
+            min_t in prop_oneof![Just(0.0f32), 0.0f32..0.3],
+        ) {
+            let mut e = Entry { transmittance: start, color: Vec3::new(0.1, 0.2, 0.3), ..Entry::default() };
+            let mut color = [Vec3A::ZERO; 8];
+            let mut opacity = [(0.0f32, 0.0f32); 8];
+            let mut t1 = [0.0f32; 8];
+            let mut t = 0.25f32;
+            for (i, &(sigma, alpha, c, len)) in segs.iter().enumerate() {
+                color[i] = Vec3A::new(c, 1.0 - c, c * 0.5);
+                opacity[i] = (sigma, alpha);
+                t += len;
+                t1[i] = t;
+            }
+            let mut one = e;
+            let mut taken = 0;
+            for i in 0..n {
+                if one.transmittance < min_t {
+                    break;
+                }
+                let t0 = if i == 0 { 0.25 } else { t1[i - 1] };
+                one.absorb(color[i].into(), opacity[i].0, opacity[i].1, t0, t1[i]);
+                taken += 1;
+            }
+            let m = e.absorb_lanes(n, min_t, &color, &opacity, 0.25, &t1);
+            prop_assert_eq!(m, taken);
+            prop_assert_eq!(e.color.to_array().map(f32::to_bits), one.color.to_array().map(f32::to_bits));
+            prop_assert_eq!(e.transmittance.to_bits(), one.transmittance.to_bits());
+            prop_assert_eq!(e.depth.to_bits(), one.depth.to_bits());
+        }
+
         /// Compositing any sequence of segments and surfaces keeps transmittance in
         /// [0, 1], monotone, and colour finite and bounded by the brightest emission.
         #[test]
