@@ -190,6 +190,13 @@ impl Bsp {
         (e != u32::MAX).then_some(e)
     }
 
+    /// Whether the 2-D cell of lower corner `(i, j)` — a sample's lattice corner, which
+    /// is exactly the cell [`Self::empty_at`] finds for it — lies in an empty leaf.
+    #[inline(always)]
+    pub fn empty_corner(&self, i: u32, j: u32) -> bool {
+        self.uniform[(i + j * self.cells[0]) as usize] != u32::MAX
+    }
+
     /// The rectangle of 2-D cells around `(qx, qy)` in which every cell is the empty
     /// `cell` (where [`Self::empty_at`] answers `cell`): its leaf's.
     pub fn empty_rect(&self, qx: f32, qy: f32, dims: [usize; 3], cell: u32) -> Rect {

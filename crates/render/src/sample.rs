@@ -179,13 +179,25 @@ impl Lattice {
     /// the corner), and the fractions towards the upper corner: [`Axis::at`] on each axis.
     #[inline(always)]
     pub fn corner(&self, q: Vec3A, z0: usize) -> (usize, Vec3A) {
+        let (base, f, _) = self.corner_ij(q, z0);
+        (base, f)
+    }
+
+    /// [`Self::corner`], with the corner's x and y indices (the 2-D cell of the BSP's
+    /// empty-space test, [`crate::bsp::Bsp::empty_corner`]).
+    #[inline(always)]
+    pub fn corner_ij(&self, q: Vec3A, z0: usize) -> (usize, Vec3A, [u32; 2]) {
         // `max`/`min` are the comparisons `x > 0 ? x : 0` and `x < lim ? x : lim`, as
         // `Axis::at` writes them.
         let x = q.max(Vec3A::ZERO).min(self.lim);
         let [i, j, k] = trunc3(x.min(self.top));
         let f = x - Vec3A::new(i as f32, j as f32, k as f32);
         let (i, j, k) = (i as usize, j as usize, k as usize);
-        (i + self.row * j + self.slice * (k - z0), f)
+        (
+            i + self.row * j + self.slice * (k - z0),
+            f,
+            [i as u32, j as u32],
+        )
     }
 }
 
@@ -274,7 +286,6 @@ impl PreparedVolume {
     /// loop takes them.
     #[inline(always)]
     pub fn blend(&self, p: &Packed, q: Vec3A) -> Vec4 {
-        let l = &self.lattice;
         debug_assert!(
             {
                 let (za, zb, _) = self.axes[2].at(q.z);
@@ -282,17 +293,29 @@ impl PreparedVolume {
             },
             "sample outside the packed block"
         );
-        let (base, f) = l.corner(q, p.z0);
-        let (fx, fy, fz) = (f.x, f.y, f.z);
-        let [dx, dy, dz] = l.steps;
+        let (base, f) = self.lattice.corner(q, p.z0);
+        self.blend_corner(p, base, f)
+    }
+
+    /// [`Self::blend`] from the lower corner `base` and fractions `f` that
+    /// [`Lattice::corner`] gives.
+    #[inline(always)]
+    pub fn blend_corner(&self, p: &Packed, base: usize, f: Vec3A) -> Vec4 {
+        let [dx, dy, dz] = self.lattice.steps;
         let last = dx + dy + dz;
-        let v = &p.voxels[base..=base + last];
+        // One comparison for all eight reads: every index read is `base` plus a sum of
+        // some of dx, dy and dz, so at most `base + last`.
+        assert!(
+            base < p.voxels.len().saturating_sub(last),
+            "sample outside the packed block"
+        );
+        let v = p.voxels.as_ptr();
         let at = |i: usize| {
             debug_assert!(i <= last);
-            // SAFETY: every index read is a sum of some of dx, dy and dz, so at most
-            // `last`, and `v` holds `last + 1` voxels (checked by the slice above).
-            unsafe { *v.get_unchecked(i) }
+            // SAFETY: `base + i <= base + last < p.voxels.len()` (checked above).
+            unsafe { *v.add(base + i) }
         };
+        let (fx, fy, fz) = (f.x, f.y, f.z);
         let l = |a: Vec4, b: Vec4, f: f32| a + (b - a) * f;
         let c00 = l(at(0), at(dx), fx);
         let c10 = l(at(dy), at(dy + dx), fx);

@@ -91,14 +91,20 @@ impl Run<'_> {
                 break;
             }
             let q = self.at(t);
-            if !self.slab.contains(q.z)
-                || self
-                    .bsp
-                    .is_some_and(|b| b.empty_at(q.x, q.y, self.dims).is_some())
-            {
+            if !self.slab.contains(q.z) {
                 break;
             }
-            let r = self.vol.blend(self.p, q);
+            let (base, f, [i, j]) = self.vol.lattice.corner_ij(q, self.p.z0);
+            if let Some(bsp) = self.bsp {
+                debug_assert_eq!(
+                    bsp.empty_corner(i, j),
+                    bsp.empty_at(q.x, q.y, self.dims).is_some()
+                );
+                if bsp.empty_corner(i, j) {
+                    break;
+                }
+            }
+            let r = self.vol.blend_corner(self.p, base, f);
             if !self.in_cell(q, r.x) {
                 break;
             }
