@@ -80,7 +80,7 @@ pub(crate) const CUT_ID: u32 = 1 << 31;
 
 /// The column cell of index-space coordinate `x` along an axis of `n` voxels.
 #[inline]
-fn cell_of(x: f32, n: usize) -> u32 {
+pub(crate) fn cell_of(x: f32, n: usize) -> u32 {
     // Below 0 (and NaN) is cell 0; the last cell is n − 2.
     let top = (n as i32 - 2).max(0);
     let x = x.max(0.0).min(top as f32);

@@ -611,7 +611,7 @@ mod tests {
     proptest! {
         /// The lattice finds every axis's lower corner and fraction exactly as that
         /// axis's [`Axis::at`] does (bit for bit, NaN, −0 and infinities included), for
-        /// axes of one voxel and more.
+        /// axes of one voxel and more, and the BSP's 2-D cell of the sample.
         #[test]
         fn a_lattice_corner_is_each_axis_at(
             dims in prop::array::uniform3(1usize..9),
@@ -628,6 +628,10 @@ mod tests {
             let steps = [at[0].1 - at[0].0, (at[1].1 - at[1].0) * dims[0],
                 (at[2].1 - at[2].0) * dims[0] * dims[1]];
             prop_assert_eq!(lattice.steps, steps);
+            // Its x and y indices are the BSP's 2-D cell (what the lean loop's empty-space
+            // test reads).
+            let (_, _, ij) = lattice.corner_ij(Vec3A::from_array(q), 0);
+            prop_assert_eq!(ij, [crate::bsp::cell_of(q[0], dims[0]), crate::bsp::cell_of(q[1], dims[1])]);
         }
 
         /// A block's packed voxels give exactly (bit for bit) the trilinear value and the
