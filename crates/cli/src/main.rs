@@ -518,6 +518,7 @@ fn scan_options(args: &RenderArgs) -> Result<ScanOptions> {
         block_slices: args.block_slices,
         pass_rows: None,
         no_bsp: args.no_bsp,
+        no_lean: false,
     })
 }
 

@@ -61,6 +61,7 @@ impl From<JobOptions> for brewster_render::ScanOptions {
             block_slices: o.block_slices,
             pass_rows: None,
             no_bsp: o.no_bsp,
+            no_lean: false,
         }
     }
 }

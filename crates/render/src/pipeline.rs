@@ -39,6 +39,9 @@ pub struct ScanOptions {
     pub pass_rows: Option<u32>,
     /// Turn the blocks' BSP trees (empty-space skipping) off; the image is the same.
     pub no_bsp: bool,
+    /// Take every sample through the general sample loop, never the lean one; the image
+    /// is the same (what the tests check the lean loop against).
+    pub no_lean: bool,
 }
 
 /// Slices per block when the whole volume is resident: thin enough for the BSP trees to
@@ -98,6 +101,8 @@ pub(crate) struct ScanPlan {
     in_core: bool,
     rows_per_pass: u32,
     bsp: bool,
+    /// The lean sample loop may run (where the scene allows it).
+    lean: bool,
     /// Blocks carry packed voxels (when the reconstruction allows them and the memory
     /// budget leaves room for them).
     pack: bool,
@@ -385,6 +390,7 @@ fn scan_plan(
             in_core: false,
             rows_per_pass: o.pass_rows.unwrap_or(h).clamp(1, h),
             bsp: false,
+            lean: !o.no_lean,
             pack: false,
         });
     };
@@ -450,6 +456,7 @@ fn scan_plan(
         in_core,
         rows_per_pass: rows.clamp(1, h),
         bsp: !o.no_bsp,
+        lean: !o.no_lean,
         pack,
     })
 }
@@ -737,6 +744,7 @@ fn shadow_probe(
         in_core: ctx.sp.in_core,
         rows_per_pass: (budget / per_row).clamp(1, region.height() as u64) as u32,
         bsp: ctx.sp.bsp,
+        lean: ctx.sp.lean,
         pack: ctx.sp.pack,
     };
     let s = scan_data(
@@ -1108,7 +1116,7 @@ pub(crate) fn scan_data(
                 .collect();
             let blks: Vec<(BlockCtx, &Regions)> = parts
                 .iter()
-                .map(|(j, p)| (block_ctx(*j, p, ps, vol, plan, &buckets), &footprints[*j]))
+                .map(|(j, p)| (block_ctx(*j, p, ps, vol, sp, &buckets), &footprints[*j]))
                 .collect();
             let (per_row, c) = scan_pixels(&blks, view, &scan.pattern, hybrid, &rows, ps, per);
             counters = counters + c;
@@ -1160,7 +1168,7 @@ pub(crate) fn scan_data(
             };
             let fp = &footprints[j].all;
             let parts = block_parts(j, window, fp, &pass, ps, vol, sp, blocks, &buckets, stats);
-            let blk = block_ctx(j, &parts, ps, vol, plan, &buckets);
+            let blk = block_ctx(j, &parts, ps, vol, sp, &buckets);
             let c = hybrid_scanning(&blk, &footprints[j], view, &scan.pattern, &mut rows);
             left = z_buffer_terminated(left, c.ended);
             counters = counters + c;
@@ -1276,9 +1284,10 @@ fn block_ctx<'a>(
     parts: &'a BlockParts<'_>,
     ps: &'a PreparedScene,
     vol: Option<&'a PreparedVolume>,
-    plan: &'a BlockPlan,
+    sp: &'a ScanPlan,
     buckets: &'a Buckets,
 ) -> BlockCtx<'a> {
+    let plan = &sp.plan;
     BlockCtx {
         ps,
         vol,
@@ -1291,7 +1300,7 @@ fn block_ctx<'a>(
         lists: parts.lists.as_ref(),
         surfaces: &buckets.surfaces[j],
         cuts: &buckets.cuts[j],
-        lean: ps.lean(),
+        lean: sp.lean && ps.lean(),
         directional: crate::shade::directional(&ps.lights),
     }
 }

@@ -84,6 +84,7 @@ impl Run<'_> {
     #[inline(always)]
     fn gather(&self, k: f32, b: &mut Batch) -> usize {
         let mut n = 0;
+        b.next = None;
         while n < LANES {
             let kn = k + n as f32;
             let t = kn * self.step;
@@ -106,6 +107,7 @@ impl Run<'_> {
             }
             let r = self.vol.blend_corner(self.p, base, f);
             if !self.in_cell(q, r.x) {
+                b.next = Some((t, r));
                 break;
             }
             (b.t[n], b.r[n]) = (t, r);
@@ -121,6 +123,9 @@ impl Run<'_> {
 struct Batch {
     t: [f32; LANES],
     r: [Vec4; LANES],
+    /// The sample the gathering stopped at when that sample lies in another cell (and
+    /// otherwise could have been taken): its time and blend.
+    next: Option<(f32, Vec4)>,
 }
 
 impl Batch {
@@ -660,7 +665,7 @@ impl Tracer<'_> {
             };
             self.cur.k_next += 1.0;
             let mut a = s;
-            self.march(&mut a);
+            self.march(&mut a, crossings);
             self.cur.prev = Some(a);
         }
         if self.done() {
@@ -713,6 +718,15 @@ impl Tracer<'_> {
         let t_exit = rect
             .exit([self.q0.x, self.q0.y], [self.dq.x, self.dq.y], dims)
             .min(slab.exit(self.q0.z, self.dq.z));
+        if let (Some(p), Some(vol)) = (self.blk.packed, self.vol) {
+            // The sample after the run, where geometry says it is: start fetching its
+            // voxels now.
+            let t = ((t_exit / step).floor() + 1.0) * step;
+            let q = self.q0 + self.dq * t;
+            if t.is_finite() && slab.contains(q.z) {
+                vol.prefetch(p, q.into());
+            }
+        }
         let lo = last_inside_near(first, self.cur.k_end, t_exit / step, inside);
         let t_last = lo * step;
         self.hits_before(t_last, true);
@@ -1007,12 +1021,52 @@ impl Tracer<'_> {
     /// sample lies in this block, outside empty space, in `a`'s cell, with no surface or
     /// cut boundary before it, take it and integrate up to it — exactly what [`Self::run`]
     /// and [`Self::integrate`] would do with it, without their per-sample bookkeeping
-    /// (only blocks with packed voxels). Leaves the last sample taken in `a`; a sample
-    /// that fails a condition is left for the general loop.
-    fn march(&mut self, a: &mut Sample) {
+    /// (only blocks with packed voxels). Where the lean loop stops at a sample of another
+    /// cell (a material boundary), that sample is taken and integrated here as `run`
+    /// would, and the march goes on from it. Leaves the last sample taken in `a`; a
+    /// sample that fails another condition is left for the general loop.
+    fn march(&mut self, a: &mut Sample, xs: &mut Vec<(f32, u32)>) {
         let (Some(vol), Some(p), Some(w)) = (self.vol, self.blk.packed, self.blk.window) else {
             return;
         };
+        let step = self.ps.step;
+        loop {
+            let Some((t, r)) = self.march_once(a, vol, p, w) else {
+                return;
+            };
+            // The lean loop stopped at a sample of another cell: take it as `run` would
+            // (the same sample, the same integration), from the blend already read, and
+            // march on from it.
+            if self.done() {
+                return;
+            }
+            debug_assert_eq!(t, self.cur.k_next * step);
+            let q = self.q0 + self.dq * t;
+            let (value, g) = (r.x, (Vec3A::new(r.y, r.z, r.w) * 0.5).into());
+            let cell = vol.cell_at(w, q, value);
+            self.counters.volume_samples += 1;
+            let mut s = self.finish_sample(t, q, value, cell, Some(g));
+            debug_assert_ne!(a.cell, s.cell);
+            self.ensure_value(a);
+            self.integrate(a, &mut s, xs);
+            self.cur.k_next += 1.0;
+            *a = s;
+            if self.done() || self.cur.k_next > self.cur.k_end {
+                return;
+            }
+        }
+    }
+
+    /// One stretch of [`Self::march`]: from sample `a` while the samples stay in its
+    /// cell; returns the sample of another cell the lean loop stopped at, if it did.
+    #[inline]
+    fn march_once(
+        &mut self,
+        a: &mut Sample,
+        vol: &PreparedVolume,
+        p: &Packed,
+        w: &Window,
+    ) -> Option<(f32, Vec4)> {
         let step = self.ps.step;
         self.cuts_to(a.t);
         let stop = self.next_hit().min(self.next_cut_change());
@@ -1035,10 +1089,12 @@ impl Tracer<'_> {
                 *a = self.sample(t, self.q0 + self.dq * t);
                 self.cur.k_next = last + 1.0;
             }
-            return;
+            return None;
         }
-        if self.blk.lean && self.march_lean(a, vol, p, w, stop, slab) {
-            return;
+        if self.blk.lean {
+            if let Some(next) = self.march_lean(a, vol, p, w, stop, slab) {
+                return next;
+            }
         }
         // The previous and the next sample alternate between two slots (no copy per
         // sample); `prev` is the one holding the previous.
@@ -1068,6 +1124,7 @@ impl Tracer<'_> {
             self.cur.k_next += 1.0;
         }
         *a = slots[prev];
+        None
     }
 
     /// [`Self::march`] where the scene is lean ([`PreparedScene::lean`]): four samples at
@@ -1076,8 +1133,9 @@ impl Tracer<'_> {
     /// [`Self::color`] and [`Self::interval`] (so the pixel does not depend on which loop
     /// took a sample), with everything the general functions look up per sample — the
     /// material, the lights, the table — fetched once and the previous sample kept in
-    /// registers; in an invisible cell only values and cells are read. Returns false
-    /// (having done nothing) for a visible cell the cutting objects in force remove.
+    /// registers; in an invisible cell only values and cells are read. Returns `None`
+    /// (having done nothing) for a visible cell the cutting objects in force remove, and
+    /// otherwise the sample of another cell it stopped at, if that is why it stopped.
     #[inline]
     fn march_lean(
         &mut self,
@@ -1087,7 +1145,7 @@ impl Tracer<'_> {
         w: &Window,
         stop: f32,
         slab: Slab,
-    ) -> bool {
+    ) -> Option<Option<(f32, Vec4)>> {
         let ci = vol.cell(a.cell);
         let cell = a.cell;
         let (step, k_end) = (self.ps.step, self.cur.k_end);
@@ -1115,7 +1173,7 @@ impl Tracer<'_> {
             // (`finish_into` leaves them bare, `interval` adds nothing); only their values
             // and cells are read, to find where the cell ends.
             if self.done() {
-                return true;
+                return Some(None);
             }
             let (k0, mut last) = (k, None);
             loop {
@@ -1133,10 +1191,10 @@ impl Tracer<'_> {
                 self.counters.volume_samples += (k - k0) as u64;
             }
             self.cur.k_next = k;
-            return true;
+            return Some(b.next);
         }
         if !self.ps.allowed(ci.material, self.mask(), 0) {
-            return false;
+            return None;
         }
         let ps = self.ps;
         let m = ps.materials[ci.material as usize];
@@ -1152,6 +1210,8 @@ impl Tracer<'_> {
         let mut sig_a = tf.map(|t| a.tf.unwrap_or_else(|| t.lookup(a.value)).0);
         let mut r_a = None;
         let k0 = k;
+        // The sample of another cell the loop stopped at, if it stopped there.
+        let mut next = None;
         let entry = &mut self.cur.entry;
         loop {
             if entry.transmittance < min_t {
@@ -1159,6 +1219,7 @@ impl Tracer<'_> {
             }
             let n = run.gather(k, &mut b);
             if n == 0 {
+                next = b.next;
                 break;
             }
             // Their transfer-function values, normals, colours and opacities, lane by
@@ -1237,6 +1298,10 @@ impl Tracer<'_> {
                 k += taken as f32;
             }
             if taken < LANES {
+                // (Where every sample gathered was taken, the gathering's stop is next.)
+                if taken == n {
+                    next = b.next;
+                }
                 break;
             }
         }
@@ -1261,7 +1326,7 @@ impl Tracer<'_> {
             self.counters.volume_samples += (k - k0) as u64;
         }
         self.cur.k_next = k;
-        true
+        Some(next)
     }
 
     /// True when the cutting objects in force allow none of the volume's visible

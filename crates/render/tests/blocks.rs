@@ -391,3 +391,68 @@ fn bsp_object_lists_find_the_same_objects_with_fewer_checks() {
         );
     }
 }
+
+/// The lean sample loop (batches of samples shaded and composited side by side, material
+/// boundaries crossed inside the march) gives the same bits as the general loop, sample
+/// by sample: on the demo scene without shadows (range classification, a cutting
+/// sphere, a visible sphere and a tube), under a directional light (shaded four lanes to
+/// a register), a point light (lane by lane) and a headlight, with ranges and with a
+/// transfer function (two cells, the crossings between them), thread counts aside.
+#[test]
+fn the_lean_loop_gives_the_general_loops_bits() {
+    use brewster_scene::{Classification, Light, LightKind, Transfer};
+    let base = scene(Vec3::new(-230.0, -500.0, 300.0));
+    let mat = base.materials.id("skin").expect("the demo's skin");
+    let tf = Transfer::new(
+        vec![
+            (30.0, 0.0),
+            (45.0, 0.08),
+            (120.0, 0.1),
+            (130.0, 0.6),
+            (256.0, 0.6),
+        ],
+        vec![(0.0, [0.9, 0.7, 0.6]), (130.0, [1.0, 0.9, 0.85])],
+        1.0,
+    )
+    .expect("a valid transfer function");
+    let lights = [
+        LightKind::Directional {
+            dir: Vec3::new(0.5, 0.8, -0.6).normalize(),
+        },
+        LightKind::Point {
+            position: Vec3::new(-300.0, -400.0, 200.0),
+        },
+        LightKind::Headlight,
+    ];
+    for (l, kind) in lights.into_iter().enumerate() {
+        for with_tf in [false, true] {
+            let mut s = base.clone();
+            s.lights = vec![Light {
+                kind,
+                shadows: false,
+                ..Light::headlight()
+            }];
+            if with_tf {
+                let layer = s.volume.as_mut().expect("a volume");
+                layer.classification = Classification::transfer(tf.clone(), mat);
+            }
+            let general = render(
+                &s,
+                ScanOptions {
+                    no_lean: true,
+                    ..ScanOptions::default()
+                },
+            );
+            let lean = render(&s, ScanOptions::default());
+            assert!(
+                general.stats.volume_samples > 1000,
+                "light {l}: the volume is seen"
+            );
+            assert_eq!(lean.stats.volume_samples, general.stats.volume_samples);
+            assert!(
+                bits(&lean) == bits(&general),
+                "light {l}, transfer {with_tf}: differs"
+            );
+        }
+    }
+}
