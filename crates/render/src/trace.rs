@@ -317,6 +317,7 @@ pub(crate) struct Scratch {
     tmp: Vec<SurfaceHit>,
     intervals: Vec<(f32, f32)>,
     candidates: Vec<u32>,
+    cuts: Vec<u32>,
     crossings: Vec<(f32, u32)>,
 }
 
@@ -440,9 +441,11 @@ impl Tracer<'_> {
                 let ids = std::mem::take(&mut s.candidates);
                 let split = ids.partition_point(|&i| i & CUT_ID == 0);
                 self.discover_surfaces(&ids[..split], s);
-                let cuts: Vec<u32> = ids[split..].iter().map(|&i| i & !CUT_ID).collect();
+                let mut cuts = std::mem::take(&mut s.cuts);
+                cuts.clear();
+                cuts.extend(ids[split..].iter().map(|&i| i & !CUT_ID));
                 self.discover_cuts(&cuts, s);
-                s.candidates = ids;
+                (s.candidates, s.cuts) = (ids, cuts);
             }
             _ => {
                 self.discover_surfaces(self.blk.surfaces, s);
@@ -721,9 +724,10 @@ impl Tracer<'_> {
         if let (Some(p), Some(vol)) = (self.blk.packed, self.vol) {
             // The sample after the run, where geometry says it is: start fetching its
             // voxels now.
-            let t = ((t_exit / step).floor() + 1.0) * step;
+            // (Truncation for `floor`: a guess, and a library call saved.)
+            let t = ((t_exit / step) as i64 as f32 + 1.0) * step;
             let q = self.q0 + self.dq * t;
-            if t.is_finite() && slab.contains(q.z) {
+            if slab.contains(q.z) {
                 vol.prefetch(p, q.into());
             }
         }
@@ -1516,7 +1520,14 @@ fn last_inside_near(first: f32, end: f32, guess: f32, inside: impl Fn(f32) -> bo
     let g = if guess.is_nan() {
         first
     } else {
-        guess.floor().clamp(first, end)
+        // (`first` is a sample index, at least 0: truncation is `floor` here, without
+        // a library call; beyond 2²⁴ every float is whole.)
+        let g = guess.clamp(first, end);
+        if g < 16_777_216.0 {
+            g as i64 as f32
+        } else {
+            g
+        }
     };
     if g == first || inside(g) {
         return last_inside(g, end, inside);
