@@ -326,29 +326,6 @@ impl PreparedVolume {
         l(c0, c1, fz)
     }
 
-    /// Ask the processor to start fetching the packed voxels a sample at `q` reads (a
-    /// hint: nothing is read). `q` must lie in the block's slab, as for [`Self::blend`].
-    /// The first
-    /// sample after a run of skipped empty space reads voxels no ray has touched for a
-    /// while; fetching them while the skip's bookkeeping runs hides part of the wait.
-    #[inline(always)]
-    pub fn prefetch(&self, p: &Packed, q: Vec3A) {
-        #[cfg(target_arch = "x86_64")]
-        {
-            use std::arch::x86_64::{_mm_prefetch, _MM_HINT_T0};
-            let (base, _) = self.lattice.corner(q, p.z0);
-            let [dx, dy, dz] = self.lattice.steps;
-            if base + dx + dy + dz < p.voxels.len() {
-                let v = p.voxels.as_ptr();
-                for off in [0, dy, dz, dy + dz] {
-                    // SAFETY: a prefetch reads nothing; the address is inside the voxels
-                    // (checked above).
-                    unsafe { _mm_prefetch::<_MM_HINT_T0>(v.add(base + off + dx).cast()) };
-                }
-            }
-        }
-    }
-
     /// True when [`Packed`] blocks reproduce this volume's reconstruction and gradient
     /// `kind` (trilinear values, central differences).
     #[inline]

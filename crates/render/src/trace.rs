@@ -721,16 +721,6 @@ impl Tracer<'_> {
         let t_exit = rect
             .exit([self.q0.x, self.q0.y], [self.dq.x, self.dq.y], dims)
             .min(slab.exit(self.q0.z, self.dq.z));
-        if let (Some(p), Some(vol)) = (self.blk.packed, self.vol) {
-            // The sample after the run, where geometry says it is: start fetching its
-            // voxels now.
-            // (Truncation for `floor`: a guess, and a library call saved.)
-            let t = ((t_exit / step) as i64 as f32 + 1.0) * step;
-            let q = self.q0 + self.dq * t;
-            if slab.contains(q.z) {
-                vol.prefetch(p, q.into());
-            }
-        }
         let lo = last_inside_near(first, self.cur.k_end, t_exit / step, inside);
         let t_last = lo * step;
         self.hits_before(t_last, true);
