@@ -1470,7 +1470,7 @@ impl Tracer<'_> {
 
 /// The last sample index from `first` (which is inside) up to `end` for which `inside`
 /// holds, where `inside` is monotone (true, then false): by galloping, then bisection.
-#[inline]
+#[inline(always)]
 fn last_inside(first: f32, end: f32, inside: impl Fn(f32) -> bool) -> f32 {
     let (mut lo, mut d) = (first, 1.0f32);
     // Gallop: lo is inside; find hi outside (or past the end).
@@ -1487,7 +1487,7 @@ fn last_inside(first: f32, end: f32, inside: impl Fn(f32) -> bool) -> f32 {
 
 /// The last index inside between `lo` (inside) and `hi` (outside, or past the end), by
 /// bisection: the end of both searches for a monotone run.
-#[inline]
+#[inline(always)]
 fn bisect(mut lo: f32, mut hi: f32, inside: impl Fn(f32) -> bool) -> f32 {
     while hi - lo > 1.0 {
         // (`lo` and `hi` are whole numbers, so half their distance is whole or a half:
@@ -1505,7 +1505,7 @@ fn bisect(mut lo: f32, mut hi: f32, inside: impl Fn(f32) -> bool) -> f32 {
 /// [`last_inside`] starting from `guess` (where geometry says the run ends; any value,
 /// even NaN or infinite): a couple of probes when the guess is good, and the same
 /// answer as [`last_inside`] whatever the guess, since only `inside` decides.
-#[inline]
+#[inline(always)]
 fn last_inside_near(first: f32, end: f32, guess: f32, inside: impl Fn(f32) -> bool) -> f32 {
     let g = if guess.is_nan() {
         first
