@@ -539,6 +539,8 @@ mod tests {
     }
 
     proptest! {
+        /// Four values looked up at once give, lane by lane, the bits of the one-value
+        /// lookup: inside the table, beyond its ends, ±0, ±∞ and NaN.
         #[test]
         fn four_lookups_in_registers_are_the_one_value_lookups(
             v in proptest::array::uniform4(value()),
