@@ -36,13 +36,15 @@ impl Entry {
     /// emitted colour is `color`, given its precomputed opacity `alpha`.
     #[inline]
     pub fn absorb(&mut self, color: Vec3, sigma: f32, alpha: f32, t0: f32, t1: f32) {
-        let before = self.transmittance;
-        self.color += color * (alpha * before);
-        self.transmittance = before * (1.0 - alpha);
-        if self.depth == f32::INFINITY && self.transmittance <= DEPTH_THRESHOLD {
-            let t = t0 + (before / DEPTH_THRESHOLD).ln() / sigma.max(f32::MIN_POSITIVE);
-            self.depth = t.clamp(t0, t1);
-        }
+        // A run of one segment, taken whatever the transmittance.
+        self.absorb_lanes(
+            1,
+            f32::NEG_INFINITY,
+            &[color.into()],
+            &[(sigma, alpha)],
+            t0,
+            &[t1],
+        );
     }
 
     /// Successive [`Self::absorb`]s of the first `n` of `L` segments — segment `i` of
@@ -163,21 +165,35 @@ mod props {
                 t += len;
                 t1[i] = t;
             }
+            // The compositing of one segment after another, written out (what `absorb`
+            // was before it became a run of one).
             let mut one = e;
             let mut taken = 0;
             for i in 0..n {
                 if one.transmittance < min_t {
                     break;
                 }
-                let t0 = if i == 0 { 0.25 } else { t1[i - 1] };
-                one.absorb(color[i].into(), opacity[i].0, opacity[i].1, t0, t1[i]);
+                let (t0, t1, (sigma, alpha)) = (if i == 0 { 0.25 } else { t1[i - 1] }, t1[i], opacity[i]);
+                let before = one.transmittance;
+                one.color += Vec3::from(color[i]) * (alpha * before);
+                one.transmittance = before * (1.0 - alpha);
+                if one.depth == f32::INFINITY && one.transmittance <= DEPTH_THRESHOLD {
+                    let t = t0 + (before / DEPTH_THRESHOLD).ln() / sigma.max(f32::MIN_POSITIVE);
+                    one.depth = t.clamp(t0, t1);
+                }
                 taken += 1;
             }
+            // `absorb` one segment at a time is the same.
+            let mut single = e;
+            for i in 0..taken {
+                let t0 = if i == 0 { 0.25 } else { t1[i - 1] };
+                single.absorb(color[i].into(), opacity[i].0, opacity[i].1, t0, t1[i]);
+            }
+            let bits = |e: &Entry| (e.color.to_array().map(f32::to_bits), e.transmittance.to_bits(), e.depth.to_bits());
+            prop_assert_eq!(bits(&single), bits(&one));
             let m = e.absorb_lanes(n, min_t, &color, &opacity, 0.25, &t1);
             prop_assert_eq!(m, taken);
-            prop_assert_eq!(e.color.to_array().map(f32::to_bits), one.color.to_array().map(f32::to_bits));
-            prop_assert_eq!(e.transmittance.to_bits(), one.transmittance.to_bits());
-            prop_assert_eq!(e.depth.to_bits(), one.depth.to_bits());
+            prop_assert_eq!(bits(&e), bits(&one));
         }
 
         /// Compositing any sequence of segments and surfaces keeps transmittance in
