@@ -311,7 +311,7 @@ pub(crate) fn shade_x4(
                     n.dot(h.into()).abs()
                 }
             };
-            let hl = m.highlight_x4(ndh);
+            let hl = Vec4::from_array(m.highlight(ndh.to_array()));
             let spec = Vec3x4::splat(l.color).scale(m.specular * hl);
             direct = Vec3x4::select(on & has_n, direct.add(spec), direct);
         }
@@ -348,16 +348,6 @@ impl MaterialInfo {
             None => x.map(|x| x.powf(self.shininess)),
         }
     }
-
-    /// [`Self::highlight`] of four lanes in a register: the same multiplications (or
-    /// `powf` calls) lane by lane.
-    #[inline(always)]
-    pub fn highlight_x4(&self, x: Vec4) -> Vec4 {
-        match self.whole_shininess {
-            Some(n) => powi_x4(x, n),
-            None => Vec4::from_array(x.to_array().map(|x| x.powf(self.shininess))),
-        }
-    }
 }
 
 /// `x^n` for each lane by binary powers: the multiplications of `f32::powi` (which
@@ -383,28 +373,6 @@ pub(crate) fn powi<const L: usize>(x: [f32; L], n: i32) -> [f32; L] {
     }
     if n < 0 {
         r.map(|r| 1.0 / r)
-    } else {
-        r
-    }
-}
-
-/// [`powi`] of four lanes in a register: the same multiplications in the same order.
-#[inline(always)]
-pub(crate) fn powi_x4(x: Vec4, n: i32) -> Vec4 {
-    let (mut a, mut r) = (x, Vec4::ONE);
-    let mut b = n.unsigned_abs();
-    loop {
-        if b & 1 != 0 {
-            r *= a;
-        }
-        b >>= 1;
-        if b == 0 {
-            break;
-        }
-        a *= a;
-    }
-    if n < 0 {
-        Vec4::ONE / r
     } else {
         r
     }
@@ -553,10 +521,6 @@ mod tests {
         #[test]
         fn powi_is_f32_powi_bit_for_bit(x in -2.0f32..2.0, n in -40i32..4096) {
             prop_assert_eq!(powi([x], n)[0].to_bits(), x.powi(n).to_bits());
-            let four = powi_x4(Vec4::new(x, -x, x * 0.5, 1.0 - x), n);
-            for (i, x) in [x, -x, x * 0.5, 1.0 - x].into_iter().enumerate() {
-                prop_assert_eq!(four[i].to_bits(), powi([x], n)[0].to_bits());
-            }
         }
 
         #[test]
