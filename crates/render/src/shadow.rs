@@ -293,8 +293,15 @@ impl ShadowMap {
         let (x0, y0) = (fx.floor(), fy.floor());
         let (ax, ay) = (fx - x0, fy - y0);
         let (x0, y0) = (x0 as i64, y0 as i64);
-        let top = at(x0, y0) + (at(x0 + 1, y0) - at(x0, y0)) * ax;
-        let bot = at(x0, y0 + 1) + (at(x0 + 1, y0 + 1) - at(x0, y0 + 1)) * ax;
+        // Each of the four texels evaluated once (the blend uses the left two twice).
+        let (a00, a10, a01, a11) = (
+            at(x0, y0),
+            at(x0 + 1, y0),
+            at(x0, y0 + 1),
+            at(x0 + 1, y0 + 1),
+        );
+        let top = a00 + (a10 - a00) * ax;
+        let bot = a01 + (a11 - a01) * ax;
         (top + (bot - top) * ay) * (1.0 / 65535.0)
     }
 }
