@@ -100,7 +100,16 @@ pub fn compress(values: &[f32], eps: f32, out: &mut Vec<Knot>) {
 /// The value at fractional bin `u` of a compressed function.
 #[inline]
 fn evaluate(knots: &[Knot], u: f32) -> f32 {
-    let i = knots.partition_point(|k| k.0 as f32 <= u);
+    // The knots up to `u` (`k.0 as f32 <= u`), compared as integers: a whole-number bin
+    // is at most `u` exactly when it is at most `u`'s whole part (none is, below 0 or NaN).
+    // The search's chain of loads and compares is the lookup's latency; a conversion to
+    // float in each step had made it a third longer.
+    let i = if u >= 0.0 {
+        let whole = u as u32;
+        knots.partition_point(|k| u32::from(k.0) <= whole)
+    } else {
+        0
+    };
     let v = |k: Knot| k.1 as f32;
     match i {
         0 => v(knots[0]),
@@ -475,6 +484,7 @@ impl ExactShadows {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use proptest::prelude::*;
 
     #[test]
     fn bins_follow_beer_lambert_and_surfaces() {
@@ -552,6 +562,54 @@ mod tests {
             .collect();
         compress(&slab, eps, &mut k);
         assert!(k.len() <= 8, "{k:?}");
+    }
+
+    proptest! {
+        /// The search with whole-number compares finds the knot the float compare
+        /// `k.0 as f32 <= u` finds, for any increasing bins and any `u` — below 0, −0,
+        /// NaN, ±∞, fractions, past the last bin — so the value is the same, bit for bit.
+        #[test]
+        fn the_whole_number_search_is_the_float_search(
+            steps in proptest::collection::vec((1u16..300, proptest::num::u16::ANY), 1..40),
+            u in prop_oneof![
+                -10.0f32..6000.0,
+                (0u16..6000).prop_map(f32::from),
+                proptest::sample::select(vec![
+                    -0.0, 0.0, f32::NAN, f32::INFINITY, f32::NEG_INFINITY, -1e-30, 1e30,
+                ]),
+            ],
+        ) {
+            let mut bin = 0u16;
+            let knots: Vec<Knot> = steps
+                .iter()
+                .enumerate()
+                .map(|(n, &(d, v))| {
+                    if n > 0 {
+                        bin = bin.saturating_add(d);
+                    }
+                    (bin, v)
+                })
+                .collect();
+            let mut knots = knots;
+            // (Bins strictly increase, as `compress` writes them.)
+            knots.dedup_by_key(|k| k.0);
+            let reference = |knots: &[Knot], u: f32| {
+                let i = knots.partition_point(|k| k.0 as f32 <= u);
+                let v = |k: Knot| k.1 as f32;
+                match i {
+                    0 => v(knots[0]),
+                    i if i == knots.len() => v(knots[i - 1]),
+                    i => {
+                        let (a, b) = (knots[i - 1], knots[i]);
+                        let f = (u - a.0 as f32) / (b.0 - a.0) as f32;
+                        v(a) + (v(b) - v(a)) * f
+                    }
+                }
+            };
+            let (got, want) = (evaluate(&knots, u), reference(&knots, u));
+            prop_assert!(got.to_bits() == want.to_bits() || (got.is_nan() && want.is_nan()),
+                "u {u}: {got} vs {want} in {knots:?}");
+        }
     }
 
     #[test]
