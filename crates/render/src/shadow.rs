@@ -303,12 +303,37 @@ impl ShadowMap {
         let (ax, ay) = (fx - x0, fy - y0);
         let (x0, y0) = (x0 as i64, y0 as i64);
         // Each of the four texels evaluated once (the blend uses the left two twice).
-        let (a00, a10, a01, a11) = (
-            at(x0, y0),
-            at(x0 + 1, y0),
-            at(x0, y0 + 1),
-            at(x0 + 1, y0 + 1),
-        );
+        // Where all four lie inside one held tile (nearly always), that tile is found once.
+        let tile = SHADOW_TILE as i64;
+        let one_tile = (0..n - 1).contains(&x0)
+            && (0..n - 1).contains(&y0)
+            && x0 % tile + 1 < tile
+            && y0 % tile + 1 < tile;
+        let held = one_tile
+            .then(|| {
+                let (tx, ty) = ((x0 / tile) as usize, (y0 / tile) as usize);
+                self.tiles[ty * per + tx].as_deref().map(|t| (t, tx as u32))
+            })
+            .flatten();
+        let (a00, a10, a01, a11) = match held {
+            Some((t, tx)) => {
+                let tw = (self.view.width - tx * SHADOW_TILE).min(SHADOW_TILE) as usize;
+                let i = (y0 % tile) as usize * tw + (x0 % tile) as usize;
+                let ev = |i: usize| {
+                    evaluate(
+                        &t.knots[t.offsets[i] as usize..t.offsets[i + 1] as usize],
+                        u,
+                    )
+                };
+                (ev(i), ev(i + 1), ev(i + tw), ev(i + tw + 1))
+            }
+            None => (
+                at(x0, y0),
+                at(x0 + 1, y0),
+                at(x0, y0 + 1),
+                at(x0 + 1, y0 + 1),
+            ),
+        };
         let top = a00 + (a10 - a00) * ax;
         let bot = a01 + (a11 - a01) * ax;
         (top + (bot - top) * ay) * (1.0 / 65535.0)
