@@ -324,14 +324,20 @@ pub(crate) struct PreparedScene {
 }
 
 impl PreparedScene {
-    /// True when a volume sample's colour is its shading under unshadowed lights and
-    /// nothing else — no shadows, depth cueing, boundary emphasis or shadow probe: the
-    /// case the trace's lean sample loop handles.
+    /// True when a volume sample's colour is its shading under the lights (each scaled by
+    /// its shadow map's visibility, for lights that cast shadows) and nothing else — no
+    /// depth cueing, boundary emphasis, shadow probe or exact shadow rays: the case the
+    /// trace's lean sample loop handles. (It shades a batch before compositing it, so the
+    /// samples past a ray's end in its last batch are shaded too: cheap with a map, a
+    /// shadow ray each with exact shadows.)
     pub fn lean(&self) -> bool {
         self.depth_cue.is_none()
             && self.boundary.is_none()
             && self.probe.is_none()
-            && self.lights.iter().all(|l| !l.casts_shadows())
+            && self
+                .lights
+                .iter()
+                .all(|l| !matches!(l.shadow, LightShadow::Rays))
     }
 }
 

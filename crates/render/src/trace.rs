@@ -905,14 +905,7 @@ impl Tracer<'_> {
     /// surface or inside the volume.
     #[inline]
     fn visibility(&self, l: &PreparedLight, p: Vec3, ldir: Vec3, surface: bool) -> f32 {
-        match &l.shadow {
-            LightShadow::None => 1.0,
-            LightShadow::Map(m) => m.transmittance(p, surface),
-            LightShadow::Rays => match (&self.ps.exact, self.vol.and(self.blk.window)) {
-                (Some(x), w) => x.transmittance(self.vol, w, l, p, ldir),
-                (None, _) => 1.0,
-            },
-        }
+        visibility(self.ps, self.vol, self.blk.window, l, p, ldir, surface)
     }
 
     /// Fill the probe's depth bins up to a composite at `[t0, t1]` of extinction `sigma`
@@ -1196,7 +1189,7 @@ impl Tracer<'_> {
         let soa = self.blk.directional;
         let tf = vol.tf.as_ref();
         let (dir, min_t) = (self.ray.dir, ps.min_transmittance);
-        let ray = self.ray;
+        let (ray, window) = (self.ray, self.blk.window);
         // The previous sample: its time, colour (cached, as `color` leaves it) and
         // extinction; the packed blend of the last sample taken, once one is.
         let mut ta = a.t;
@@ -1257,7 +1250,23 @@ impl Tracer<'_> {
                         |i| ray.at(ts[4 * h + i]),
                         &ps.lights,
                         true,
-                        |_, _, _| 1.0,
+                        // (Asked only for lights that cast shadows, as `shade_at` asks, and
+                        // not for the quad's lanes past the batch.)
+                        |i, l, d| {
+                            if 4 * h + i < n {
+                                visibility(
+                                    ps,
+                                    Some(vol),
+                                    window,
+                                    l,
+                                    ray.at(ts[4 * h + i]),
+                                    d,
+                                    false,
+                                )
+                            } else {
+                                1.0
+                            }
+                        },
                     )
                 };
                 cols[4 * h..4 * h + 4].copy_from_slice(&c);
@@ -1465,6 +1474,30 @@ impl Tracer<'_> {
             (c, Self::opacity(ci, mean(a.emph, b.emph, u), len, false))
         };
         self.absorb(c, sigma, alpha, t0, t1);
+    }
+}
+
+/// The fraction of light `l` that reaches `p` (arriving from direction `ldir`) at a
+/// surface or inside the volume: its shadow map's transmittance, or an exact shadow ray's
+/// through the resident volume `window`. (A function of the scene rather than of the
+/// tracer, so that the lean loop can call it while it composites into the tracer's entry.)
+#[inline]
+fn visibility(
+    ps: &PreparedScene,
+    vol: Option<&PreparedVolume>,
+    window: Option<&Window>,
+    l: &PreparedLight,
+    p: Vec3,
+    ldir: Vec3,
+    surface: bool,
+) -> f32 {
+    match &l.shadow {
+        LightShadow::None => 1.0,
+        LightShadow::Map(m) => m.transmittance(p, surface),
+        LightShadow::Rays => match (&ps.exact, vol.and(window)) {
+            (Some(x), w) => x.transmittance(vol, w, l, p, ldir),
+            (None, _) => 1.0,
+        },
     }
 }
 

@@ -394,13 +394,15 @@ fn bsp_object_lists_find_the_same_objects_with_fewer_checks() {
 
 /// The lean sample loop (batches of samples shaded and composited side by side, material
 /// boundaries crossed inside the march) gives the same bits as the general loop, sample
-/// by sample: on the demo scene without shadows (range classification, a cutting
-/// sphere, a visible sphere and a tube), under a directional light (shaded four lanes to
-/// a register), a point light (lane by lane) and a headlight, with ranges and with a
-/// transfer function (two cells, the crossings between them), thread counts aside.
+/// by sample: on the demo scene (range classification, a cutting sphere, a visible
+/// sphere and a tube), under a directional light (shaded four lanes to a register), a
+/// point light (lane by lane) and a headlight, unshadowed, and the directional and point
+/// lights casting shadows through a deep shadow map and through exact shadow rays (each
+/// lane scaled by its visibility), with ranges and with a transfer function (two cells,
+/// the crossings between them), thread counts aside.
 #[test]
 fn the_lean_loop_gives_the_general_loops_bits() {
-    use brewster_scene::{Classification, Light, LightKind, Transfer};
+    use brewster_scene::{Classification, Light, LightKind, ShadowMethod, Transfer};
     let base = scene(Vec3::new(-230.0, -500.0, 300.0));
     let mat = base.materials.id("skin").expect("the demo's skin");
     let tf = Transfer::new(
@@ -415,23 +417,32 @@ fn the_lean_loop_gives_the_general_loops_bits() {
         1.0,
     )
     .expect("a valid transfer function");
+    let directional = LightKind::Directional {
+        dir: Vec3::new(0.5, 0.8, -0.6).normalize(),
+    };
+    let point = LightKind::Point {
+        position: Vec3::new(-300.0, -400.0, 200.0),
+    };
     let lights = [
-        LightKind::Directional {
-            dir: Vec3::new(0.5, 0.8, -0.6).normalize(),
-        },
-        LightKind::Point {
-            position: Vec3::new(-300.0, -400.0, 200.0),
-        },
-        LightKind::Headlight,
+        (directional, None),
+        (point, None),
+        (LightKind::Headlight, None),
+        (directional, Some(ShadowMethod::Map)),
+        (point, Some(ShadowMethod::Map)),
+        (directional, Some(ShadowMethod::Rays)),
+        (point, Some(ShadowMethod::Rays)),
     ];
-    for (l, kind) in lights.into_iter().enumerate() {
+    for (l, (kind, shadows)) in lights.into_iter().enumerate() {
         for with_tf in [false, true] {
             let mut s = base.clone();
             s.lights = vec![Light {
                 kind,
-                shadows: false,
+                shadows: shadows.is_some(),
                 ..Light::headlight()
             }];
+            if let Some(method) = shadows {
+                s.settings.shadows.method = method;
+            }
             if with_tf {
                 let layer = s.volume.as_mut().expect("a volume");
                 layer.classification = Classification::transfer(tf.clone(), mat);
@@ -448,7 +459,14 @@ fn the_lean_loop_gives_the_general_loops_bits() {
                 general.stats.volume_samples > 1000,
                 "light {l}: the volume is seen"
             );
-            assert_eq!(lean.stats.volume_samples, general.stats.volume_samples);
+            assert_eq!(
+                lean.stats.volume_samples, general.stats.volume_samples,
+                "light {l}, transfer {with_tf}"
+            );
+            assert_eq!(lean.stats.shadow_rays, general.stats.shadow_rays);
+            if shadows == Some(ShadowMethod::Rays) {
+                assert!(general.stats.shadow_rays > 1000, "light {l}: shadow rays");
+            }
             assert!(
                 bits(&lean) == bits(&general),
                 "light {l}, transfer {with_tf}: differs"
