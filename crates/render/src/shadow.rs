@@ -605,7 +605,7 @@ mod tests {
             ],
         ) {
             let mut bin = 0u16;
-            let knots: Vec<Knot> = steps
+            let mut knots: Vec<Knot> = steps
                 .iter()
                 .enumerate()
                 .map(|(n, &(d, v))| {
@@ -615,7 +615,6 @@ mod tests {
                     (bin, v)
                 })
                 .collect();
-            let mut knots = knots;
             // (Bins strictly increase, as `compress` writes them.)
             knots.dedup_by_key(|k| k.0);
             let reference = |knots: &[Knot], u: f32| {
