@@ -77,7 +77,17 @@ pub fn compress(values: &[f32], eps: f32, out: &mut Vec<Knot>) {
     let (mut a, mut va) = (0usize, values[0]);
     push(out, 0, va);
     let (mut lo, mut hi) = (f32::NEG_INFINITY, f32::INFINITY);
-    for (i, &v) in values.iter().enumerate().skip(1) {
+    // A leading run of the first value (a texel's transmittance is exactly 1 until its ray
+    // meets something, often for most of its bins) never ends the first segment, and its
+    // bounds are those of its last value: `(v − eps − va) / d` rises with `d` and
+    // `(v + eps − va) / d` falls (division rounds monotonically), one below zero and one
+    // above. So the run costs two divisions, not two per bin — the same knots.
+    let run = values[1..].iter().take_while(|&&v| v == va).count();
+    if run > 0 {
+        let (v, d) = (values[run], run as f32);
+        (lo, hi) = ((v - eps - va) / d, (v + eps - va) / d);
+    }
+    for (i, &v) in values.iter().enumerate().skip(1 + run) {
         let d = (i - a) as f32;
         let (l, h) = ((v - eps - va) / d, (v + eps - va) / d);
         if lo.max(l) > hi.min(h) {
@@ -590,6 +600,51 @@ mod tests {
     }
 
     proptest! {
+        /// Compression with a leading run taken in one step writes the knots of the
+        /// bin-by-bin cone (the former code, kept here as the reference), for runs of
+        /// any length, any tolerance, ±0 and NaN.
+        #[test]
+        fn a_leading_run_compresses_as_bin_by_bin(
+            first in prop_oneof![Just(1.0f32), Just(0.0), Just(-0.0), 0.0f32..1.0],
+            run in 0usize..300,
+            rest in proptest::collection::vec(
+                prop_oneof![0.0f32..1.0, Just(1.0), Just(f32::NAN), Just(-0.0)], 0..60),
+            eps in prop_oneof![Just(COMPRESSION_TOLERANCE), 1e-9f32..0.1, Just(0.0)],
+        ) {
+            let reference = |values: &[f32], eps: f32, out: &mut Vec<Knot>| {
+                let n = values.len();
+                let push = |out: &mut Vec<Knot>, bin: usize, t: f32| out.push((bin as u16, quantise(t)));
+                let (mut a, mut va) = (0usize, values[0]);
+                push(out, 0, va);
+                let (mut lo, mut hi) = (f32::NEG_INFINITY, f32::INFINITY);
+                for (i, &v) in values.iter().enumerate().skip(1) {
+                    let d = (i - a) as f32;
+                    let (l, h) = ((v - eps - va) / d, (v + eps - va) / d);
+                    if lo.max(l) > hi.min(h) {
+                        let end = i - 1;
+                        let ve = va + 0.5 * (lo + hi) * (end - a) as f32;
+                        push(out, end, ve);
+                        (a, va) = (end, ve);
+                        let d = (i - a) as f32;
+                        (lo, hi) = ((v - eps - va) / d, (v + eps - va) / d);
+                    } else {
+                        (lo, hi) = (lo.max(l), hi.min(h));
+                    }
+                }
+                if a + 1 < n {
+                    push(out, n - 1, va + 0.5 * (lo + hi) * (n - 1 - a) as f32);
+                }
+            };
+            let mut values = vec![first; 1 + run];
+            // (`rest` may go on with values equal to the first, −0 after 0 among them:
+            // the run is then longer than `run`.)
+            values.extend(rest);
+            let (mut got, mut want) = (Vec::new(), Vec::new());
+            compress(&values, eps, &mut got);
+            reference(&values, eps, &mut want);
+            prop_assert_eq!(got, want);
+        }
+
         /// The search with whole-number compares finds the knot the float compare
         /// `k.0 as f32 <= u` finds, for any increasing bins and any `u` — below 0, −0,
         /// NaN, ±∞, fractions, past the last bin — so the value is the same, bit for bit.
