@@ -144,6 +144,14 @@ pub struct ShadowTile {
     pub knots: Vec<Knot>,
 }
 
+impl ShadowTile {
+    /// Texel `i`'s knots (row-major within the tile).
+    #[inline]
+    fn texel(&self, i: usize) -> &[Knot] {
+        &self.knots[self.offsets[i] as usize..self.offsets[i + 1] as usize]
+    }
+}
+
 /// A light's deep shadow map: transmittance towards the light for points seen by its
 /// texels, as a function of the distance from the light, compressed per texel, in tiles
 /// of [`SHADOW_TILE`]² texels. A slave holds only the tiles its regions look up; a
@@ -182,6 +190,12 @@ impl ShadowMap {
     /// Tiles per side.
     pub fn tiles_per_side(&self) -> u32 {
         self.view.width.div_ceil(SHADOW_TILE)
+    }
+
+    /// Texels per row of the tiles in tile column `tx` (the last column may be narrower).
+    #[inline]
+    fn tile_width(&self, tx: u32) -> u32 {
+        (self.view.width - tx * SHADOW_TILE).min(SHADOW_TILE)
     }
 
     /// The texels tile `i` covers.
@@ -302,12 +316,9 @@ impl ShadowMap {
                 self.missed.store(true, Ordering::Relaxed);
                 return 65535.0;
             };
-            let tw = (self.view.width - tx * SHADOW_TILE).min(SHADOW_TILE);
+            let tw = self.tile_width(tx);
             let i = ((iy % SHADOW_TILE) * tw + ix % SHADOW_TILE) as usize;
-            evaluate(
-                &tile.knots[tile.offsets[i] as usize..tile.offsets[i + 1] as usize],
-                u,
-            )
+            evaluate(tile.texel(i), u)
         };
         let (x0, y0) = (fx.floor(), fy.floor());
         let (ax, ay) = (fx - x0, fy - y0);
@@ -327,14 +338,9 @@ impl ShadowMap {
             .flatten();
         let (a00, a10, a01, a11) = match held {
             Some((t, tx)) => {
-                let tw = (self.view.width - tx * SHADOW_TILE).min(SHADOW_TILE) as usize;
+                let tw = self.tile_width(tx) as usize;
                 let i = (y0 % tile) as usize * tw + (x0 % tile) as usize;
-                let ev = |i: usize| {
-                    evaluate(
-                        &t.knots[t.offsets[i] as usize..t.offsets[i + 1] as usize],
-                        u,
-                    )
-                };
+                let ev = |i: usize| evaluate(t.texel(i), u);
                 (ev(i), ev(i + 1), ev(i + tw), ev(i + tw + 1))
             }
             None => (
