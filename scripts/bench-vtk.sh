@@ -1,20 +1,31 @@
 #!/usr/bin/env bash
-# Brewster against VTK's CPU ray caster on the same scene (issue 9): the reference scene
-# of shared/bench/reference-scene.json (copied to scripts/vtk/), rendered by VTK
-# (vtkFixedPointVolumeRayCastMapper, scripts/vtk/render_reference.py, from PyPI into
-# target/vtk-venv on first use) and by Brewster (scenes/bench-head.rhai), runs
-# alternating. Reports median first-frame, further-frame and whole-process times of both,
-# their ratios, the SSIM between the two pictures, and each one's error against
-# Brewster's converged reference; writes that section of docs/performance.md.
+# Brewster against VTK's CPU ray caster on the same scene (issue 9): a reference scene in
+# the JSON form of shared/bench/reference-scene.json (copied to scripts/vtk/), rendered by
+# VTK (vtkFixedPointVolumeRayCastMapper, scripts/vtk/render_reference.py, from PyPI into
+# target/vtk-venv on first use) and by Brewster (the scene script that
+# scripts/vtk/brewster_scene.py writes from the same JSON; for the committed JSON that is
+# scenes/bench-head.rhai, checked here to be up to date), runs alternating. Reports median
+# first-frame, further-frame and whole-process times of both, their ratios, the SSIM
+# between the two pictures, and each one's error against Brewster's converged reference.
+# With the committed JSON it writes that section of docs/performance.md; with another one
+# it only prints it.
 #
-#   scripts/bench-vtk.sh            # RUNS=5 by default
+#   scripts/bench-vtk.sh                                   # RUNS=5 by default
+#   SCENE_JSON=my-scene.json VOL=path/to/volume.nii.gz scripts/bench-vtk.sh
 set -euo pipefail
 cd "$(dirname "$0")/.."
 RUNS=${RUNS:-5}
 FURTHER=${FURTHER:-5}
-JSON=scripts/vtk/reference-scene.json
-VOL=data/mricron/ch2.nii.gz
-[ -e "$VOL" ] || { echo "run scripts/fetch-sample-data.sh first ($VOL missing)" >&2; exit 1; }
+DEFAULT_JSON=scripts/vtk/reference-scene.json
+JSON=${SCENE_JSON:-$DEFAULT_JSON}
+[ -r "$JSON" ] || { echo "$JSON: no such scene file" >&2; exit 1; }
+# The volume: VOL, else the file of the JSON's name among the sample data
+# (scripts/fetch-sample-data.sh), else the JSON's own path.
+if [ -z "${VOL:-}" ]; then
+    VOL=$(python3 -c 'import json,sys; print(json.load(open(sys.argv[1])).get("volume", ""))' "$JSON")
+    [ -e "data/mricron/$(basename "$VOL")" ] && VOL=data/mricron/$(basename "$VOL")
+fi
+[ -e "$VOL" ] || { echo "$VOL missing: run scripts/fetch-sample-data.sh first, or set VOL" >&2; exit 1; }
 VENV=target/vtk-venv
 if [ ! -x "$VENV/bin/python" ] || ! "$VENV/bin/python" -c "import vtk" 2>/dev/null; then
     python3 -m venv "$VENV"
@@ -23,12 +34,24 @@ fi
 cargo build --release --locked -q -p brewster-cli -p brewster-metrics
 B=target/release/brewster
 T=$(mktemp -d)
-REPEAT=scenes/.bench-head-repeat.rhai
-trap 'rm -rf "$T" "$REPEAT"' EXIT
+# Brewster's scene, written from the JSON next to the committed scenes (the volume's path
+# relative to scenes/, as the scripts there write it).
+SCENE=scenes/.bench-vtk-scene.rhai
+REPEAT=scenes/.bench-vtk-repeat.rhai
+REFERENCE=scenes/.bench-vtk-reference.rhai
+trap 'rm -rf "$T" "$SCENE" "$REPEAT" "$REFERENCE"' EXIT
+REL_VOL=$(python3 -c 'import os,sys; print(os.path.relpath(sys.argv[1], "scenes"))' "$VOL")
+python3 scripts/vtk/brewster_scene.py "$JSON" "$REL_VOL" > "$SCENE"
+if [ "$JSON" = "$DEFAULT_JSON" ] && ! cmp -s "$SCENE" scenes/bench-head.rhai; then
+    echo "scenes/bench-head.rhai is not what scripts/vtk/brewster_scene.py writes for $JSON:" >&2
+    diff scenes/bench-head.rhai "$SCENE" >&2 || true
+    echo "regenerate it: python3 scripts/vtk/brewster_scene.py $JSON $REL_VOL > scenes/bench-head.rhai" >&2
+    exit 1
+fi
 # The same scene rendered 1 + FURTHER times in one process: first and further frames.
 sed "s/^render(\"bench-head\");/for i in 0..$((FURTHER + 1)) { render(\`bench-head-\${i}\`); }/" \
-    scenes/bench-head.rhai > "$REPEAT"
-grep -q 'for i in' "$REPEAT" || { echo "bench-head.rhai: no render(\"bench-head\") line" >&2; exit 1; }
+    "$SCENE" > "$REPEAT"
+grep -q 'for i in' "$REPEAT" || { echo "$SCENE: no render(\"bench-head\") line" >&2; exit 1; }
 
 now() { date +%s.%N; }
 for r in $(seq 1 "$RUNS"); do
@@ -36,24 +59,19 @@ for r in $(seq 1 "$RUNS"); do
     "$VENV/bin/python" scripts/vtk/render_reference.py "$JSON" "$VOL" "$T/vtk.png" "$FURTHER" > "$T/vtk-$r.json"
     e=$(now); echo "$s $e" > "$T/vtk-$r.process"
     s=$(now)
-    "$B" render scenes/bench-head.rhai -o "$T/brewster.png" 2>/dev/null
+    "$B" render "$SCENE" -o "$T/brewster.png" 2>/dev/null
     e=$(now); echo "$s $e" > "$T/brewster-$r.process"
     "$B" render "$REPEAT" --out-dir "$T/rep" --stats-json "$T/rep-$r.json" 2>/dev/null
 done
 # Brewster's converged reference: fine step, cubic reconstruction and gradient, 4×4 rays,
 # rays followed until almost nothing is left of them.
-REFERENCE=scenes/.bench-head-reference.rhai
-trap 'rm -rf "$T" "$REPEAT" "$REFERENCE"' EXIT
-sed 's/^set("min_transmittance", .*/set("min_transmittance", 1e-5);/' scenes/bench-head.rhai > "$REFERENCE"
+sed 's/^set("min_transmittance", .*/set("min_transmittance", 1e-5);/' "$SCENE" > "$REFERENCE"
 "$B" render "$REFERENCE" -o "$T/reference.png" --step 0.125 --interpolation cubic \
     --gradient cubic --antialias subsample:4 2>/dev/null
 C=target/release/compare
 "$C" "$T/brewster.png" "$T/vtk.png" > "$T/ssim.json"
 "$C" "$T/brewster.png" "$T/reference.png" > "$T/b-ref.json"
 "$C" "$T/vtk.png" "$T/reference.png" > "$T/v-ref.json"
-mkdir -p docs/bench
-cp "$T/brewster.png" docs/bench/bench-head-brewster.png
-cp "$T/vtk.png" docs/bench/bench-head-vtk.png
 
 python3 - "$T" "$RUNS" "$FURTHER" > "$T/section.md" <<'PY'
 import json, statistics, sys, glob, os, platform
@@ -90,6 +108,18 @@ print(f"Same picture: SSIM(Brewster, VTK) = **{ssim['ssim']:.4f}** (PSNR {ssim['
 print("![Brewster](bench/bench-head-brewster.png) ![VTK](bench/bench-head-vtk.png)\n")
 print("*Left Brewster, right VTK: the reference scene.*")
 PY
+if [ "$JSON" != "$DEFAULT_JSON" ]; then
+    # Another scene: the figures and where its two pictures are, docs left alone.
+    mkdir -p target/bench-vtk
+    cp "$T/brewster.png" target/bench-vtk/brewster.png
+    cp "$T/vtk.png" target/bench-vtk/vtk.png
+    cat "$T/section.md"
+    echo "(pictures: target/bench-vtk/brewster.png, target/bench-vtk/vtk.png)"
+    exit 0
+fi
+mkdir -p docs/bench
+cp "$T/brewster.png" docs/bench/bench-head-brewster.png
+cp "$T/vtk.png" docs/bench/bench-head-vtk.png
 python3 - docs/performance.md "$T/section.md" <<'PY'
 import sys
 doc, sec = sys.argv[1], open(sys.argv[2]).read()

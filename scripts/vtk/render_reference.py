@@ -1,4 +1,5 @@
-"""Render shared/bench/reference-scene.json with VTK's vtkFixedPointVolumeRayCastMapper
+"""Render a reference scene (shared/bench/reference-scene.json, or another file of its kind:
+the sphere and the clip plane may be left out) with VTK's vtkFixedPointVolumeRayCastMapper
 (one ray per pixel, automatic sample-distance adjustment off) and report the times of the
 first frame and of further frames of the same scene as JSON.
 
@@ -48,35 +49,39 @@ mapper.SetInputConnection(change.GetOutputPort())
 mapper.SetSampleDistance(sc["sample_distance_mm"])
 mapper.AutoAdjustSampleDistancesOff()
 mapper.SetImageSampleDistance(1.0)
-cp = sc["clip_plane"]
-plane = vtk.vtkPlane()
-plane.SetOrigin(*cp["point"])
-plane.SetNormal(*cp["normal_kept"])
-mapper.AddClippingPlane(plane)
+cp = sc.get("clip_plane")
+if cp is not None:
+    plane = vtk.vtkPlane()
+    plane.SetOrigin(*cp["point"])
+    plane.SetNormal(*cp["normal_kept"])
+    mapper.AddClippingPlane(plane)
 volume = vtk.vtkVolume()
 volume.SetMapper(mapper)
 volume.SetProperty(prop)
 
-sp = sc["sphere"]
-src = vtk.vtkSphereSource()
-src.SetCenter(*sp["center"])
-src.SetRadius(sp["radius"])
-src.SetThetaResolution(96)
-src.SetPhiResolution(96)
-smap = vtk.vtkPolyDataMapper()
-smap.SetInputConnection(src.GetOutputPort())
-ball = vtk.vtkActor()
-ball.SetMapper(smap)
-ball.GetProperty().SetColor(*sp["color"])
-ball.GetProperty().SetAmbient(sh["ambient"])
-ball.GetProperty().SetDiffuse(sh["diffuse"])
-ball.GetProperty().SetSpecular(sh["specular"])
-ball.GetProperty().SetSpecularPower(sh["specular_power"])
+sp = sc.get("sphere")
+ball = None
+if sp is not None:
+    src = vtk.vtkSphereSource()
+    src.SetCenter(*sp["center"])
+    src.SetRadius(sp["radius"])
+    src.SetThetaResolution(96)
+    src.SetPhiResolution(96)
+    smap = vtk.vtkPolyDataMapper()
+    smap.SetInputConnection(src.GetOutputPort())
+    ball = vtk.vtkActor()
+    ball.SetMapper(smap)
+    ball.GetProperty().SetColor(*sp["color"])
+    ball.GetProperty().SetAmbient(sh["ambient"])
+    ball.GetProperty().SetDiffuse(sh["diffuse"])
+    ball.GetProperty().SetSpecular(sh["specular"])
+    ball.GetProperty().SetSpecularPower(sh["specular_power"])
 
 ren = vtk.vtkRenderer()
-ren.SetBackground(*sc["background"])
+ren.SetBackground(*sc.get("background", [0.0, 0.0, 0.0]))
 ren.AddVolume(volume)
-ren.AddActor(ball)
+if ball is not None:
+    ren.AddActor(ball)
 cam = ren.GetActiveCamera()
 c = sc["camera"]
 cam.SetPosition(*c["eye"])
@@ -86,7 +91,7 @@ cam.SetViewAngle(c["vfov_deg"])
 ren.ResetCameraClippingRange()
 light = vtk.vtkLight()
 light.SetLightTypeToHeadlight()
-light.SetIntensity(sc["light"]["intensity"])
+light.SetIntensity(sc["light"].get("intensity", 1.0))
 ren.AddLight(light)
 
 win = vtk.vtkRenderWindow()
