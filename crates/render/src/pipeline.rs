@@ -88,8 +88,9 @@ pub(crate) struct BlockCache {
 }
 
 /// What the block cache may hold without a memory budget: BSP trees are small, but packed
-/// voxels take 16 bytes per voxel (2.1 GB for a 512³ CT), so beyond this they are built
-/// per frame, block by block, and dropped (a 1024³ volume would otherwise need 17 GB).
+/// voxels take 16 bytes per voxel, 23 with their bricks' aprons (3 GB for a 512³ CT), so
+/// beyond this they are built per frame, block by block, and dropped (a 1024³ volume
+/// would otherwise need 24 GB).
 const IN_CORE_CACHE_BYTES: u64 = 4 << 30;
 
 /// Bytes one pixel's z-buffer entry costs, with room for a few surface crossings.
@@ -404,10 +405,10 @@ fn scan_plan(
     // blocks in use — unless a budget would then hold fewer than 8 slices: packing is a
     // speed-up, not worth thin blocks (the image is the same either way).
     let floats = (v.info.slice_len() * 4 * layers) as u64;
-    let packed = (v.info.slice_len() * std::mem::size_of::<brewster_math::Vec4>()) as u64;
+    let packed = v.lattice.packed_bytes_per_slice();
     // And only when the whole volume's packed blocks can stay in the block cache:
     // packing costs about what 1/8 of its voxels' samples save, so blocks packed anew
-    // every frame (a 1024³ volume: 17 GB of them) would cost more than they save.
+    // every frame (a 1024³ volume: 24 GB of them) would cost more than they save.
     let cache = o
         .memory_budget
         .map_or(IN_CORE_CACHE_BYTES, |b| (b / 8).min(IN_CORE_CACHE_BYTES));

@@ -18,6 +18,15 @@ use rayon::prelude::*;
 /// instead of 40, and bit-identical to [`PreparedVolume::trilinear`] and
 /// [`PreparedVolume::gradient`] with [`Gradient::Central`] (the same operations on the
 /// same numbers, lane by lane). Built once per block and volume and kept while they are.
+///
+/// The voxels lie in bricks of `BRICK`³ lower corners with a one-voxel apron (9³ voxels,
+/// [`Lattice::brick_index`]), so a sample's eight voxels are in one brick and its rows and
+/// slices a few hundred bytes apart: rays that march along x or across slices, and their
+/// neighbours a voxel away, then read memory that is near what they and their neighbours
+/// have just read. In x-fastest rows of the whole block they had left each row after a
+/// few samples, for a row 3 kB and a slice 600 kB away (a view of Colin27 from the side:
+/// 16 % faster bricked; 3 % slower for the reference scene, whose rays march along y).
+/// The apron costs (9/8)³ = 1.42 × the memory.
 #[derive(Debug)]
 pub(crate) struct Packed {
     /// First and last slice held (a block's `p_j ..= p_{j+1}`: every corner of the
@@ -37,30 +46,40 @@ impl Packed {
             let at = (y + ny * (z - w.z0)) * nx;
             &w.data[at..at + nx]
         };
-        let mut voxels = vec![Vec4::ZERO; nx * ny * (z1 - z0 + 1)];
-        // Rows in parallel: each voxel depends only on the window.
-        voxels.par_chunks_mut(nx).enumerate().for_each(|(r, out)| {
-            let (y, z) = (r % ny, z0 + r / ny);
-            let c = row(y, z);
-            let (ym, yp) = (row(y.saturating_sub(1), z), row((y + 1).min(ny - 1), z));
-            let (zm, zp) = (row(y, z.saturating_sub(1)), row(y, (z + 1).min(nz - 1)));
-            let across = |x: usize, dx: f32| Vec4::new(c[x], dx, yp[x] - ym[x], zp[x] - zm[x]);
-            if nx == 1 {
-                out[0] = across(0, 0.0);
-                return;
-            }
-            out[0] = across(0, c[1] - c[0]);
-            out[nx - 1] = across(nx - 1, c[nx - 1] - c[nx - 2]);
-            // The interior without clamping: neighbours from sliding windows.
-            let inner = out[1..nx - 1]
-                .iter_mut()
-                .zip(c.windows(3))
-                .zip(ym[1..].iter().zip(&yp[1..]))
-                .zip(zm[1..].iter().zip(&zp[1..]));
-            for (((o, v), (ym, yp)), (zm, zp)) in inner {
-                *o = Vec4::new(v[1], v[2] - v[0], yp - ym, zp - zm);
-            }
-        });
+        // Brick by brick, in parallel (each voxel depends only on the window): a brick
+        // holds its lower corners' voxels and the apron beyond them, so a brick's edge
+        // voxels are also the next brick's first (and, beyond the grid's edge, repeat
+        // the last voxel: no sample reads them).
+        let [bx, by] = vol.lattice.bricks;
+        let bz = (z1 - z0).max(1).div_ceil(BRICK);
+        let mut voxels = vec![Vec4::ZERO; bx * by * bz * BRICK_VOXELS];
+        voxels
+            .par_chunks_mut(BRICK_VOXELS)
+            .enumerate()
+            .for_each(|(b, out)| {
+                let (cx, cy, cz) = (b % bx, (b / bx) % by, b / (bx * by));
+                for lz in 0..BRICK_EDGE {
+                    let z = (z0 + cz * BRICK + lz).min(z1);
+                    for ly in 0..BRICK_EDGE {
+                        let y = (cy * BRICK + ly).min(ny - 1);
+                        let c = row(y, z);
+                        let (ym, yp) = (row(y.saturating_sub(1), z), row((y + 1).min(ny - 1), z));
+                        let (zm, zp) = (row(y, z.saturating_sub(1)), row(y, (z + 1).min(nz - 1)));
+                        let at = BRICK_EDGE * (ly + BRICK_EDGE * lz);
+                        for (lx, o) in out[at..at + BRICK_EDGE].iter_mut().enumerate() {
+                            let x = (cx * BRICK + lx).min(nx - 1);
+                            // Central differences, one-sided at the volume's faces.
+                            let dx = match x {
+                                _ if nx == 1 => 0.0,
+                                0 => c[1] - c[0],
+                                x if x == nx - 1 => c[x] - c[x - 1],
+                                x => c[x + 1] - c[x - 1],
+                            };
+                            *o = Vec4::new(c[x], dx, yp[x] - ym[x], zp[x] - zm[x]);
+                        }
+                    }
+                }
+            });
         Packed { z0, z1, voxels }
     }
 
@@ -149,34 +168,62 @@ impl Axis {
 /// The three [`Axis`]es of a grid side by side, for finding a sample's lower corner in
 /// one pass of 4-wide operations (the lean loop's gathering does it for every sample):
 /// the same clamps, indices and fractions as [`Axis::at`] on each axis.
-#[derive(Clone, Copy, Debug)]
+#[derive(Clone, Debug)]
 pub(crate) struct Lattice {
     /// Each axis's largest coordinate and largest lower corner.
     lim: Vec3A,
     top: Vec3A,
-    /// Voxels from a lower corner to the upper one along x, y and z (0 on a one-voxel
-    /// axis), and along y and z per index step.
-    pub steps: [usize; 3],
-    row: usize,
-    slice: usize,
+    /// Bricks of lower corners along x and y (`BRICK` corners each).
+    bricks: [usize; 2],
+    /// Per axis, lower corner → its part of the bricked index ([`Self::brick_index`]
+    /// as three table reads and two additions: the divisions, remainders and products
+    /// per sample had cost the reference scene 8 %).
+    offsets: [std::sync::Arc<[usize]>; 3],
+    /// Voxels from a lower corner to the upper one along x, y and z inside a brick of
+    /// [`Packed`] voxels (0 on a one-voxel axis, whose only voxel is both corners).
+    pub brick_steps: [usize; 3],
 }
+
+/// Lower corners per brick edge of [`Packed`] voxels.
+pub(crate) const BRICK: usize = 8;
+/// Voxels per brick edge: a brick's corners and the one-voxel apron beyond them, so that
+/// a sample's eight voxels lie in one brick.
+const BRICK_EDGE: usize = BRICK + 1;
+/// Voxels per brick.
+const BRICK_VOXELS: usize = BRICK_EDGE * BRICK_EDGE * BRICK_EDGE;
 
 impl Lattice {
     /// The lattice of a grid of `dims` voxels.
     pub fn new(dims: [usize; 3]) -> Lattice {
         let a = dims.map(Axis::new);
-        let (row, slice) = (dims[0], dims[0] * dims[1]);
         Lattice {
             lim: Vec3A::new(a[0].lim, a[1].lim, a[2].lim),
             top: Vec3A::new(a[0].top as f32, a[1].top as f32, a[2].top as f32),
-            steps: [a[0].one, a[1].one * row, a[2].one * slice],
-            row,
-            slice,
+            bricks: [a[0].top / BRICK + 1, a[1].top / BRICK + 1],
+            offsets: {
+                let [bx, by] = [a[0].top / BRICK + 1, a[1].top / BRICK + 1];
+                let axis = |n: usize, brick: usize, within: usize| -> std::sync::Arc<[usize]> {
+                    (0..n.max(1))
+                        .map(|i| (i / BRICK) * brick + (i % BRICK) * within)
+                        .collect()
+                };
+                [
+                    axis(dims[0], BRICK_VOXELS, 1),
+                    axis(dims[1], bx * BRICK_VOXELS, BRICK_EDGE),
+                    axis(dims[2], bx * by * BRICK_VOXELS, BRICK_EDGE * BRICK_EDGE),
+                ]
+            },
+            brick_steps: [
+                a[0].one,
+                a[1].one * BRICK_EDGE,
+                a[2].one * BRICK_EDGE * BRICK_EDGE,
+            ],
         }
     }
 
-    /// The lower corner of index-space `q` as a voxel offset from slice `z0` (at or below
-    /// the corner), and the fractions towards the upper corner: [`Axis::at`] on each axis.
+    /// The lower corner of index-space `q` as an index among the bricked [`Packed`]
+    /// voxels of a block whose first slice is `z0` (at or below the corner), and the
+    /// fractions towards the upper corner: [`Axis::at`] on each axis.
     #[inline(always)]
     pub fn corner(&self, q: Vec3A, z0: usize) -> (usize, Vec3A) {
         let (base, f, _) = self.corner_ij(q, z0);
@@ -193,11 +240,22 @@ impl Lattice {
         let [i, j, k] = trunc3(x.min(self.top));
         let f = x - Vec3A::new(i as f32, j as f32, k as f32);
         let (i, j, k) = (i as usize, j as usize, k as usize);
-        (
-            i + self.row * j + self.slice * (k - z0),
-            f,
-            [i as u32, j as u32],
-        )
+        (self.brick_index(i, j, k - z0), f, [i as u32, j as u32])
+    }
+
+    /// Bytes of [`Packed`] voxels per slice of a block (bricks hold `BRICK` slices of
+    /// corners), for the memory plan.
+    pub fn packed_bytes_per_slice(&self) -> u64 {
+        let [bx, by] = self.bricks;
+        (bx * by * BRICK_VOXELS * std::mem::size_of::<Vec4>()).div_ceil(BRICK) as u64
+    }
+
+    /// Where lower corner `(i, j, k)` (k from the block's first slice) lies among a
+    /// block's bricked [`Packed`] voxels.
+    #[inline(always)]
+    pub fn brick_index(&self, i: usize, j: usize, k: usize) -> usize {
+        let [ox, oy, oz] = &self.offsets;
+        ox[i] + oy[j] + oz[k]
     }
 }
 
@@ -301,7 +359,7 @@ impl PreparedVolume {
     /// [`Lattice::corner`] gives.
     #[inline(always)]
     pub fn blend_corner(&self, p: &Packed, base: usize, f: Vec3A) -> Vec4 {
-        let [dx, dy, dz] = self.lattice.steps;
+        let [dx, dy, dz] = self.lattice.brick_steps;
         let last = dx + dy + dz;
         // One comparison for all eight reads: every index read is `base` plus a sum of
         // some of dx, dy and dz, so at most `base + last`.
@@ -600,7 +658,7 @@ mod tests {
     /// −0, infinities and NaN.
     fn coordinate() -> impl Strategy<Value = f32> {
         prop_oneof![
-            4 => -3.0f32..12.0,
+            4 => -3.0f32..32.0,
             1 => prop::sample::select(vec![
                 0.0f32, -0.0, 1.0, 5.0, 6.0, 7.0, f32::INFINITY, f32::NEG_INFINITY, f32::NAN,
                 -1e-30, 1e30,
@@ -614,20 +672,23 @@ mod tests {
         /// axes of one voxel and more, and the BSP's 2-D cell of the sample.
         #[test]
         fn a_lattice_corner_is_each_axis_at(
-            dims in prop::array::uniform3(1usize..9),
+            dims in prop::array::uniform3(1usize..30),
             q in prop::array::uniform3(coordinate()),
         ) {
             let lattice = Lattice::new(dims);
             let (base, f) = lattice.corner(Vec3A::from_array(q), 0);
             let at: Vec<_> = (0..3).map(|a| Axis::new(dims[a]).at(q[a])).collect();
-            prop_assert_eq!(base, at[0].0 + dims[0] * (at[1].0 + dims[1] * at[2].0));
+            // The corner's index among bricks of 8³ corners with their 9³ voxels.
+            let (b, l) = (|a: usize| at[a].0 / 8, |a: usize| at[a].0 % 8);
+            let bricks = [(dims[0].max(2) - 2) / 8 + 1, (dims[1].max(2) - 2) / 8 + 1];
+            let brick = (b(2) * bricks[1] + b(1)) * bricks[0] + b(0);
+            prop_assert_eq!(base, brick * 729 + l(0) + 9 * (l(1) + 9 * l(2)));
             prop_assert_eq!(
                 [f.x.to_bits(), f.y.to_bits(), f.z.to_bits()],
                 [at[0].2.to_bits(), at[1].2.to_bits(), at[2].2.to_bits()]
             );
-            let steps = [at[0].1 - at[0].0, (at[1].1 - at[1].0) * dims[0],
-                (at[2].1 - at[2].0) * dims[0] * dims[1]];
-            prop_assert_eq!(lattice.steps, steps);
+            let steps = [at[0].1 - at[0].0, (at[1].1 - at[1].0) * 9, (at[2].1 - at[2].0) * 81];
+            prop_assert_eq!(lattice.brick_steps, steps);
             // Its x and y indices are the BSP's 2-D cell (what the lean loop's empty-space
             // test reads).
             let (_, _, ij) = lattice.corner_ij(Vec3A::from_array(q), 0);
@@ -636,11 +697,12 @@ mod tests {
 
         /// A block's packed voxels give exactly (bit for bit) the trilinear value and the
         /// central-difference gradient the unpacked window gives, inside and at the faces,
-        /// for volumes one voxel thin along any axis, and for a block packed from its own
-        /// window (one slice beyond each end) as for the whole volume.
+        /// for volumes one voxel thin along any axis, across several bricks, and for a
+        /// block packed from its own window (one slice beyond each end) as for the whole
+        /// volume.
         #[test]
         fn packed_blocks_reproduce_trilinear_values_and_central_gradients_exactly(
-            nx in 1usize..7, ny in 1usize..7, nz in 1usize..9, seed in 0u32..1000,
+            nx in 1usize..22, ny in 1usize..22, nz in 1usize..24, seed in 0u32..1000,
             fx in -0.2f32..1.2, fy in -0.2f32..1.2, gaps in 1usize..4, block in 0usize..8,
         ) {
             let (v, full) = volume([nx, ny, nz], seed);
