@@ -185,7 +185,7 @@ pub(crate) struct Lattice {
 }
 
 /// Lower corners per brick edge of [`Packed`] voxels.
-pub(crate) const BRICK: usize = 8;
+const BRICK: usize = 8;
 /// Voxels per brick edge: a brick's corners and the one-voxel apron beyond them, so that
 /// a sample's eight voxels lie in one brick.
 const BRICK_EDGE: usize = BRICK + 1;
@@ -196,23 +196,22 @@ impl Lattice {
     /// The lattice of a grid of `dims` voxels.
     pub fn new(dims: [usize; 3]) -> Lattice {
         let a = dims.map(Axis::new);
+        let [bx, by] = [a[0].top / BRICK + 1, a[1].top / BRICK + 1];
+        // Corner `i` of an axis: its brick's place in the block, and its own in the brick.
+        let axis = |n: usize, brick: usize, within: usize| -> std::sync::Arc<[usize]> {
+            (0..n.max(1))
+                .map(|i| (i / BRICK) * brick + (i % BRICK) * within)
+                .collect()
+        };
         Lattice {
             lim: Vec3A::new(a[0].lim, a[1].lim, a[2].lim),
             top: Vec3A::new(a[0].top as f32, a[1].top as f32, a[2].top as f32),
-            bricks: [a[0].top / BRICK + 1, a[1].top / BRICK + 1],
-            offsets: {
-                let [bx, by] = [a[0].top / BRICK + 1, a[1].top / BRICK + 1];
-                let axis = |n: usize, brick: usize, within: usize| -> std::sync::Arc<[usize]> {
-                    (0..n.max(1))
-                        .map(|i| (i / BRICK) * brick + (i % BRICK) * within)
-                        .collect()
-                };
-                [
-                    axis(dims[0], BRICK_VOXELS, 1),
-                    axis(dims[1], bx * BRICK_VOXELS, BRICK_EDGE),
-                    axis(dims[2], bx * by * BRICK_VOXELS, BRICK_EDGE * BRICK_EDGE),
-                ]
-            },
+            bricks: [bx, by],
+            offsets: [
+                axis(dims[0], BRICK_VOXELS, 1),
+                axis(dims[1], bx * BRICK_VOXELS, BRICK_EDGE),
+                axis(dims[2], bx * by * BRICK_VOXELS, BRICK_EDGE * BRICK_EDGE),
+            ],
             brick_steps: [
                 a[0].one,
                 a[1].one * BRICK_EDGE,
