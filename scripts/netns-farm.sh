@@ -119,5 +119,6 @@ print(f"| whole run (s) | {net:.2f} | {lo:.2f} |")
 print(f"| mean frame time after frame 0 (s) | {sum(f['wall_s'] for f in fa[1:])/max(len(fa)-1,1):.3f} | {sum(f['wall_s'] for f in fb[1:])/max(len(fb)-1,1):.3f} |")
 print(f"| bytes sent to slaves | {total(a,'bytes_received')/1e6:.2f} MB | {total(b,'bytes_received')/1e6:.2f} MB |")
 print(f"| of which voxels | {total(a,'volume_bytes')/1e6:.2f} MB | {total(b,'volume_bytes')/1e6:.2f} MB |")
+print(f"| of which shadow-map tiles | {total(a,'shadow_bytes')/1e6:.2f} MB | {total(b,'shadow_bytes')/1e6:.2f} MB |")
 print("\nImages identical on both: yes.")
 PY
