@@ -52,7 +52,9 @@ impl Packed {
         // the last voxel: no sample reads them).
         let [bx, by] = vol.lattice.bricks;
         let bz = (z1 - z0).max(1).div_ceil(BRICK);
-        let mut voxels = vec![Vec4::ZERO; bx * by * bz * BRICK_VOXELS];
+        // Zeroed pages from the allocator, filled once below (`vec![Vec4::ZERO; n]` writes
+        // every element first: a tenth of a first frame).
+        let mut voxels: Vec<Vec4> = bytemuck::zeroed_vec(bx * by * bz * BRICK_VOXELS);
         voxels
             .par_chunks_mut(BRICK_VOXELS)
             .enumerate()
@@ -66,8 +68,23 @@ impl Packed {
                         let (ym, yp) = (row(y.saturating_sub(1), z), row((y + 1).min(ny - 1), z));
                         let (zm, zp) = (row(y, z.saturating_sub(1)), row(y, (z + 1).min(nz - 1)));
                         let at = BRICK_EDGE * (ly + BRICK_EDGE * lz);
-                        for (lx, o) in out[at..at + BRICK_EDGE].iter_mut().enumerate() {
-                            let x = (cx * BRICK + lx).min(nx - 1);
+                        let out = &mut out[at..at + BRICK_EDGE];
+                        let x0 = cx * BRICK;
+                        if x0 >= 1 && x0 + BRICK_EDGE < nx {
+                            // Inside the volume's faces (most rows): neighbours from
+                            // sliding windows, no clamping.
+                            let inner = out
+                                .iter_mut()
+                                .zip(c[x0 - 1..].windows(3))
+                                .zip(ym[x0..].iter().zip(&yp[x0..]))
+                                .zip(zm[x0..].iter().zip(&zp[x0..]));
+                            for (((o, v), (ym, yp)), (zm, zp)) in inner {
+                                *o = Vec4::new(v[1], v[2] - v[0], yp - ym, zp - zm);
+                            }
+                            continue;
+                        }
+                        for (lx, o) in out.iter_mut().enumerate() {
+                            let x = (x0 + lx).min(nx - 1);
                             // Central differences, one-sided at the volume's faces.
                             let dx = match x {
                                 _ if nx == 1 => 0.0,
