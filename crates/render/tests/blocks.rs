@@ -474,3 +474,96 @@ fn the_lean_loop_gives_the_general_loops_bits() {
         }
     }
 }
+
+/// The demo head with a clip plane removing the half towards the camera, seen from
+/// above, below and the side (the three loading directions).
+fn clipped(from: Vec3, normal: Vec3, offset: f32) -> Scene {
+    use brewster_scene::{Role, SceneObject};
+    let mut s = scene(from);
+    let towards = (s.camera.at - from).normalize();
+    s.objects.push(SceneObject {
+        object: Arc::new(brewster_geometry::Plane {
+            point: s.camera.at + towards * offset,
+            normal: normal.normalize(),
+        }),
+        material: 0,
+        role: Role::Cutting {
+            allow: vec![],
+            visible: false,
+        },
+    });
+    s
+}
+
+const CAMERAS: [Vec3; 3] = [
+    Vec3::new(-230.0, -500.0, 300.0),
+    Vec3::new(-150.0, -400.0, -350.0),
+    Vec3::new(-420.0, -300.0, 10.0),
+];
+
+/// Rays jump across a clip plane's far side (paper §3.5's skipping, for space that
+/// cutting objects empty): at the block where the removed stretch ends they take its
+/// last sample, and at a block it only passes through they read nothing and carry no
+/// sample on. Every block thickness, pass count and both sample loops still give the
+/// one-block image, with the demo's own cutting sphere, its sphere and tube.
+#[test]
+fn a_clip_planes_far_side_is_skipped_with_the_same_bits_at_every_block_thickness() {
+    for from in CAMERAS {
+        let towards = (Vec3::new(0.0, -10.0, 5.0) - from).normalize();
+        // Tilted against the view, through the head a little behind its centre.
+        let s = clipped(from, towards + Vec3::new(0.25, -0.2, 0.15), 8.0);
+        let reference = render(
+            &s,
+            ScanOptions {
+                no_bsp: true,
+                ..ScanOptions::default()
+            },
+        );
+        assert_eq!(reference.stats.blocks_loaded, 1);
+        assert!(
+            reference.alpha.iter().filter(|&&a| a > 0.0).count() > 200,
+            "{from}: the kept half shows"
+        );
+        let reference_bits = bits(&reference);
+        for (slices, rows, no_bsp, no_lean) in [
+            (None, None, false, false),
+            (Some(2), None, false, false),
+            (Some(2), None, true, true),
+            (Some(3), Some(7), true, false),
+            (Some(8), None, false, true),
+            (Some(5), Some(1), false, false),
+        ] {
+            let o = ScanOptions {
+                block_slices: slices,
+                pass_rows: rows,
+                no_bsp,
+                no_lean,
+                ..ScanOptions::default()
+            };
+            let f = render(&s, o);
+            assert!(bits(&f) == reference_bits, "{from}: {o:?} differs");
+        }
+    }
+}
+
+/// A clip plane that removes the whole volume (and the demo's geometry with it): no
+/// voxel is read at any block thickness, however many blocks a ray passes through.
+#[test]
+fn a_clip_plane_removing_the_whole_volume_reads_no_voxel() {
+    for from in CAMERAS {
+        let towards = (Vec3::new(0.0, -10.0, 5.0) - from).normalize();
+        let s = clipped(from, towards, 1000.0);
+        for slices in [None, Some(2), Some(7)] {
+            let f = render(
+                &s,
+                ScanOptions {
+                    block_slices: slices,
+                    ..ScanOptions::default()
+                },
+            );
+            assert!(f.stats.rays > 1000, "{from}: rays cross the volume's box");
+            assert_eq!(f.stats.volume_samples, 0, "{from}, {slices:?}-slice blocks");
+            assert!(f.alpha.iter().all(|&a| a == 0.0), "{from}: nothing is left");
+        }
+    }
+}
