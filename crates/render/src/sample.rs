@@ -34,6 +34,10 @@ pub(crate) struct Packed {
     pub z0: usize,
     pub z1: usize,
     voxels: Vec<Vec4>,
+    /// Lower corners below this index have all eight voxels in `voxels` (the length less
+    /// the reach from a lower corner to the upper one), worked out once for
+    /// [`PreparedVolume::blend_corner`]'s one bounds check.
+    corners: usize,
 }
 
 impl Packed {
@@ -97,7 +101,14 @@ impl Packed {
                     }
                 }
             });
-        Packed { z0, z1, voxels }
+        let reach: usize = vol.lattice.brick_steps.iter().sum();
+        let corners = voxels.len().saturating_sub(reach);
+        Packed {
+            z0,
+            z1,
+            voxels,
+            corners,
+        }
     }
 
     /// Memory held.
@@ -376,17 +387,14 @@ impl PreparedVolume {
     #[inline(always)]
     pub fn blend_corner(&self, p: &Packed, base: usize, f: Vec3A) -> Vec4 {
         let [dx, dy, dz] = self.lattice.brick_steps;
-        let last = dx + dy + dz;
         // One comparison for all eight reads: every index read is `base` plus a sum of
-        // some of dx, dy and dz, so at most `base + last`.
-        assert!(
-            base < p.voxels.len().saturating_sub(last),
-            "sample outside the packed block"
-        );
+        // some of dx, dy and dz, so at most `base + dx + dy + dz`.
+        assert!(base < p.corners, "sample outside the packed block");
         let v = p.voxels.as_ptr();
         let at = |i: usize| {
-            debug_assert!(i <= last);
-            // SAFETY: `base + i <= base + last < p.voxels.len()` (checked above).
+            debug_assert!(i <= dx + dy + dz);
+            // SAFETY: `base + i <= base + dx + dy + dz < p.voxels.len()` (`p.corners`,
+            // checked above).
             unsafe { *v.add(base + i) }
         };
         let (fx, fy, fz) = (f.x, f.y, f.z);

@@ -425,6 +425,14 @@ impl Tracer<'_> {
     /// Test the bucket's objects that this ray enters in this block (each object is
     /// tested once per ray: in the block where the ray first enters its bounds).
     fn discover(&mut self, s: &mut Scratch) {
+        if !self.ps.many_objects
+            && self.cur.settled_surfaces & self.ps.all_surfaces == self.ps.all_surfaces
+            && self.cur.settled_cuts & self.ps.all_cuts == self.ps.all_cuts
+        {
+            // Every object has been tested along this ray (in an earlier block) or never
+            // will be: nothing is left to find, and the lists need not be walked.
+            return;
+        }
         match (self.blk.bsp, self.blk.lists) {
             (Some(bsp), Some(lists)) => {
                 // The BSP's object lists: only objects attached to the leaves this ray's
