@@ -1067,8 +1067,6 @@ impl Tracer<'_> {
     ) -> Option<(f32, Vec4)> {
         let step = self.ps.step;
         self.cuts_to(a.t);
-        let stop = self.next_hit().min(self.next_cut_change());
-        let slab = self.blk.slab;
         if self.cut_away() {
             let stop = self.next_hit().min(self.cut_away_until());
             if let Some(s) = self.jump_cut_away(stop) {
@@ -1076,6 +1074,8 @@ impl Tracer<'_> {
             }
             return None;
         }
+        let stop = self.next_hit().min(self.next_cut_change());
+        let slab = self.blk.slab;
         if self.blk.lean {
             if let Some(next) = self.march_lean(a, vol, p, w, stop, slab) {
                 return next;
@@ -1331,8 +1331,8 @@ impl Tracer<'_> {
     }
 
     /// Cutting objects remove every visible material from the current sample on until
-    /// `stop` (the next cut boundary or surface): no sample before it can change the
-    /// pixel. Jump to the last one (in this block, at or before `stop`) and return it, to
+    /// `stop` (where the cut-away state ends, or a surface): no sample before it can
+    /// change the pixel. Jump to the last one (in this block, at or before `stop`) and return it, to
     /// be taken as the previous sample exactly as stepping through would have left it;
     /// `None` (nothing done) when the next sample already lies past `stop` or the block.
     fn jump_cut_away(&mut self, stop: f32) -> Option<Sample> {

@@ -29,6 +29,20 @@ fn render(s: &Scene, o: ScanOptions) -> Frame {
         .unwrap()
 }
 
+/// One block, one pass, no BSP: the plain ray caster over a resident volume, the image
+/// every other way of scanning must give bit for bit.
+fn one_block(s: &Scene) -> Frame {
+    let f = render(
+        s,
+        ScanOptions {
+            no_bsp: true,
+            ..ScanOptions::default()
+        },
+    );
+    assert_eq!(f.stats.blocks_loaded, 1);
+    f
+}
+
 fn bits(f: &Frame) -> Vec<u32> {
     f.color
         .iter()
@@ -48,15 +62,7 @@ fn every_block_thickness_loading_direction_and_pass_count_gives_the_same_bits() 
     ];
     for (dir, from) in cameras {
         let s = scene(from);
-        // One block, one pass, no BSP: the plain ray caster over a resident volume.
-        let reference = render(
-            &s,
-            ScanOptions {
-                no_bsp: true,
-                ..ScanOptions::default()
-            },
-        );
-        assert_eq!(reference.stats.blocks_loaded, 1);
+        let reference = one_block(&s);
         assert_eq!(reference.stats.samples_skipped, 0);
         let reference_bits = bits(&reference);
         for (slices, rows, no_bsp) in [
@@ -512,14 +518,7 @@ fn a_clip_planes_far_side_is_skipped_with_the_same_bits_at_every_block_thickness
         let towards = (Vec3::new(0.0, -10.0, 5.0) - from).normalize();
         // Tilted against the view, through the head a little behind its centre.
         let s = clipped(from, towards + Vec3::new(0.25, -0.2, 0.15), 8.0);
-        let reference = render(
-            &s,
-            ScanOptions {
-                no_bsp: true,
-                ..ScanOptions::default()
-            },
-        );
-        assert_eq!(reference.stats.blocks_loaded, 1);
+        let reference = one_block(&s);
         assert!(
             reference.alpha.iter().filter(|&&a| a > 0.0).count() > 200,
             "{from}: the kept half shows"
