@@ -159,6 +159,18 @@ struct CutEvent {
     enter: bool,
 }
 
+impl CutEvent {
+    /// The cut mask after this boundary, from the mask before it.
+    #[inline]
+    fn apply(&self, mask: u64) -> u64 {
+        if self.enter {
+            mask | self.bit
+        } else {
+            mask & !self.bit
+        }
+    }
+}
+
 /// One volume sample.
 #[derive(Clone, Copy, Debug)]
 struct Sample {
@@ -617,11 +629,7 @@ impl Tracer<'_> {
             if e.t > t {
                 break;
             }
-            if e.enter {
-                self.cur.mask |= e.bit;
-            } else {
-                self.cur.mask &= !e.bit;
-            }
+            self.cur.mask = e.apply(self.cur.mask);
             self.cur.ci += 1;
         }
     }
@@ -1068,9 +1076,13 @@ impl Tracer<'_> {
         let step = self.ps.step;
         self.cuts_to(a.t);
         if self.cut_away() {
+            // Cutting objects remove every visible material from here until the cut-away
+            // state ends or a surface comes: no sample before that can change the pixel.
+            // Jump to the last one in this block and take it as the previous sample,
+            // exactly as stepping through would have left it.
             let stop = self.next_hit().min(self.cut_away_until());
-            if let Some(s) = self.jump_cut_away(stop) {
-                *a = s;
+            if let Some(last) = self.last_cut_away(stop) {
+                *a = self.land(last);
             }
             return None;
         }
@@ -1330,16 +1342,6 @@ impl Tracer<'_> {
         Some(next)
     }
 
-    /// Cutting objects remove every visible material from the current sample on until
-    /// `stop` (where the cut-away state ends, or a surface): no sample before it can
-    /// change the pixel. Jump to the last one (in this block, at or before `stop`) and return it, to
-    /// be taken as the previous sample exactly as stepping through would have left it;
-    /// `None` (nothing done) when the next sample already lies past `stop` or the block.
-    fn jump_cut_away(&mut self, stop: f32) -> Option<Sample> {
-        let last = self.last_cut_away(stop)?;
-        Some(self.land(last))
-    }
-
     /// Take sample `last` after skipping those from the next one up to it.
     fn land(&mut self, last: f32) -> Sample {
         self.counters.samples_skipped += (last - self.cur.k_next) as u64;
@@ -1449,11 +1451,7 @@ impl Tracer<'_> {
     fn cut_away_until(&self) -> f32 {
         let (mut mask, cuts) = (self.mask(), &self.cur.cuts[self.cur.ci..]);
         for (i, e) in cuts.iter().enumerate() {
-            if e.enter {
-                mask |= e.bit;
-            } else {
-                mask &= !e.bit;
-            }
+            mask = e.apply(mask);
             // (Boundaries at one distance all apply before the next sample.)
             if cuts.get(i + 1).is_none_or(|n| n.t > e.t) && !self.cut_away_under(mask) {
                 return e.t;
