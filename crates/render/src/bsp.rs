@@ -8,6 +8,7 @@
 
 use crate::blocks::Window;
 use crate::prepare::PreparedVolume;
+use brewster_math::Vec4;
 use rayon::prelude::*;
 
 /// Deepest split.
@@ -62,6 +63,119 @@ pub(crate) struct Bsp {
     /// Per 2-D cell: the node index of the leaf holding it (a point's leaf is one read,
     /// not a descent, each time a ray starts skipping).
     leaf_of: Vec<u32>,
+    /// Per invisible value cell: which of the block's lower corners have all eight
+    /// voxels in it ([`CornerMask`]), for the cells that have such corners.
+    invisible: Vec<(u32, CornerMask)>,
+}
+
+/// One bit per lower corner `(i, j, k)` of a block's samples (rows of x, `k` from the
+/// block's first slice): set where all eight voxels around the corner fall into one
+/// invisible value cell, widened as the tree's cells are, so every trilinear value
+/// there does too. In such a cell the lean loop knows a sample's cell without reading
+/// its voxels. Finer than the tree's leaves, which are columns through the whole block:
+/// inside a head, most samples of invisible tissue lie beside visible voxels in some
+/// slice of the block but not around their own corner (Colin27 from the side: 74 % of
+/// the samples the lean loop read in invisible cells).
+#[derive(Debug)]
+pub(crate) struct CornerMask {
+    /// Words per row (a row of x corners starts at a word).
+    row: usize,
+    /// Rows per slice.
+    rows: usize,
+    bits: Vec<u64>,
+}
+
+impl CornerMask {
+    /// Whether lower corner `(i, j, k)` (`k` absolute, in the block from `z0`) is marked.
+    #[inline(always)]
+    pub fn has(&self, i: u32, j: u32, k: usize, z0: usize) -> bool {
+        let at = (j as usize + self.rows * (k - z0)) * self.row + (i as usize >> 6);
+        self.bits.get(at).is_some_and(|w| w >> (i & 63) & 1 != 0)
+    }
+
+    /// The corners of slices `z0 .. z1` (those the block's samples use) whose voxels in
+    /// `w` all fall into cell `[lo, hi)` after widening; `None` when no corner does.
+    ///
+    /// `big` bounds the magnitude of the block's values (NaN aside).
+    fn build(
+        w: &Window,
+        dims: [usize; 3],
+        (z0, z1): (usize, usize),
+        (lo, hi): (Option<f32>, Option<f32>),
+        big: f32,
+    ) -> Option<CornerMask> {
+        let [nx, ny, _] = dims;
+        let row = nx.div_ceil(64);
+        let slice = |z: usize| &w.data[(z - w.z0) * nx * ny..(z - w.z0 + 1) * nx * ny];
+        // Widened by a millionth of the largest magnitude in the block: more than the few
+        // ulps of its corners' largest by which a trilinear blend's rounding can leave
+        // their range. A voxel is in if its value widened both ways passes `cell`'s test
+        // (`lo <= v`, not `hi <= v`), so a NaN is in exactly where `cell` puts a NaN
+        // blend; a corner is marked if its eight voxels are in.
+        //
+        // Four voxels at a time, an unbounded end as an infinite edge: the same answers
+        // but for a NaN below an unbounded cell, which is then out (a corner left
+        // unmarked is only read).
+        let d = big * 1e-6 + 1e-30;
+        let (lo4, hi4) = (
+            Vec4::splat(lo.unwrap_or(f32::NEG_INFINITY)),
+            Vec4::splat(hi.unwrap_or(f32::INFINITY)),
+        );
+        let d4 = Vec4::splat(d);
+        let bits = |r: &[f32]| -> u64 {
+            let mut b = 0u64;
+            let mut quads = r.chunks_exact(4);
+            for (q, v) in quads.by_ref().enumerate() {
+                let v = Vec4::from_slice(v);
+                let m = lo4.cmple(v - d4) & !hi4.cmple(v + d4);
+                b |= (m.bitmask() as u64) << (4 * q);
+            }
+            let at = r.len() - quads.remainder().len();
+            for (x, &v) in quads.remainder().iter().enumerate() {
+                let m = lo4.x <= v - d && above(hi4.x, v + d);
+                b |= (m as u64) << (at + x);
+            }
+            b
+        };
+        // Voxel rows as bits, then per corner row the AND of its four voxel rows and of
+        // each bit with the next (x and x + 1); bits past a row's end stay clear.
+        let plane = ny * row;
+        let mut voxels = vec![0u64; (z1 - z0 + 1) * plane];
+        voxels
+            .par_chunks_mut(plane)
+            .enumerate()
+            .for_each(|(z, out)| {
+                for (words, r) in out.chunks_mut(row).zip(slice(z0 + z).chunks(nx)) {
+                    for (m, o) in words.iter_mut().enumerate() {
+                        *o = bits(&r[64 * m..r.len().min(64 * m + 64)]);
+                    }
+                }
+            });
+        let rows = ny - 1;
+        let mut corners = vec![0u64; (z1 - z0) * rows * row];
+        corners
+            .par_chunks_mut(rows * row)
+            .enumerate()
+            .for_each(|(k, out)| {
+                let (a, b) = (
+                    &voxels[k * plane..(k + 1) * plane],
+                    &voxels[(k + 1) * plane..(k + 2) * plane],
+                );
+                for (j, words) in out.chunks_mut(row).enumerate() {
+                    let (p, q) = (j * row, (j + 1) * row);
+                    let all = |m: usize| a[p + m] & a[q + m] & b[p + m] & b[q + m];
+                    for (m, o) in words.iter_mut().enumerate() {
+                        let next = if m + 1 < row { all(m + 1) << 63 } else { 0 };
+                        *o = all(m) & (all(m) >> 1 | next);
+                    }
+                }
+            });
+        corners.iter().any(|&b| b != 0).then_some(CornerMask {
+            row,
+            rows,
+            bits: corners,
+        })
+    }
 }
 
 /// The geometric objects attached to a block's BSP leaves (the paper's object lists,
@@ -78,6 +192,12 @@ pub(crate) struct LeafLists {
 /// Marks a cutting object's id in a [`LeafLists`] entry.
 pub(crate) const CUT_ID: u32 = 1 << 31;
 
+/// `!(e <= v)`: `e` above `v`, or either NaN (`cell`'s count leaves such an edge out).
+#[inline]
+fn above(e: f32, v: f32) -> bool {
+    matches!(e.partial_cmp(&v), Some(std::cmp::Ordering::Greater) | None)
+}
+
 /// The column cell of index-space coordinate `x` along an axis of `n` voxels.
 #[inline]
 pub(crate) fn cell_of(x: f32, n: usize) -> u32 {
@@ -91,8 +211,11 @@ pub(crate) fn cell_of(x: f32, n: usize) -> u32 {
 
 impl Bsp {
     /// Build the tree for slices `z0 ..= z1` (the block), reading them from `w`.
-    pub fn build(vol: &PreparedVolume, w: &Window, z0: usize, z1: usize) -> Bsp {
-        let [nx, ny, _] = vol.info.dims;
+    ///
+    /// With `corners` (a block whose samples the lean loop takes: trilinear values of
+    /// plain value cells), also the [`CornerMask`] of each invisible value cell.
+    pub fn build(vol: &PreparedVolume, w: &Window, z0: usize, z1: usize, corners: bool) -> Bsp {
+        let [nx, ny, nz] = vol.info.dims;
         let (cx, cy) = ((nx.max(2) - 1) as u32, (ny.max(2) - 1) as u32);
         // Per voxel column: min and max over the block's slices (values or labels).
         let src = w.labels.as_ref().unwrap_or(&w.data);
@@ -152,6 +275,7 @@ impl Bsp {
             leaves: 0,
             uniform: Vec::new(),
             leaf_of: Vec::new(),
+            invisible: Vec::new(),
         };
         t.split(
             &uniform,
@@ -179,7 +303,30 @@ impl Bsp {
             }
         }
         t.leaf_of = leaf_of;
+        let plain = !vol.class.is_labels() && w.labels.is_none();
+        // (The columns' least and greatest values bound the block's magnitudes.)
+        let big = lo.iter().chain(&hi).fold(0.0f32, |m, v| m.max(v.abs()));
+        if corners && plain && nx >= 2 && ny >= 2 && nz >= 2 && z1 > z0 {
+            // (Bounds exist for every value cell but the one past the last edge.)
+            t.invisible = (0..=vol.class.edges().len() as u32)
+                .filter(|&c| vol.cell(c).sigma <= 0.0)
+                .filter_map(|c| {
+                    let b = vol.class.bounds(c)?;
+                    Some((c, CornerMask::build(w, vol.info.dims, (z0, z1), b, big)?))
+                })
+                .collect();
+        }
         t
+    }
+
+    /// The corners of the block whose voxels all fall into invisible value cell `cell`,
+    /// if the tree was built with them and any do.
+    #[inline]
+    pub fn invisible_corners(&self, cell: u32) -> Option<&CornerMask> {
+        self.invisible
+            .iter()
+            .find(|(c, _)| *c == cell)
+            .map(|(_, m)| m)
     }
 
     /// The invisible cell every value around `(qx, qy)` falls into, if its leaf is empty.
@@ -359,7 +506,8 @@ impl Bsp {
 
     /// Memory held by the tree.
     pub fn bytes(&self) -> u64 {
-        (self.nodes.len() * std::mem::size_of::<Node>() + self.uniform.len() * 8) as u64
+        let masks: usize = self.invisible.iter().map(|(_, m)| m.bits.len() * 8).sum();
+        (self.nodes.len() * std::mem::size_of::<Node>() + self.uniform.len() * 8 + masks) as u64
     }
 }
 
@@ -405,5 +553,113 @@ impl Rect {
     pub fn contains(&self, qx: f32, qy: f32, dims: [usize; 3]) -> bool {
         let (x, y) = (cell_of(qx, dims[0]), cell_of(qy, dims[1]));
         x >= self.x0 && x < self.x1 && y >= self.y0 && y < self.y1
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::prepare::volume_key;
+    use brewster_math::Vec3;
+    use brewster_scene::{Classification, Interpolation, Scene, VolumeLayer};
+    use brewster_volume::{Grid, Range, ScalarData};
+    use proptest::prelude::*;
+    use std::sync::Arc;
+
+    /// A volume of `dims` with blobs of low values among high ones (plus noise of
+    /// amplitude `noise`), classified as invisible below 30 and visible above, and all
+    /// its slices.
+    fn volume(dims: [usize; 3], seed: u32, noise: f32) -> (PreparedVolume, Window) {
+        let [nx, ny, _] = dims;
+        let n = dims.iter().product::<usize>();
+        let data: Vec<f32> = (0..n)
+            .map(|i| {
+                let (x, y, z) = (
+                    (i % nx) as f32,
+                    ((i / nx) % ny) as f32,
+                    (i / (nx * ny)) as f32,
+                );
+                let r = brewster_math::hash::uniform(seed as u64, 0, i as u64, 7, 0);
+                50.0 + 45.0 * (0.5 * x + seed as f32).sin() * (0.4 * y).cos() * (0.3 * z).sin()
+                    + noise * (r - 0.5)
+            })
+            .collect();
+        let s = Scene {
+            volume: Some(VolumeLayer {
+                source: Arc::new(Grid {
+                    dims,
+                    spacing: Vec3::ONE,
+                    origin: Vec3::ZERO,
+                    data: ScalarData::F32(data.clone()),
+                }),
+                labels: None,
+                classification: Classification::ranges(&[Range {
+                    from: 30.0,
+                    to: f32::INFINITY,
+                    material: 0,
+                }]),
+                interpolation: Interpolation::Trilinear,
+            }),
+            ..Scene::default()
+        };
+        let key = volume_key(&s, 0.5).expect("volume");
+        let v = PreparedVolume::new(&s, &[], 0.5, key).expect("volume");
+        let w = Window {
+            z0: 0,
+            z1: dims[2] - 1,
+            data,
+            labels: None,
+        };
+        (v, w)
+    }
+
+    proptest! {
+        /// A block's corner mask marks a corner exactly when its eight voxels, widened,
+        /// fall into the invisible cell, and every trilinear value around a marked
+        /// corner does fall into it (what lets the lean loop skip the read).
+        #[test]
+        fn a_marked_corner_holds_only_values_of_its_cell(
+            nx in 2usize..40, ny in 2usize..12, nz in 2usize..12, seed in 0u32..1000,
+            noise in prop::sample::select(vec![0.0f32, 4.0, 30.0]),
+            z0 in 0usize..6, thick in 1usize..8,
+        ) {
+            let (v, w) = volume([nx, ny, nz], seed, noise);
+            let z0 = z0.min(nz - 2);
+            let z1 = (z0 + thick).min(nz - 1);
+            let tree = Bsp::build(&v, &w, z0, z1, true);
+            let cell = v.class.cell(0.0);
+            prop_assert!(v.cell(cell).sigma <= 0.0, "the low cell is invisible");
+            let (lo, hi) = v.class.bounds(cell).expect("a value cell");
+            let mask = tree.invisible_corners(cell);
+            let at = |x: usize, y: usize, z: usize| w.data[x + nx * (y + ny * z)];
+            let big = w.data[z0 * nx * ny..(z1 + 1) * nx * ny]
+                .iter()
+                .fold(0.0f32, |m, v| m.max(v.abs()));
+            let d = big * 1e-6 + 1e-30;
+            let mut marked = 0;
+            for k in z0..z1 {
+                for j in 0..ny - 1 {
+                    for i in 0..nx - 1 {
+                        let vs = (0..8).map(|c| at(i + (c & 1), j + (c >> 1 & 1), k + (c >> 2)));
+                        let (a, b) = vs.fold((f32::INFINITY, f32::NEG_INFINITY), |(a, b), v| {
+                            (a.min(v), b.max(v))
+                        });
+                        let inside = lo.is_none_or(|e| e <= a - d) && hi.is_none_or(|e| above(e, b + d));
+                        let has = mask.is_some_and(|m| m.has(i as u32, j as u32, k, z0));
+                        prop_assert_eq!(has, inside, "corner {:?}", (i, j, k));
+                        if !has {
+                            continue;
+                        }
+                        marked += 1;
+                        for f in [0.0f32, 0.5, 1.0, 0.123, 0.999] {
+                            let q = Vec3::new(i as f32 + f, j as f32 + 1.0 - f, k as f32 + f * f);
+                            let value = v.trilinear(&w.data, 0, q);
+                            prop_assert_eq!(v.class.cell(value), cell, "at {:?}: {}", q, value);
+                        }
+                    }
+                }
+            }
+            prop_assert_eq!(mask.is_some(), marked > 0);
+        }
     }
 }

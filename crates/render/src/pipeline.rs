@@ -1243,7 +1243,9 @@ fn block_parts<'w>(
                 Bsp::bytes,
                 || {
                     let _s = info_span!("create_bsp_tree", block = j).entered();
-                    Bsp::build(v, w, plan.planes[j], plan.planes[j + 1])
+                    // (Corner masks only for blocks the lean loop takes samples in.)
+                    let corners = sp.pack && sp.lean;
+                    Bsp::build(v, w, plan.planes[j], plan.planes[j + 1], corners)
                 },
             );
             stats.bsp_nodes += tree.len() as u64;

@@ -257,17 +257,22 @@ impl Lattice {
         (base, f)
     }
 
-    /// [`Self::corner`], with the corner's x and y indices (the 2-D cell of the BSP's
-    /// empty-space test, [`crate::bsp::Bsp::empty_corner`]).
+    /// [`Self::corner`], with the corner's indices (x and y: the 2-D cell of the BSP's
+    /// empty-space test, [`crate::bsp::Bsp::empty_corner`]; all three: the bit of its
+    /// [`crate::bsp::CornerMask`]).
     #[inline(always)]
-    pub fn corner_ij(&self, q: Vec3A, z0: usize) -> (usize, Vec3A, [u32; 2]) {
+    pub fn corner_ij(&self, q: Vec3A, z0: usize) -> (usize, Vec3A, [u32; 3]) {
         // `max`/`min` are the comparisons `x > 0 ? x : 0` and `x < lim ? x : lim`, as
         // `Axis::at` writes them.
         let x = q.max(Vec3A::ZERO).min(self.lim);
         let [i, j, k] = trunc3(x.min(self.top));
         let f = x - Vec3A::new(i as f32, j as f32, k as f32);
         let (i, j, k) = (i as usize, j as usize, k as usize);
-        (self.brick_index(i, j, k - z0), f, [i as u32, j as u32])
+        (
+            self.brick_index(i, j, k - z0),
+            f,
+            [i as u32, j as u32, k as u32],
+        )
     }
 
     /// Bytes of [`Packed`] voxels per slice of a block (bricks hold `BRICK` slices of
@@ -715,8 +720,8 @@ mod tests {
             prop_assert_eq!(lattice.brick_steps, steps);
             // Its x and y indices are the BSP's 2-D cell (what the lean loop's empty-space
             // test reads).
-            let (_, _, ij) = lattice.corner_ij(Vec3A::from_array(q), 0);
-            prop_assert_eq!(ij, [crate::bsp::cell_of(q[0], dims[0]), crate::bsp::cell_of(q[1], dims[1])]);
+            let (_, _, [i, j, _]) = lattice.corner_ij(Vec3A::from_array(q), 0);
+            prop_assert_eq!([i, j], [crate::bsp::cell_of(q[0], dims[0]), crate::bsp::cell_of(q[1], dims[1])]);
         }
 
         /// A block's packed voxels give exactly (bit for bit) the trilinear value and the

@@ -15,7 +15,7 @@
 //! sample quantity, so an interval may straddle two blocks.
 
 use crate::blocks::{BlockPlan, Slab, Window};
-use crate::bsp::{Bsp, LeafLists, CUT_ID};
+use crate::bsp::{Bsp, CornerMask, LeafLists, CUT_ID};
 use crate::prepare::{LightShadow, PreparedLight};
 use crate::prepare::{PreparedScene, PreparedVolume};
 use crate::sample::Packed;
@@ -95,7 +95,7 @@ impl Run<'_> {
             if !self.slab.contains(q.z) {
                 break;
             }
-            let (base, f, [i, j]) = self.vol.lattice.corner_ij(q, self.p.z0);
+            let (base, f, [i, j, _]) = self.vol.lattice.corner_ij(q, self.p.z0);
             if let Some(bsp) = self.bsp {
                 debug_assert_eq!(
                     bsp.empty_corner(i, j),
@@ -114,6 +114,47 @@ impl Run<'_> {
             n += 1;
         }
         n
+    }
+
+    /// The samples from `k` on that stay in the run's invisible cell, as
+    /// [`Self::gather`] finds them, where `mask` marks the corners whose voxels all lie
+    /// in the cell: a sample at a marked corner is in the cell without its voxels being
+    /// read. Returns the sample after the last one in the cell, how many were read, and
+    /// the sample of another cell it stopped at, if that is why; leaves the last sample
+    /// in the cell in `last` with its value if it was read.
+    #[inline(always)]
+    fn skim(
+        &self,
+        mut k: f32,
+        mask: &CornerMask,
+        last: &mut Option<(f32, Option<f32>)>,
+    ) -> (f32, u64, Option<(f32, Vec4)>) {
+        let mut read = 0;
+        loop {
+            let t = k * self.step;
+            if k > self.k_end || t > self.stop {
+                return (k, read, None);
+            }
+            let q = self.at(t);
+            if !self.slab.contains(q.z) {
+                return (k, read, None);
+            }
+            let (base, f, [i, j, kz]) = self.vol.lattice.corner_ij(q, self.p.z0);
+            if self.bsp.is_some_and(|b| b.empty_corner(i, j)) {
+                return (k, read, None);
+            }
+            if mask.has(i, j, kz as usize, self.p.z0) {
+                *last = Some((t, None));
+            } else {
+                let r = self.vol.blend_corner(self.p, base, f);
+                read += 1;
+                if !self.in_cell(q, r.x) {
+                    return (k, read, Some((t, r)));
+                }
+                *last = Some((t, Some(r.x)));
+            }
+            k += 1.0;
+        }
     }
 }
 
@@ -1173,22 +1214,34 @@ impl Tracer<'_> {
                 return Some(None);
             }
             let (k0, mut last) = (k, None);
-            loop {
-                let n = run.gather(k, &mut b);
-                if n > 0 {
-                    last = Some((b.t[n - 1], b.r[n - 1].x));
-                    k += n as f32;
+            let mask = bsp.and_then(|t| t.invisible_corners(cell));
+            let (read, next) = match mask.filter(|_| run.bounds.is_some()) {
+                Some(mask) => {
+                    let (end, read, next) = run.skim(k, mask, &mut last);
+                    k = end;
+                    (read, next)
                 }
-                if n < LANES {
-                    break;
+                None => {
+                    loop {
+                        let n = run.gather(k, &mut b);
+                        if n > 0 {
+                            last = Some((b.t[n - 1], Some(b.r[n - 1].x)));
+                            k += n as f32;
+                        }
+                        if n < LANES {
+                            break;
+                        }
+                    }
+                    ((k - k0) as u64, b.next)
                 }
-            }
+            };
             if let Some((t, v)) = last {
-                *a = Sample::bare(t, run.at(t).into(), Some(v), cell);
-                self.counters.volume_samples += (k - k0) as u64;
+                *a = Sample::bare(t, run.at(t).into(), v, cell);
+                self.counters.volume_samples += read;
+                self.counters.samples_skipped += (k - k0) as u64 - read;
             }
             self.cur.k_next = k;
-            return Some(b.next);
+            return Some(next);
         }
         if !self.ps.allowed(ci.material, self.mask(), 0) {
             return None;

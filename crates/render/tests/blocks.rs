@@ -405,7 +405,9 @@ fn bsp_object_lists_find_the_same_objects_with_fewer_checks() {
 /// point light (lane by lane) and a headlight, unshadowed, and the directional and point
 /// lights casting shadows through a deep shadow map and through exact shadow rays (each
 /// lane scaled by its visibility), with ranges and with a transfer function (two cells,
-/// the crossings between them), thread counts aside.
+/// the crossings between them), thread counts aside; where the lean loop runs, it
+/// leaves the samples in invisible tissue unread that lie at corners whose voxels are
+/// all invisible.
 #[test]
 fn the_lean_loop_gives_the_general_loops_bits() {
     use brewster_scene::{Classification, Light, LightKind, ShadowMethod, Transfer};
@@ -465,10 +467,21 @@ fn the_lean_loop_gives_the_general_loops_bits() {
                 general.stats.volume_samples > 1000,
                 "light {l}: the volume is seen"
             );
-            assert_eq!(
-                lean.stats.volume_samples, general.stats.volume_samples,
-                "light {l}, transfer {with_tf}"
-            );
+            // The same samples; where the lean loop runs, those at corners whose voxels
+            // all lie in an invisible cell are not read (the general loop reads them).
+            if shadows == Some(ShadowMethod::Rays) {
+                assert_eq!(
+                    lean.stats.volume_samples, general.stats.volume_samples,
+                    "light {l}, transfer {with_tf}: the general loop's scene"
+                );
+            } else {
+                assert!(
+                    lean.stats.volume_samples < general.stats.volume_samples * 3 / 4,
+                    "light {l}, transfer {with_tf}: {} of {} read",
+                    lean.stats.volume_samples,
+                    general.stats.volume_samples
+                );
+            }
             assert_eq!(lean.stats.shadow_rays, general.stats.shadow_rays);
             if shadows == Some(ShadowMethod::Rays) {
                 assert!(general.stats.shadow_rays > 1000, "light {l}: shadow rays");
