@@ -319,6 +319,16 @@ impl Bsp {
         t
     }
 
+    /// The invisible value cell whose [`CornerMask`] marks lower corner `(i, j, k)` (`k`
+    /// absolute, in the block from `z0`), if one does.
+    #[inline]
+    pub fn invisible_at(&self, i: u32, j: u32, k: usize, z0: usize) -> Option<u32> {
+        self.invisible
+            .iter()
+            .find(|(_, m)| m.has(i, j, k, z0))
+            .map(|(c, _)| *c)
+    }
+
     /// The corners of the block whose voxels all fall into invisible value cell `cell`,
     /// if the tree was built with them and any do.
     #[inline]

@@ -808,12 +808,24 @@ impl Tracer<'_> {
         bsp.empty_at(q.x, q.y, self.vol.expect("volume").info.dims)
     }
 
+    /// The invisible cell a sample at `q` falls into, known from the block's corner
+    /// masks without reading it (only blocks with packed voxels have them).
+    #[inline]
+    fn invisible_corner(&self, q: Vec3) -> Option<u32> {
+        let (bsp, p) = (self.blk.bsp?, self.blk.packed?);
+        let (_, _, [i, j, k]) = self.vol?.lattice.corner_ij(q.into(), p.z0);
+        bsp.invisible_at(i, j, k as usize, p.z0)
+    }
+
     /// Take the volume sample at `t`. Its normal is computed here, while the data around
     /// it is resident, whenever its material is visible and lit.
     #[inline]
     fn sample(&mut self, t: f32, q: Vec3) -> Sample {
-        if let Some(cell) = self.empty_cell(q) {
-            // In an empty region of the block: the cell is known, nothing to read.
+        if let Some(cell) = self.empty_cell(q).or_else(|| self.invisible_corner(q)) {
+            // In an empty region of the block, or at a corner whose voxels all lie in
+            // one invisible cell: the cell is known, nothing to read (an invisible
+            // sample has no normal, emphasis or transfer-function values; its value is
+            // read if a boundary between it and the next sample needs it).
             self.counters.samples_skipped += 1;
             return Sample::bare(t, q, None, cell);
         }
