@@ -467,21 +467,20 @@ fn the_lean_loop_gives_the_general_loops_bits() {
                 general.stats.volume_samples > 1000,
                 "light {l}: the volume is seen"
             );
-            // The same samples; where the lean loop runs, those at corners whose voxels
-            // all lie in an invisible cell are not read (the general loop reads them).
-            if shadows == Some(ShadowMethod::Rays) {
-                assert_eq!(
-                    lean.stats.volume_samples, general.stats.volume_samples,
-                    "light {l}, transfer {with_tf}: the general loop's scene"
-                );
+            // The same samples, but those at corners whose voxels all lie in an
+            // invisible cell are not read (without the lean loop the blocks have no
+            // corner masks, and every sample outside empty space is read); most of them
+            // are the lean loop's, where the scene lets it run.
+            let (read, all) = (lean.stats.volume_samples, general.stats.volume_samples);
+            let most = if shadows == Some(ShadowMethod::Rays) {
+                all
             } else {
-                assert!(
-                    lean.stats.volume_samples < general.stats.volume_samples * 3 / 4,
-                    "light {l}, transfer {with_tf}: {} of {} read",
-                    lean.stats.volume_samples,
-                    general.stats.volume_samples
-                );
-            }
+                all * 3 / 4
+            };
+            assert!(
+                read < most,
+                "light {l}, transfer {with_tf}: {read} of {all} read"
+            );
             assert_eq!(lean.stats.shadow_rays, general.stats.shadow_rays);
             if shadows == Some(ShadowMethod::Rays) {
                 assert!(general.stats.shadow_rays > 1000, "light {l}: shadow rays");
