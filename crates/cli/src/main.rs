@@ -220,6 +220,10 @@ fn parse_dims(s: &str) -> Result<[usize; 3], String> {
 }
 
 fn main() -> ExitCode {
+    if let Err(e) = check_processor() {
+        eprintln!("brewster: {e}");
+        return ExitCode::from(2);
+    }
     tracing_subscriber::fmt()
         .with_env_filter(
             tracing_subscriber::EnvFilter::try_from_env("BREWSTER_LOG")
@@ -520,6 +524,22 @@ fn scan_options(args: &RenderArgs) -> Result<ScanOptions> {
         no_bsp: args.no_bsp,
         no_lean: false,
     })
+}
+
+/// A build for x86-64-v3 (`.cargo/config.toml`) on a processor without its extensions
+/// would stop at the first instruction it lacks: say so instead, before any is run.
+fn check_processor() -> Result<()> {
+    #[cfg(all(target_arch = "x86_64", target_feature = "avx2"))]
+    if !(std::arch::is_x86_feature_detected!("avx2")
+        && std::arch::is_x86_feature_detected!("fma")
+        && std::arch::is_x86_feature_detected!("f16c"))
+    {
+        bail!(
+            "this build needs an x86-64-v3 processor (AVX2, FMA, F16C); for an older one, \
+             build with RUSTFLAGS=\"-C target-cpu=x86-64\""
+        );
+    }
+    Ok(())
 }
 
 /// `--block-slices` names at least two slices.

@@ -1267,6 +1267,7 @@ fn block_parts<'w>(
         _ => None,
     };
     stats.blocks_packed += u64::from(packed.is_some());
+    stats.blocks_packed_half += u64::from(packed.as_ref().is_some_and(|p| p.is_half()));
     let lists = match (&bsp, vol) {
         (Some(t), Some(v)) if buckets.surfaces[j].len() + buckets.cuts[j].len() > LIST_MIN => {
             Some(attach_objects(t, v, ps, buckets, j))

@@ -34,6 +34,11 @@ pub(crate) struct Packed {
     pub z0: usize,
     pub z1: usize,
     voxels: Vec<Vec4>,
+    /// The same numbers as half-precision floats, 8 bytes a voxel instead of 16, where
+    /// every one of them is one exactly ([`Packed::halves`]; `voxels` is then empty): a
+    /// side view of Colin27 (integer values) reads 2.6 × fewer cache lines from beyond
+    /// the L2 cache and is 6–10 % faster, the reference scene 2.5 %, the same bits.
+    half: Vec<u64>,
     /// Lower corners below this index have all eight voxels in `voxels` (the length less
     /// the reach from a lower corner to the upper one), worked out once for
     /// [`PreparedVolume::blend_corner`]'s one bounds check.
@@ -46,21 +51,69 @@ impl Packed {
     pub fn build(vol: &PreparedVolume, w: &Window, z0: usize, z1: usize) -> Packed {
         let [nx, ny, nz] = vol.info.dims;
         debug_assert!(z0.saturating_sub(1) >= w.z0 && (z1 + 1).min(nz - 1) <= w.z1);
-        let row = |y: usize, z: usize| {
-            let at = (y + ny * (z - w.z0)) * nx;
-            &w.data[at..at + nx]
-        };
         // Brick by brick, in parallel (each voxel depends only on the window): a brick
         // holds its lower corners' voxels and the apron beyond them, so a brick's edge
         // voxels are also the next brick's first (and, beyond the grid's edge, repeat
         // the last voxel: no sample reads them).
         let [bx, by] = vol.lattice.bricks;
         let bz = (z1 - z0).max(1).div_ceil(BRICK);
-        // Zeroed pages from the allocator, filled once below (`vec![Vec4::ZERO; n]` writes
-        // every element first: a tenth of a first frame).
-        let mut voxels: Vec<Vec4> = bytemuck::zeroed_vec(bx * by * bz * BRICK_VOXELS);
-        voxels
-            .par_chunks_mut(BRICK_VOXELS)
+        let n = bx * by * bz * BRICK_VOXELS;
+        let reach: usize = vol.lattice.brick_steps.iter().sum();
+        let corners = n.saturating_sub(reach);
+        // The slices a block's voxels and differences come from.
+        let (za, zb) = (z0.saturating_sub(1), (z1 + 1).min(nz - 1));
+        let slices = &w.data[(za - w.z0) * nx * ny..(zb - w.z0 + 1) * nx * ny];
+        // Zeroed pages from the allocator, filled once (`vec![Vec4::ZERO; n]` writes every
+        // element first: a tenth of a first frame).
+        if Self::halves(slices) {
+            let mut half: Vec<u64> = bytemuck::zeroed_vec(n);
+            Self::fill(vol, w, (z0, z1), &mut half, to_half);
+            return Packed {
+                z0,
+                z1,
+                voxels: Vec::new(),
+                half,
+                corners,
+            };
+        }
+        let mut voxels: Vec<Vec4> = bytemuck::zeroed_vec(n);
+        Self::fill(vol, w, (z0, z1), &mut voxels, |v| v);
+        Packed {
+            z0,
+            z1,
+            voxels,
+            half: Vec::new(),
+            corners,
+        }
+    }
+
+    /// Whether half-precision floats hold a block's numbers exactly, its voxels' values
+    /// being `values`: integers of at most 1024 in magnitude (so their differences are
+    /// integers of at most 2048, which half precision has all of), on a processor this
+    /// build converts half precision on (F16C).
+    fn halves(values: &[f32]) -> bool {
+        cfg!(target_feature = "f16c")
+            && values
+                .par_chunks(1 << 16)
+                .all(|c| c.iter().all(|&v| v.abs() <= 1024.0 && v == v.round()))
+    }
+
+    /// Fill `out` brick by brick with the block's voxels `(value, Δx, Δy, Δz)`, each
+    /// stored as `put` makes it.
+    fn fill<T: Send>(
+        vol: &PreparedVolume,
+        w: &Window,
+        (z0, z1): (usize, usize),
+        out: &mut [T],
+        put: impl Fn(Vec4) -> T + Sync,
+    ) {
+        let [nx, ny, nz] = vol.info.dims;
+        let row = |y: usize, z: usize| {
+            let at = (y + ny * (z - w.z0)) * nx;
+            &w.data[at..at + nx]
+        };
+        let [bx, by] = vol.lattice.bricks;
+        out.par_chunks_mut(BRICK_VOXELS)
             .enumerate()
             .for_each(|(b, out)| {
                 let (cx, cy, cz) = (b % bx, (b / bx) % by, b / (bx * by));
@@ -83,7 +136,7 @@ impl Packed {
                                 .zip(ym[x0..].iter().zip(&yp[x0..]))
                                 .zip(zm[x0..].iter().zip(&zp[x0..]));
                             for (((o, v), (ym, yp)), (zm, zp)) in inner {
-                                *o = Vec4::new(v[1], v[2] - v[0], yp - ym, zp - zm);
+                                *o = put(Vec4::new(v[1], v[2] - v[0], yp - ym, zp - zm));
                             }
                             continue;
                         }
@@ -96,25 +149,47 @@ impl Packed {
                                 x if x == nx - 1 => c[x] - c[x - 1],
                                 x => c[x + 1] - c[x - 1],
                             };
-                            *o = Vec4::new(c[x], dx, yp[x] - ym[x], zp[x] - zm[x]);
+                            *o = put(Vec4::new(c[x], dx, yp[x] - ym[x], zp[x] - zm[x]));
                         }
                     }
                 }
             });
-        let reach: usize = vol.lattice.brick_steps.iter().sum();
-        let corners = voxels.len().saturating_sub(reach);
-        Packed {
-            z0,
-            z1,
-            voxels,
-            corners,
-        }
+    }
+
+    /// Whether the voxels are held in half precision.
+    pub fn is_half(&self) -> bool {
+        !self.half.is_empty()
     }
 
     /// Memory held.
     pub fn bytes(&self) -> u64 {
-        (self.voxels.len() * std::mem::size_of::<Vec4>()) as u64
+        (self.voxels.len() * std::mem::size_of::<Vec4>() + self.half.len() * 8) as u64
     }
+}
+
+/// `v` as four half-precision floats (rounded to nearest; exact where [`Packed::halves`]
+/// says so).
+#[cfg(target_feature = "f16c")]
+#[inline(always)]
+fn to_half(v: Vec4) -> u64 {
+    use std::arch::x86_64::{_mm_cvtps_ph, _mm_cvtsi128_si64, _MM_FROUND_TO_NEAREST_INT};
+    // SAFETY: F16C, which this build has (`target_feature`).
+    unsafe { _mm_cvtsi128_si64(_mm_cvtps_ph::<_MM_FROUND_TO_NEAREST_INT>(v.into())) as u64 }
+}
+
+/// Without F16C no block is packed in half precision ([`Packed::halves`]).
+#[cfg(not(target_feature = "f16c"))]
+fn to_half(_: Vec4) -> u64 {
+    unreachable!("half-precision packs need F16C")
+}
+
+/// Four half-precision floats as `v`'s lanes.
+#[cfg(target_feature = "f16c")]
+#[inline(always)]
+fn from_half(h: *const u64) -> Vec4 {
+    use std::arch::x86_64::{__m128i, _mm_cvtph_ps, _mm_loadl_epi64};
+    // SAFETY: F16C, which this build has; `h` points into a pack (the caller's check).
+    unsafe { Vec4::from(_mm_cvtph_ps(_mm_loadl_epi64(h as *const __m128i))) }
 }
 
 /// Cubic B-spline weights of the four voxels `i − 1 ..= i + 2` at fraction `f`.
@@ -395,13 +470,25 @@ impl PreparedVolume {
         // One comparison for all eight reads: every index read is `base` plus a sum of
         // some of dx, dy and dz, so at most `base + dx + dy + dz`.
         assert!(base < p.corners, "sample outside the packed block");
+        #[cfg(target_feature = "f16c")]
+        if !p.half.is_empty() {
+            let h = p.half.as_ptr();
+            // SAFETY: as below, in `p.half`.
+            return Self::blend8(f, [dx, dy, dz], |i| from_half(unsafe { h.add(base + i) }));
+        }
         let v = p.voxels.as_ptr();
-        let at = |i: usize| {
+        Self::blend8(f, [dx, dy, dz], |i| {
             debug_assert!(i <= dx + dy + dz);
-            // SAFETY: `base + i <= base + dx + dy + dz < p.voxels.len()` (`p.corners`,
-            // checked above).
+            // SAFETY: `base + i <= base + dx + dy + dz` is below the pack's length
+            // (`p.corners`, checked above).
             unsafe { *v.add(base + i) }
-        };
+        })
+    }
+
+    /// The trilinear blend at fractions `f` of the eight voxels `at(0)`, `at(dx)`, …,
+    /// `at(dz + dy + dx)` (the same operations whichever way they are stored).
+    #[inline(always)]
+    fn blend8(f: Vec3A, [dx, dy, dz]: [usize; 3], at: impl Fn(usize) -> Vec4) -> Vec4 {
         let (fx, fy, fz) = (f.x, f.y, f.z);
         let l = |a: Vec4, b: Vec4, f: f32| a + (b - a) * f;
         let c00 = l(at(0), at(dx), fx);
@@ -648,11 +735,21 @@ mod tests {
     use proptest::prelude::*;
     use std::sync::Arc;
 
-    /// A prepared volume of `dims` with pseudo-random voxels, and all its slices.
+    /// A prepared volume of `dims` with pseudo-random voxels in [−20, 80), and all its
+    /// slices.
     fn volume(dims: [usize; 3], seed: u32) -> (PreparedVolume, Window) {
+        volume_of(dims, seed, |v| v * 100.0 - 20.0)
+    }
+
+    /// [`volume`] with the voxels `value` makes of uniform numbers in [0, 1).
+    fn volume_of(
+        dims: [usize; 3],
+        seed: u32,
+        value: impl Fn(f32) -> f32,
+    ) -> (PreparedVolume, Window) {
         let n = dims.iter().product::<usize>();
         let data: Vec<f32> = (0..n as u32)
-            .map(|i| brewster_math::hash::uniform(seed as u64, 0, i as u64, 7, 0) * 100.0 - 20.0)
+            .map(|i| value(brewster_math::hash::uniform(seed as u64, 0, i as u64, 7, 0)))
             .collect();
         let s = Scene {
             volume: Some(VolumeLayer {
@@ -733,8 +830,15 @@ mod tests {
         fn packed_blocks_reproduce_trilinear_values_and_central_gradients_exactly(
             nx in 1usize..22, ny in 1usize..22, nz in 1usize..24, seed in 0u32..1000,
             fx in -0.2f32..1.2, fy in -0.2f32..1.2, gaps in 1usize..4, block in 0usize..8,
+            integer in any::<bool>(),
         ) {
-            let (v, full) = volume([nx, ny, nz], seed);
+            // Integers of up to 1024 in magnitude are packed in half precision (where the
+            // build has F16C), other values in single precision.
+            let (v, full) = if integer {
+                volume_of([nx, ny, nz], seed, |v| (v * 2048.0 - 1024.0).round())
+            } else {
+                volume([nx, ny, nz], seed)
+            };
             let plan = crate::blocks::BlockPlan::new(nz, gaps);
             let j = block % plan.len();
             let (z0, z1) = (plan.planes[j], plan.planes[j + 1]);
@@ -748,6 +852,7 @@ mod tests {
                 labels: None,
             };
             let packed = Packed::build(&v, &window, z0, z1);
+            prop_assert_eq!(packed.half.is_empty(), !(integer && cfg!(target_feature = "f16c")));
             for k in 0..=8 {
                 let fz = k as f32 / 8.0;
                 let qz = z0 as f32 + fz * (z1 - z0) as f32;
@@ -764,6 +869,30 @@ mod tests {
                     "at {:?}: {:?} vs {:?}", q, g, want
                 );
             }
+        }
+    }
+
+    /// Half precision only where it is exact: integers up to 1024 in magnitude (their
+    /// differences up to 2048), not 1025 or a fraction.
+    #[test]
+    fn only_exact_numbers_are_packed_in_half_precision() {
+        let f16c = cfg!(target_feature = "f16c");
+        for (top, half) in [(1024.0, f16c), (1025.0, false), (1023.5, false)] {
+            let (v, w) = volume_of([9, 7, 5], 3, |u| if u < 0.5 { -top } else { top });
+            let p = Packed::build(&v, &w, 0, 4);
+            assert_eq!(!p.half.is_empty(), half, "values ±{top}");
+            let q = Vec3::new(3.3, 2.7, 1.5);
+            let (value, g) = v.value_gradient(&p, q);
+            assert_eq!(
+                value.to_bits(),
+                v.trilinear(&w.data, 0, q).to_bits(),
+                "±{top}"
+            );
+            let want = v.gradient(&w, q, Gradient::Central);
+            assert_eq!(
+                g.to_array().map(f32::to_bits),
+                want.to_array().map(f32::to_bits)
+            );
         }
     }
 }

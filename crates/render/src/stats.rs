@@ -59,6 +59,8 @@ pub struct FrameStats {
     pub blocks_loaded: u64,
     /// Block visits that read packed voxels (value and differences together).
     pub blocks_packed: u64,
+    /// Of those, blocks packed in half precision (8 bytes a voxel: where that is exact).
+    pub blocks_packed_half: u64,
     /// Slices per block (0 without a volume).
     pub block_slices: usize,
     /// Z-buffer passes over the image.
@@ -111,6 +113,7 @@ impl FrameStats {
             stages: STAGES.iter().map(|&s| (s, StageState::Skipped)).collect(),
             blocks_loaded: 0,
             blocks_packed: 0,
+            blocks_packed_half: 0,
             block_slices: 0,
             passes: 0,
             peak_resident_slices: 0,

@@ -155,6 +155,53 @@ fn a_memory_budget_picks_blocks_and_passes_and_changes_nothing() {
     assert!(tiny.unwrap_err().to_string().contains("memory budget"));
 }
 
+/// Integer voxels (a scanner's) are packed in half precision, 8 bytes a voxel, and give
+/// the same bits as the unpacked volume, through the lean loop and the general one; the
+/// demo's fractional voxels stay in single precision.
+#[test]
+fn integer_voxels_are_packed_in_half_precision_with_the_same_bits() {
+    let mut grid = brewster_volume::phantom::head([56, 68, 72], 3.2);
+    let brewster_volume::ScalarData::F32(v) = &mut grid.data else {
+        panic!("the phantom is f32");
+    };
+    v.iter_mut().for_each(|x| *x = x.round());
+    let mut s = brewster_scene::demo_with(Arc::new(grid));
+    s.settings.width = 72;
+    s.settings.height = 60;
+    s.camera = scene(Vec3::new(-230.0, -500.0, 300.0)).camera;
+    let unpacked = render(
+        &s,
+        ScanOptions {
+            memory_budget: Some(200 * 1024),
+            ..ScanOptions::default()
+        },
+    );
+    assert_eq!(unpacked.stats.blocks_packed, 0, "no room to pack");
+    for no_lean in [false, true] {
+        let f = render(
+            &s,
+            ScanOptions {
+                no_lean,
+                ..ScanOptions::default()
+            },
+        );
+        assert!(f.stats.blocks_packed > 0);
+        let half = if cfg!(target_feature = "f16c") {
+            f.stats.blocks_packed
+        } else {
+            0
+        };
+        assert_eq!(f.stats.blocks_packed_half, half, "integer voxels");
+        assert!(bits(&f) == bits(&unpacked), "lean loop off: {no_lean}");
+    }
+    let demo = render(
+        &scene(Vec3::new(-230.0, -500.0, 300.0)),
+        ScanOptions::default(),
+    );
+    assert!(demo.stats.blocks_packed > 0);
+    assert_eq!(demo.stats.blocks_packed_half, 0, "fractional voxels");
+}
+
 #[test]
 fn blocks_outside_the_footprint_scan_fewer_pixels() {
     let s = scene(Vec3::new(-230.0, -500.0, 300.0));
