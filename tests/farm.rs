@@ -509,10 +509,17 @@ fn four_slaves_are_shipped_about_one_volume_not_four() {
         .iter()
         .map(|s| s["volume_bytes"].as_f64().unwrap())
         .sum();
-    assert!(slices < 1.5 * nz, "{slices} slices shipped for {nz}: {doc}");
+    // A region copied to an idle slave near the field's end, because its first slave
+    // ran late (timing: a loaded machine), ships its slices once more.
+    let copies = doc["farm"]["duplicated"].as_f64().unwrap();
+    let most = 1.5 + copies;
     assert!(
-        wire < 1.5 * bytes,
-        "{wire} bytes shipped for a {bytes}-byte volume"
+        slices < most * nz,
+        "{slices} slices shipped for {nz}: {doc}"
+    );
+    assert!(
+        wire < most * bytes,
+        "{wire} bytes shipped for a {bytes}-byte volume ({copies} copies)"
     );
     // Every slave got a part of the volume, none all of it.
     assert!(slaves

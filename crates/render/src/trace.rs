@@ -121,7 +121,8 @@ impl Run<'_> {
     /// in the cell: a sample at a marked corner is in the cell without its voxels being
     /// read. Returns the sample after the last one in the cell, how many were read, and
     /// the sample of another cell it stopped at, if that is why; leaves the last sample
-    /// in the cell in `last` with its value if it was read.
+    /// in the cell in `last` with its value if it was read. (The count leaves out the
+    /// sample of another cell, which the caller counts when it takes it.)
     #[inline(always)]
     fn skim(
         &self,
@@ -147,10 +148,11 @@ impl Run<'_> {
                 *last = Some((t, None));
             } else {
                 let r = self.vol.blend_corner(self.p, base, f);
-                read += 1;
                 if !self.in_cell(q, r.x) {
+                    // (Counted by the caller, which takes it.)
                     return (k, read, Some((t, r)));
                 }
+                read += 1;
                 *last = Some((t, Some(r.x)));
             }
             k += 1.0;
@@ -1481,10 +1483,19 @@ impl Tracer<'_> {
             // The block ends before the cut does (or the ray's samples end): the samples
             // after this stretch are removed too, or there are none, so no interval from
             // it will composite anything but surfaces, which are composited by their own
-            // times. Leave no previous sample, as at a ray's start (and read no voxel).
-            self.counters.samples_skipped += (after - self.cur.k_next) as u64;
+            // times. Leave no previous sample, as at a ray's start (and read no voxel),
+            // and go on from the last sample the cut removes (the first the ray takes
+            // again, in a later block; the blocks between find the ray idle unless they
+            // hold objects or crossings it has not met, which they then composite).
+            let step = self.ps.step;
+            let resume = if after > self.cur.k_end {
+                after
+            } else {
+                last_inside_near(after, self.cur.k_end, stop / step, |k| k * step <= stop)
+            };
+            self.counters.samples_skipped += (resume - self.cur.k_next) as u64;
             self.cur.prev = None;
-            self.cur.k_next = after;
+            self.cur.k_next = resume;
             return true;
         }
         self.cur.prev = Some(self.land(last));
