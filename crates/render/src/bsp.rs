@@ -569,12 +569,8 @@ impl Rect {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::prepare::volume_key;
     use brewster_math::Vec3;
-    use brewster_scene::{Classification, Interpolation, Scene, VolumeLayer};
-    use brewster_volume::{Grid, Range, ScalarData};
     use proptest::prelude::*;
-    use std::sync::Arc;
 
     /// A volume of `dims` with blobs of low values among high ones (plus noise of
     /// amplitude `noise`), classified as invisible below 30 and visible above, and all
@@ -594,33 +590,7 @@ mod tests {
                     + noise * (r - 0.5)
             })
             .collect();
-        let s = Scene {
-            volume: Some(VolumeLayer {
-                source: Arc::new(Grid {
-                    dims,
-                    spacing: Vec3::ONE,
-                    origin: Vec3::ZERO,
-                    data: ScalarData::F32(data.clone()),
-                }),
-                labels: None,
-                classification: Classification::ranges(&[Range {
-                    from: 30.0,
-                    to: f32::INFINITY,
-                    material: 0,
-                }]),
-                interpolation: Interpolation::Trilinear,
-            }),
-            ..Scene::default()
-        };
-        let key = volume_key(&s, 0.5).expect("volume");
-        let v = PreparedVolume::new(&s, &[], 0.5, key).expect("volume");
-        let w = Window {
-            z0: 0,
-            z1: dims[2] - 1,
-            data,
-            labels: None,
-        };
-        (v, w)
+        crate::sample::tests::prepared(dims, Vec3::ONE, data)
     }
 
     proptest! {

@@ -727,7 +727,7 @@ impl PreparedVolume {
 }
 
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     use super::*;
     use crate::prepare::volume_key;
     use brewster_scene::{Classification, Scene, VolumeLayer};
@@ -751,11 +751,20 @@ mod tests {
         let data: Vec<f32> = (0..n as u32)
             .map(|i| value(brewster_math::hash::uniform(seed as u64, 0, i as u64, 7, 0)))
             .collect();
+        prepared(dims, Vec3::new(0.7, 1.0, 2.5), data)
+    }
+
+    /// A prepared volume of `data` (x fastest), visible from 30 up, and all its slices.
+    pub(crate) fn prepared(
+        dims: [usize; 3],
+        spacing: Vec3,
+        data: Vec<f32>,
+    ) -> (PreparedVolume, Window) {
         let s = Scene {
             volume: Some(VolumeLayer {
                 source: Arc::new(Grid {
                     dims,
-                    spacing: Vec3::new(0.7, 1.0, 2.5),
+                    spacing,
                     origin: Vec3::ZERO,
                     data: ScalarData::F32(data.clone()),
                 }),
