@@ -1369,6 +1369,11 @@ fn scan_pixels(
                         }
                     }
                     for ((blk, fp), &bucket) in blks.iter().zip(&buckets) {
+                        // (Once every ray of the pixel has ended — or never started, off
+                        // the volume — no block changes it.)
+                        if cur.iter().all(|c| c.entry.done) {
+                            break;
+                        }
                         if within(&fp.all, x, y) {
                             scan_pixel(blk, fp, bucket, view, pattern, x, y, cur, scratch, &mut c);
                         }
