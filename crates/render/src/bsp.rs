@@ -319,6 +319,13 @@ impl Bsp {
         t
     }
 
+    /// Whether the block has any [`CornerMask`] (only plain value cells get them: no
+    /// label table, no label volume).
+    #[inline]
+    pub fn has_corner_masks(&self) -> bool {
+        !self.invisible.is_empty()
+    }
+
     /// The invisible value cell whose [`CornerMask`] marks lower corner `(i, j, k)` (`k`
     /// absolute, in the block from `z0`), if one does.
     #[inline]

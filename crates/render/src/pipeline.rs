@@ -1243,7 +1243,9 @@ fn block_parts<'w>(
                 Bsp::bytes,
                 || {
                     let _s = info_span!("create_bsp_tree", block = j).entered();
-                    // (Corner masks only for blocks the lean loop takes samples in.)
+                    // Corner masks for packed blocks (their samples are read by the
+                    // lattice the masks index); not with `no_lean`, whose general loop
+                    // is the reference that reads every sample outside empty space.
                     let corners = sp.pack && sp.lean;
                     Bsp::build(v, w, plan.planes[j], plan.planes[j + 1], corners)
                 },

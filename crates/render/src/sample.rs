@@ -39,7 +39,7 @@ pub(crate) struct Packed {
     /// side view of Colin27 (integer values) reads 2.6 × fewer cache lines from beyond
     /// the L2 cache and is 6–10 % faster, the reference scene 2.5 %, the same bits.
     half: Vec<u64>,
-    /// Lower corners below this index have all eight voxels in `voxels` (the length less
+    /// Lower corners below this index have all eight voxels in the pack (its length less
     /// the reach from a lower corner to the upper one), worked out once for
     /// [`PreparedVolume::blend_corner`]'s one bounds check.
     corners: usize,
@@ -471,7 +471,7 @@ impl PreparedVolume {
         // some of dx, dy and dz, so at most `base + dx + dy + dz`.
         assert!(base < p.corners, "sample outside the packed block");
         #[cfg(target_feature = "f16c")]
-        if !p.half.is_empty() {
+        if p.is_half() {
             let h = p.half.as_ptr();
             // SAFETY: as below, in `p.half`.
             return Self::blend8(f, [dx, dy, dz], |i| from_half(unsafe { h.add(base + i) }));

@@ -814,7 +814,10 @@ impl Tracer<'_> {
     /// masks without reading it (only blocks with packed voxels have them).
     #[inline]
     fn invisible_corner(&self, q: Vec3) -> Option<u32> {
-        let (bsp, p) = (self.blk.bsp?, self.blk.packed?);
+        let (bsp, p) = (
+            self.blk.bsp.filter(|b| b.has_corner_masks())?,
+            self.blk.packed?,
+        );
         let (_, _, [i, j, k]) = self.vol?.lattice.corner_ij(q.into(), p.z0);
         bsp.invisible_at(i, j, k as usize, p.z0)
     }
@@ -1229,7 +1232,7 @@ impl Tracer<'_> {
             }
             let (k0, mut last) = (k, None);
             let mask = bsp.and_then(|t| t.invisible_corners(cell));
-            let (read, next) = match mask.filter(|_| run.bounds.is_some()) {
+            let (read, next) = match mask {
                 Some(mask) => {
                     let (end, read, next) = run.skim(k, mask, &mut last);
                     k = end;
