@@ -60,6 +60,10 @@ pub(crate) struct Bsp {
     /// scattered along tissue edges, where a skip would cover one or two samples at
     /// several times the cost of reading them.)
     uniform: Vec<u32>,
+    /// One bit per 2-D cell (as `uniform` is indexed), set where `uniform` names a cell:
+    /// the lean loop asks this of every sample it gathers, and 5 KB for a 181 × 217
+    /// block stay in the L1 cache where `uniform`'s 157 KB do not.
+    empty_bits: Vec<u64>,
     /// Per 2-D cell: the node index of the leaf holding it (a point's leaf is one read,
     /// not a descent, each time a ray starts skipping).
     leaf_of: Vec<u32>,
@@ -274,6 +278,7 @@ impl Bsp {
             cells: [cx, cy],
             leaves: 0,
             uniform: Vec::new(),
+            empty_bits: Vec::new(),
             leaf_of: Vec::new(),
             invisible: Vec::new(),
         };
@@ -303,6 +308,12 @@ impl Bsp {
             }
         }
         t.leaf_of = leaf_of;
+        t.empty_bits = vec![0u64; t.uniform.len().div_ceil(64)];
+        for (i, &u) in t.uniform.iter().enumerate() {
+            if u != u32::MAX {
+                t.empty_bits[i / 64] |= 1 << (i % 64);
+            }
+        }
         let plain = !vol.class.is_labels() && w.labels.is_none();
         // (The columns' least and greatest values bound the block's magnitudes.)
         let big = lo.iter().chain(&hi).fold(0.0f32, |m, v| m.max(v.abs()));
@@ -358,7 +369,8 @@ impl Bsp {
     /// is exactly the cell [`Self::empty_at`] finds for it — lies in an empty leaf.
     #[inline(always)]
     pub fn empty_corner(&self, i: u32, j: u32) -> bool {
-        self.uniform[(i + j * self.cells[0]) as usize] != u32::MAX
+        let c = (i + j * self.cells[0]) as usize;
+        self.empty_bits[c / 64] & (1 << (c % 64)) != 0
     }
 
     /// The rectangle of 2-D cells around `(qx, qy)` in which every cell is the empty
@@ -524,7 +536,10 @@ impl Bsp {
     /// Memory held by the tree.
     pub fn bytes(&self) -> u64 {
         let masks: usize = self.invisible.iter().map(|(_, m)| m.bits.len() * 8).sum();
-        (self.nodes.len() * std::mem::size_of::<Node>() + self.uniform.len() * 8 + masks) as u64
+        (self.nodes.len() * std::mem::size_of::<Node>()
+            + self.uniform.len() * 8
+            + self.empty_bits.len() * 8
+            + masks) as u64
     }
 }
 
@@ -598,6 +613,30 @@ mod tests {
             })
             .collect();
         crate::sample::tests::prepared(dims, Vec3::ONE, data)
+    }
+
+    proptest! {
+        /// The bit the lean loop asks of each sample says what the per-cell table says:
+        /// a corner's 2-D cell is empty exactly where [`Bsp::empty_at`] finds an empty
+        /// leaf's cell for a point in it.
+        #[test]
+        fn the_empty_bits_match_the_empty_leaves(
+            nx in 2usize..80, ny in 2usize..12, nz in 2usize..6, seed in 0u32..1000,
+            noise in prop::sample::select(vec![0.0f32, 4.0, 30.0]),
+        ) {
+            let (v, w) = volume([nx, ny, nz], seed, noise);
+            let tree = Bsp::build(&v, &w, 0, nz - 1, false);
+            let mut empty = 0;
+            // (Lower corners, one per 2-D cell: 0 ..= n − 2 on each axis.)
+            for j in 0..ny as u32 - 1 {
+                for i in 0..nx as u32 - 1 {
+                    let leaf = tree.empty_at(i as f32 + 0.25, j as f32 + 0.75, [nx, ny, nz]);
+                    prop_assert_eq!(tree.empty_corner(i, j), leaf.is_some(), "cell {:?}", (i, j));
+                    empty += usize::from(leaf.is_some());
+                }
+            }
+            prop_assert_eq!(tree.empty_bits.iter().map(|b| b.count_ones() as usize).sum::<usize>(), empty);
+        }
     }
 
     proptest! {

@@ -1370,6 +1370,12 @@ fn scan_pixels(
                             cu.entry.done = true;
                         }
                     }
+                    // The ray that reads these voxels next: this pixel's one row on (for
+                    // every ray of the pixel, the first one's), whose voxels are prefetched.
+                    scratch.next_row = cur[0].ray.map(|ray| {
+                        let n = pattern.ray(view, x, y + 1, 0);
+                        (n.origin - ray.origin, n.dir - ray.dir)
+                    });
                     for ((blk, fp), &bucket) in blks.iter().zip(&buckets) {
                         // (Once every ray of the pixel has ended — or never started, off
                         // the volume — no block changes it.)

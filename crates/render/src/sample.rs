@@ -485,6 +485,29 @@ impl PreparedVolume {
         })
     }
 
+    /// Ask for the cache lines of the eight voxels at lower corner `base` ahead of their
+    /// reads (prefetches into the L2 cache; nothing is read, nothing can fault).
+    #[inline(always)]
+    pub fn prefetch_corner(&self, p: &Packed, base: usize) {
+        #[cfg(target_arch = "x86_64")]
+        {
+            use std::arch::x86_64::{_mm_prefetch, _MM_HINT_T1};
+            let [_, dy, dz] = self.lattice.brick_steps;
+            let (ptr, size) = if p.is_half() {
+                (p.half.as_ptr() as *const i8, 8)
+            } else {
+                (p.voxels.as_ptr() as *const i8, 16)
+            };
+            for o in [0, dy, dz, dy + dz] {
+                // SAFETY: a prefetch reads nothing and never faults; the address is only
+                // worked out (`wrapping_add`), not dereferenced.
+                unsafe { _mm_prefetch(ptr.wrapping_add((base + o) * size), _MM_HINT_T1) };
+            }
+        }
+        #[cfg(not(target_arch = "x86_64"))]
+        let _ = (p, base);
+    }
+
     /// The trilinear blend at fractions `f` of the eight voxels `at(0)`, `at(dx)`, …,
     /// `at(dz + dy + dx)` (the same operations whichever way they are stored).
     #[inline(always)]

@@ -44,6 +44,9 @@ struct Run<'a> {
     w: &'a Window,
     q0: Vec3A,
     dq: Vec3A,
+    /// The ray that reads these voxels next ([`Scratch::next_row`]) in index space,
+    /// as `q0` and `dq` are.
+    next_row: Option<(Vec3A, Vec3A)>,
     step: f32,
     k_end: f32,
     stop: f32,
@@ -95,6 +98,7 @@ impl Run<'_> {
             if !self.slab.contains(q.z) {
                 break;
             }
+            prefetch_next_row(self.vol, self.p, self.slab, self.next_row, t);
             let (base, f, [i, j, _]) = self.vol.lattice.corner_ij(q, self.p.z0);
             if let Some(bsp) = self.bsp {
                 debug_assert_eq!(
@@ -374,6 +378,34 @@ pub(crate) struct Scratch {
     candidates: Vec<u32>,
     cuts: Vec<u32>,
     crossings: Vec<(f32, u32)>,
+    /// The ray that will read the traced ray's voxels next, as differences of its origin
+    /// and direction from the traced ray's (world space): the pixel loop's same pixel one
+    /// row on. Where it is known, the voxels that ray reads at each distance are
+    /// prefetched as the traced ray reads its own ([`prefetch_next_row`]).
+    pub next_row: Option<(Vec3, Vec3)>,
+}
+
+/// Ask for the packed voxels that ray `next_row` (index space: origin, direction) reads
+/// at distance `t`, where that lies in `slab`. The pixel loop goes row by row, and one row
+/// first touches about half the cache lines it reads, which come from beyond the L2
+/// cache; the next row's ray reads the same distances a voxel or so away, so each line is
+/// asked for a row (some 100 µs) before it is read (a side view of Colin27 4–8 % faster).
+/// A prefetch reads nothing, so the image does not change.
+#[inline(always)]
+fn prefetch_next_row(
+    vol: &PreparedVolume,
+    p: &Packed,
+    slab: Slab,
+    next_row: Option<(Vec3A, Vec3A)>,
+    t: f32,
+) {
+    if let Some((q0, dq)) = next_row {
+        let q = q0 + dq * t;
+        if slab.contains(q.z) {
+            let (base, _, _) = vol.lattice.corner_ij(q, p.z0);
+            vol.prefetch_corner(p, base);
+        }
+    }
 }
 
 /// Advance the pixel's ray through block `blk.j`; `in_geo` says the pixel lies where the
@@ -424,6 +456,13 @@ pub(crate) fn advance_to(
             }
         }
     }
+    let next_row = match (vol, scratch.next_row) {
+        (Some(v), Some((o, d))) => Some((
+            Vec3A::from(q0 + o * v.inv_spacing),
+            Vec3A::from(dq + d * v.inv_spacing),
+        )),
+        _ => None,
+    };
     let mut tr = Tracer {
         ps,
         vol,
@@ -433,6 +472,7 @@ pub(crate) fn advance_to(
         counters,
         q0,
         dq,
+        next_row,
         t_max,
     };
     if in_geo {
@@ -455,6 +495,8 @@ struct Tracer<'a> {
     /// Index-space ray origin and direction.
     q0: Vec3,
     dq: Vec3,
+    /// The ray that reads these voxels next, in index space ([`Scratch::next_row`]).
+    next_row: Option<(Vec3A, Vec3A)>,
     /// Where the ray ends.
     t_max: f32,
 }
@@ -836,6 +878,9 @@ impl Tracer<'_> {
         }
         let vol = self.vol.expect("sampling needs a volume");
         let w = self.blk.window.expect("sampling needs resident slices");
+        if let Some(p) = self.blk.packed {
+            prefetch_next_row(vol, p, self.blk.slab, self.next_row, t);
+        }
         let (value, packed_g) = self.read_value(q);
         let cell = vol.cell_at(w, q, value);
         self.counters.volume_samples += 1;
@@ -1212,6 +1257,7 @@ impl Tracer<'_> {
             w,
             q0: q0.into(),
             dq: dq.into(),
+            next_row: self.next_row,
             step,
             k_end,
             stop,
