@@ -98,7 +98,11 @@ impl Run<'_> {
             if !self.slab.contains(q.z) {
                 break;
             }
-            prefetch_next_row(self.vol, self.p, self.slab, self.next_row, t);
+            // (Every other sample: at steps under a voxel, neighbouring samples' voxels
+            // share most of their cache lines; 2–4 % faster than every sample.)
+            if n % 2 == 0 {
+                prefetch_next_row(self.vol, self.p, self.slab, self.next_row, t);
+            }
             let (base, f, [i, j, _]) = self.vol.lattice.corner_ij(q, self.p.z0);
             if let Some(bsp) = self.bsp {
                 debug_assert_eq!(
