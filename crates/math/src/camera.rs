@@ -191,6 +191,16 @@ impl View {
         )
     }
 
+    /// The unit direction of [`Self::ray`] through `(px, py)`, without the ray's
+    /// reciprocals (for a guess at a neighbouring ray, which needs no slab tests).
+    #[inline]
+    pub fn dir(&self, px: f32, py: f32) -> Vec3 {
+        let p = self
+            .screen_to_world
+            .transform_point3(self.screen_point(px, py));
+        (p - self.eye).try_normalize().unwrap_or(Vec3::Z)
+    }
+
     /// The primary ray through continuous pixel position `(px, py)`.
     #[inline]
     pub fn ray(&self, px: f32, py: f32) -> Ray {
@@ -305,6 +315,22 @@ mod tests {
         let r = v.ray(x, y);
         let t = (p - r.origin).dot(r.dir);
         assert!((r.at(t) - p).length() < 1e-3);
+    }
+
+    #[test]
+    fn a_views_direction_is_its_rays_bit_for_bit() {
+        let v = cam(
+            Vec3::new(30.0, -200.0, 40.0),
+            Vec3::new(5.0, 5.0, 5.0),
+            Vec3::Z,
+        )
+        .view(200, 150)
+        .unwrap();
+        for (px, py) in [(0.5, 0.5), (100.25, 75.5), (199.5, 149.5), (-3.0, 400.0)] {
+            let (r, d) = (v.ray(px, py), v.dir(px, py));
+            assert_eq!(d, r.dir, "at {px}, {py}");
+            assert_eq!(r.origin, v.eye);
+        }
     }
 
     #[test]

@@ -1370,12 +1370,12 @@ fn scan_pixels(
                             cu.entry.done = true;
                         }
                     }
-                    // The ray that reads these voxels next: this pixel's one row on (for
-                    // every ray of the pixel, the first one's), whose voxels are prefetched.
-                    scratch.next_row = cur[0].ray.map(|ray| {
-                        let n = pattern.ray(view, x, y + 1, 0);
-                        (n.origin - ray.origin, n.dir - ray.dir)
-                    });
+                    // The ray that reads these voxels next: through the centre of this
+                    // pixel one row on (for every ray of the pixel), whose voxels are
+                    // prefetched. (A view's rays all start at its eye.)
+                    scratch.next_row = cur[0]
+                        .ray
+                        .map(|ray| view.dir(x as f32 + 0.5, y as f32 + 1.5) - ray.dir);
                     for ((blk, fp), &bucket) in blks.iter().zip(&buckets) {
                         // (Once every ray of the pixel has ended — or never started, off
                         // the volume — no block changes it.)

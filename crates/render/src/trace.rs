@@ -382,11 +382,11 @@ pub(crate) struct Scratch {
     candidates: Vec<u32>,
     cuts: Vec<u32>,
     crossings: Vec<(f32, u32)>,
-    /// The ray that will read the traced ray's voxels next, as differences of its origin
-    /// and direction from the traced ray's (world space): the pixel loop's same pixel one
-    /// row on. Where it is known, the voxels that ray reads at each distance are
-    /// prefetched as the traced ray reads its own ([`prefetch_next_row`]).
-    pub next_row: Option<(Vec3, Vec3)>,
+    /// The ray that will read the traced ray's voxels next, from the same origin, as the
+    /// difference of its direction from the traced ray's (world space): the pixel loop's
+    /// same pixel one row on. Where it is known, the voxels that ray reads at each
+    /// distance are prefetched as the traced ray reads its own ([`prefetch_next_row`]).
+    pub next_row: Option<Vec3>,
 }
 
 /// Ask for the packed voxels that ray `next_row` (index space: origin, direction) reads
@@ -461,10 +461,7 @@ pub(crate) fn advance_to(
         }
     }
     let next_row = match (vol, scratch.next_row) {
-        (Some(v), Some((o, d))) => Some((
-            Vec3A::from(q0 + o * v.inv_spacing),
-            Vec3A::from(dq + d * v.inv_spacing),
-        )),
+        (Some(v), Some(d)) => Some((Vec3A::from(q0), Vec3A::from(dq + d * v.inv_spacing))),
         _ => None,
     };
     let mut tr = Tracer {
