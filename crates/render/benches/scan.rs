@@ -85,6 +85,8 @@ fn sparse() -> Scene {
 fn scan(c: &mut Criterion) {
     let scenes = [("demo", brewster_scene::demo()), ("sparse", sparse())];
     let configs = [
+        // (What `brewster render` runs: the whole volume resident, BSP, packed voxels.)
+        ("in-core", ScanOptions::default()),
         (
             "one-block-no-bsp",
             ScanOptions {

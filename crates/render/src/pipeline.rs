@@ -44,9 +44,13 @@ pub struct ScanOptions {
     pub no_lean: bool,
 }
 
-/// Slices per block when the whole volume is resident: thin enough for the BSP trees to
-/// find empty space, thick enough that the per-block overhead stays small.
-const IN_CORE_BLOCK_SLICES: usize = 16;
+/// Slices per block when the whole volume is resident. Thick: every block a ray visits
+/// costs it a set-up, an object discovery and a fresh start of the sample loop, and since
+/// the corner masks skip invisible voxels sample by sample, thin blocks' finer BSP leaves
+/// save less than that (Colin27 from the side 12 % faster at 64 slices than at 16, from
+/// above 28 %, the reference scene the same). Not the whole volume: its leaves would be
+/// columns through all of it, and the demo's shadow rays read twice the samples.
+const IN_CORE_BLOCK_SLICES: usize = 64;
 
 /// Slices per block of a slave's region: thinner than in core, because a region's
 /// blocks are shipped over the network and a thinner block wastes less at the region's
