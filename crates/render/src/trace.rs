@@ -389,6 +389,12 @@ pub(crate) struct Scratch {
     pub next_row: Option<Vec3>,
 }
 
+/// How far apart (voxels) the next row's ray must be for its voxels to be prefetched:
+/// nearer, most of its cache lines are the traced ray's own. (A side view of Colin27,
+/// rows 0.9–1.1 voxels apart, is 11 % faster with the prefetch; the reference scene, rows
+/// half a voxel apart, was 4 % slower with it.)
+const NEXT_ROW_APART: f32 = 0.75;
+
 /// Ask for the packed voxels that ray `next_row` (index space: origin, direction) reads
 /// at distance `t`, where that lies in `slab`. The pixel loop goes row by row, and one row
 /// first touches about half the cache lines it reads, which come from beyond the L2
@@ -460,8 +466,15 @@ pub(crate) fn advance_to(
             }
         }
     }
+    // (Only where the next row's ray is most of a voxel away at this block's first
+    // sample: nearer, it reads mostly the lines this ray reads, which are then cached.)
     let next_row = match (vol, scratch.next_row) {
-        (Some(v), Some(d)) => Some((Vec3A::from(q0), Vec3A::from(dq + d * v.inv_spacing))),
+        (Some(v), Some(d)) => {
+            let d = d * v.inv_spacing;
+            let t = cur.k_next * ps.step;
+            ((d * t).length_squared() >= NEXT_ROW_APART * NEXT_ROW_APART)
+                .then(|| (Vec3A::from(q0), Vec3A::from(dq + d)))
+        }
         _ => None,
     };
     let mut tr = Tracer {
