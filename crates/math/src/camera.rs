@@ -301,15 +301,20 @@ mod tests {
         assert!(x > 5.0, "the right vector points right on the screen");
     }
 
-    #[test]
-    fn ray_through_projected_point_hits_it() {
-        let v = cam(
+    /// A 200 × 150 view from an oblique camera.
+    fn oblique() -> View {
+        cam(
             Vec3::new(30.0, -200.0, 40.0),
             Vec3::new(5.0, 5.0, 5.0),
             Vec3::Z,
         )
         .view(200, 150)
-        .unwrap();
+        .unwrap()
+    }
+
+    #[test]
+    fn ray_through_projected_point_hits_it() {
+        let v = oblique();
         let p = Vec3::new(20.0, 10.0, -15.0);
         let (x, y, _) = v.project(p).unwrap();
         let r = v.ray(x, y);
@@ -319,13 +324,7 @@ mod tests {
 
     #[test]
     fn a_views_direction_is_its_rays_bit_for_bit() {
-        let v = cam(
-            Vec3::new(30.0, -200.0, 40.0),
-            Vec3::new(5.0, 5.0, 5.0),
-            Vec3::Z,
-        )
-        .view(200, 150)
-        .unwrap();
+        let v = oblique();
         for (px, py) in [(0.5, 0.5), (100.25, 75.5), (199.5, 149.5), (-3.0, 400.0)] {
             let (r, d) = (v.ray(px, py), v.dir(px, py));
             assert_eq!(d, r.dir, "at {px}, {py}");
