@@ -486,7 +486,9 @@ impl PreparedVolume {
     }
 
     /// Ask for the cache lines of the eight voxels at lower corner `base` ahead of their
-    /// reads (prefetches into the L2 cache; nothing is read, nothing can fault).
+    /// reads: the four voxel rows' first lines, which hold the pairs along x but where a
+    /// pair straddles two (prefetches into the L2 cache; nothing is read, nothing can
+    /// fault).
     #[inline(always)]
     pub fn prefetch_corner(&self, p: &Packed, base: usize) {
         #[cfg(target_arch = "x86_64")]

@@ -399,8 +399,8 @@ const NEXT_ROW_APART: f32 = 0.75;
 /// at distance `t`, where that lies in `slab`. The pixel loop goes row by row, and one row
 /// first touches about half the cache lines it reads, which come from beyond the L2
 /// cache; the next row's ray reads the same distances a voxel or so away, so each line is
-/// asked for a row (some 100 µs) before it is read (a side view of Colin27 4–8 % faster).
-/// A prefetch reads nothing, so the image does not change.
+/// asked for a row (some 100 µs) before it is read (see [`NEXT_ROW_APART`] for where
+/// that pays). A prefetch reads nothing, so the image does not change.
 #[inline(always)]
 fn prefetch_next_row(
     vol: &PreparedVolume,
