@@ -302,18 +302,17 @@ impl Bsp {
                 }
             }
         }
-        for (u, &leaf) in t.uniform.iter_mut().zip(&leaf_of) {
+        let mut empty_bits = vec![0u64; t.uniform.len().div_ceil(64)];
+        for (i, (u, &leaf)) in t.uniform.iter_mut().zip(&leaf_of).enumerate() {
             if let Node::Leaf { empty: None, .. } = t.nodes[leaf as usize] {
                 *u = u32::MAX;
             }
-        }
-        t.leaf_of = leaf_of;
-        t.empty_bits = vec![0u64; t.uniform.len().div_ceil(64)];
-        for (i, &u) in t.uniform.iter().enumerate() {
-            if u != u32::MAX {
-                t.empty_bits[i / 64] |= 1 << (i % 64);
+            if *u != u32::MAX {
+                empty_bits[i / 64] |= 1 << (i % 64);
             }
         }
+        t.leaf_of = leaf_of;
+        t.empty_bits = empty_bits;
         let plain = !vol.class.is_labels() && w.labels.is_none();
         // (The columns' least and greatest values bound the block's magnitudes.)
         let big = lo.iter().chain(&hi).fold(0.0f32, |m, v| m.max(v.abs()));
