@@ -125,6 +125,13 @@ impl Slab {
         self.lo <= qz && (qz < self.hi || self.hi == f32::INFINITY)
     }
 
+    /// The slab's lower and upper bound (`∞` for the last block's).
+    #[inline(always)]
+    #[cfg_attr(not(all(target_arch = "x86_64", target_feature = "avx2")), allow(dead_code))]
+    pub fn bounds(self) -> (f32, f32) {
+        (self.lo, self.hi)
+    }
+
     /// The ray parameter at which height `qz0 + dqz · t` leaves the slab (∞ if never):
     /// where a search for the block's last sample along a ray starts.
     #[inline]

@@ -372,6 +372,17 @@ impl Bsp {
         self.empty_bits[c / 64] & (1 << (c % 64)) != 0
     }
 
+    /// [`Self::empty_corner`] for eight lower corners (`i[l]`, `j[l]`, each in its
+    /// axis's range), as bits: lane `l` in bit `l`.
+    #[inline(always)]
+    pub fn empty_corners8(&self, i: &[u32; 8], j: &[u32; 8]) -> u32 {
+        let mut bits = 0;
+        for l in 0..8 {
+            bits |= u32::from(self.empty_corner(i[l], j[l])) << l;
+        }
+        bits
+    }
+
     /// The rectangle of 2-D cells around `(qx, qy)` in which every cell is the empty
     /// `cell` (where [`Self::empty_at`] answers `cell`): its leaf's.
     pub fn empty_rect(&self, qx: f32, qy: f32, dims: [usize; 3], cell: u32) -> Rect {
@@ -635,6 +646,15 @@ mod tests {
                 }
             }
             prop_assert_eq!(tree.empty_bits.iter().map(|b| b.count_ones() as usize).sum::<usize>(), empty);
+            // Eight at a time, the same answers.
+            let corners: Vec<(u32, u32)> =
+                (0..ny as u32 - 1).flat_map(|j| (0..nx as u32 - 1).map(move |i| (i, j))).collect();
+            for eight in corners.chunks(8).filter(|c| c.len() == 8) {
+                let i: [u32; 8] = std::array::from_fn(|l| eight[l].0);
+                let j: [u32; 8] = std::array::from_fn(|l| eight[l].1);
+                let one_by_one = (0..8).fold(0, |b, l| b | u32::from(tree.empty_corner(i[l], j[l])) << l);
+                prop_assert_eq!(tree.empty_corners8(&i, &j), one_by_one);
+            }
         }
     }
 

@@ -287,8 +287,40 @@ pub(crate) struct Lattice {
     pub brick_steps: [usize; 3],
 }
 
+/// Eight samples' lower corners ([`Lattice::corners8`]), lane by lane: what
+/// [`Lattice::corner_ij`] gives one sample.
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct Corners8 {
+    /// The corner's brick in the block and its place in the brick: the index among the
+    /// block's [`Packed`] voxels is `brick · BRICK_VOXELS + within` ([`Self::base`]). (A
+    /// brick number fits in 32 bits: a block's bricks are 729 voxels of 8 bytes or more
+    /// each, so 2³² of them would not fit in memory.)
+    pub brick: [u32; 8],
+    pub within: [u32; 8],
+    /// Fractions towards the upper corner, per axis.
+    pub f: [[f32; 8]; 3],
+    /// The corner's indices, per axis (z absolute, not from the block's first slice).
+    pub ijk: [[u32; 8]; 3],
+}
+
+impl Corners8 {
+    /// Lane `l`'s index among the block's packed voxels.
+    #[inline(always)]
+    pub fn base(&self, l: usize) -> usize {
+        self.brick[l] as usize * BRICK_VOXELS + self.within[l] as usize
+    }
+
+    /// Lane `l`'s fractions.
+    #[inline(always)]
+    pub fn f(&self, l: usize) -> Vec3A {
+        Vec3A::new(self.f[0][l], self.f[1][l], self.f[2][l])
+    }
+}
+
 /// Lower corners per brick edge of [`Packed`] voxels.
 const BRICK: usize = 8;
+// (`Lattice::corners8_avx2` divides by it with a shift and a mask.)
+const _: () = assert!(BRICK == 8);
 /// Voxels per brick edge: a brick's corners and the one-voxel apron beyond them, so that
 /// a sample's eight voxels lie in one brick.
 const BRICK_EDGE: usize = BRICK + 1;
@@ -348,6 +380,108 @@ impl Lattice {
             f,
             [i as u32, j as u32, k as u32],
         )
+    }
+
+    /// [`Self::corner_ij`] for eight samples side by side (`q[axis][lane]`, in a block from
+    /// slice `z0`): the same clamps, corners and fraction bits, lane for lane, in 8-wide
+    /// instructions where the build has AVX2 (one sample at a time, this had been half
+    /// of the lean loop's instructions). Lanes whose samples lie outside the block give
+    /// numbers that are never read (the arithmetic wraps instead of failing).
+    #[inline(always)]
+    pub fn corners8(&self, q: &[[f32; 8]; 3], z0: usize) -> Corners8 {
+        #[cfg(all(target_arch = "x86_64", target_feature = "avx2"))]
+        {
+            self.corners8_avx2(q, z0)
+        }
+        #[cfg(not(all(target_arch = "x86_64", target_feature = "avx2")))]
+        {
+            self.corners8_one_by_one(q, z0)
+        }
+    }
+
+    /// [`Self::corners8`] one lane at a time, from [`Self::corner_ij`]'s clamps and
+    /// fractions (where the build has no AVX2, and the reference its tests compare with).
+    #[cfg_attr(all(target_arch = "x86_64", target_feature = "avx2"), allow(dead_code))]
+    #[allow(clippy::needless_range_loop)] // (lane `l` of several arrays)
+    fn corners8_one_by_one(&self, q: &[[f32; 8]; 3], z0: usize) -> Corners8 {
+        let mut c = Corners8 {
+            brick: [0; 8],
+            within: [0; 8],
+            f: [[0.0; 8]; 3],
+            ijk: [[0; 8]; 3],
+        };
+        let [bx, by] = self.bricks.map(|b| b as u32);
+        let (b8, e) = (BRICK as u32, BRICK_EDGE as u32);
+        for l in 0..8 {
+            let at = Vec3A::new(q[0][l], q[1][l], q[2][l]);
+            // (From slice 0, which every corner lies at or above.)
+            let (_, f, [i, j, k]) = self.corner_ij(at, 0);
+            let k = k.wrapping_sub(z0 as u32);
+            c.brick[l] = (k / b8)
+                .wrapping_mul(by)
+                .wrapping_add(j / b8)
+                .wrapping_mul(bx)
+                .wrapping_add(i / b8);
+            c.within[l] = (k % b8 * e + j % b8) * e + i % b8;
+            for a in 0..3 {
+                c.f[a][l] = f[a];
+                c.ijk[a][l] = [i, j, k.wrapping_add(z0 as u32)][a];
+            }
+        }
+        c
+    }
+
+    /// [`Self::corners8`] in AVX2's 8-wide registers.
+    #[cfg(all(target_arch = "x86_64", target_feature = "avx2"))]
+    #[inline(always)]
+    fn corners8_avx2(&self, q: &[[f32; 8]; 3], z0: usize) -> Corners8 {
+        use std::arch::x86_64::*;
+        let (lim, top) = (self.lim.to_array(), self.top.to_array());
+        let mut c = Corners8 {
+            brick: [0; 8],
+            within: [0; 8],
+            f: [[0.0; 8]; 3],
+            ijk: [[0; 8]; 3],
+        };
+        // SAFETY: the build has AVX2 (`target_feature`); loads and stores are of whole
+        // arrays of eight lanes. The conversion's lanes are in [0, top] (`max` turned
+        // NaN into 0), so it is exact, as `corner_ij`'s is.
+        unsafe {
+            let mut i = [_mm256_setzero_si256(); 3];
+            for a in 0..3 {
+                // `corner_ij`'s `max`, `min` and `min`, with the operands in its order.
+                let x = _mm256_max_ps(_mm256_loadu_ps(q[a].as_ptr()), _mm256_setzero_ps());
+                let x = _mm256_min_ps(x, _mm256_set1_ps(lim[a]));
+                i[a] = _mm256_cvttps_epi32(_mm256_min_ps(x, _mm256_set1_ps(top[a])));
+                let f = _mm256_sub_ps(x, _mm256_cvtepi32_ps(i[a]));
+                _mm256_storeu_ps(c.f[a].as_mut_ptr(), f);
+                _mm256_storeu_si256(c.ijk[a].as_mut_ptr().cast(), i[a]);
+            }
+            // The brick `((k / 8) · by + j / 8) · bx + i / 8` and the place in it
+            // `((k % 8) · 9 + j % 8) · 9 + i % 8`, with `k` from the block's first slice.
+            let k = _mm256_sub_epi32(i[2], _mm256_set1_epi32(z0 as i32));
+            let [bx, by] = self.bricks.map(|b| _mm256_set1_epi32(b as i32));
+            let (seven, edge) = (_mm256_set1_epi32(7), _mm256_set1_epi32(BRICK_EDGE as i32));
+            let div = |v| _mm256_srli_epi32::<3>(v);
+            let rem = |v| _mm256_and_si256(v, seven);
+            let b = _mm256_add_epi32(
+                _mm256_mullo_epi32(
+                    _mm256_add_epi32(_mm256_mullo_epi32(div(k), by), div(i[1])),
+                    bx,
+                ),
+                div(i[0]),
+            );
+            let w = _mm256_add_epi32(
+                _mm256_mullo_epi32(
+                    _mm256_add_epi32(_mm256_mullo_epi32(rem(k), edge), rem(i[1])),
+                    edge,
+                ),
+                rem(i[0]),
+            );
+            _mm256_storeu_si256(c.brick.as_mut_ptr().cast(), b);
+            _mm256_storeu_si256(c.within.as_mut_ptr().cast(), w);
+        }
+        c
     }
 
     /// Bytes of [`Packed`] voxels per slice of a block (bricks hold `BRICK` slices of
@@ -853,6 +987,33 @@ pub(crate) mod tests {
             // test reads).
             let (_, _, [i, j, _]) = lattice.corner_ij(Vec3A::from_array(q), 0);
             prop_assert_eq!([i, j], [crate::bsp::cell_of(q[0], dims[0]), crate::bsp::cell_of(q[1], dims[1])]);
+        }
+
+        /// Eight samples' corners side by side are each sample's own, bit for bit (NaN,
+        /// −0 and infinities included), and where a sample lies at or above the block's
+        /// first slice its index is [`Lattice::corner_ij`]'s.
+        #[test]
+        fn eight_corners_at_once_are_each_samples_own(
+            dims in prop::array::uniform3(1usize..40),
+            q in prop::array::uniform3(prop::array::uniform8(coordinate())),
+            z0 in 0usize..30,
+        ) {
+            let lattice = Lattice::new(dims);
+            let z0 = z0.min(dims[2].saturating_sub(2));
+            let (wide, one) = (lattice.corners8(&q, z0), lattice.corners8_one_by_one(&q, z0));
+            prop_assert_eq!(wide.brick, one.brick);
+            prop_assert_eq!(wide.within, one.within);
+            prop_assert_eq!(wide.ijk, one.ijk);
+            prop_assert_eq!(wide.f.map(|f| f.map(f32::to_bits)), one.f.map(|f| f.map(f32::to_bits)));
+            for l in 0..8 {
+                let at = Vec3A::new(q[0][l], q[1][l], q[2][l]);
+                let (_, f, ijk) = lattice.corner_ij(at, 0);
+                prop_assert_eq!(wide.ijk.map(|a| a[l]), ijk);
+                prop_assert_eq!(wide.f(l).to_array().map(f32::to_bits), f.to_array().map(f32::to_bits));
+                if ijk[2] as usize >= z0 {
+                    prop_assert_eq!(wide.base(l), lattice.corner_ij(at, z0).0, "lane {}", l);
+                }
+            }
         }
 
         /// A block's packed voxels give exactly (bit for bit) the trilinear value and the

@@ -18,7 +18,7 @@ use crate::blocks::{BlockPlan, Slab, Window};
 use crate::bsp::{Bsp, CornerMask, LeafLists, CUT_ID};
 use crate::prepare::{LightShadow, PreparedLight};
 use crate::prepare::{PreparedScene, PreparedVolume};
-use crate::sample::Packed;
+use crate::sample::{Corners8, Packed};
 use crate::shade::{normal_from_gradient, normals_from_gradients, normals_x4};
 use crate::shade::{shade, shade_lanes, shade_x4, Vec3x4};
 use crate::stats::Counters;
@@ -81,40 +81,50 @@ impl Run<'_> {
         self.q0 + self.dq * t
     }
 
+    /// Samples `k .. k + 8` side by side ([`Lanes`]): their times, positions and lower
+    /// corners, and how many of them, from the first, the run may take before their
+    /// values are read — those before the block's last sample, the ray's end and
+    /// `stop`, in the block's slab and outside empty space: the tests [`Self::gather`]
+    /// and [`Self::skim`] make first.
+    #[inline(always)]
+    fn lanes(&self, k: f32) -> Lanes {
+        let (t, q, inside) = steps8(
+            k, self.step, self.q0, self.dq, self.k_end, self.stop, self.slab,
+        );
+        let c = self.vol.lattice.corners8(&q, self.p.z0);
+        // (A `match`, not `map_or`, which the compiler left as a call.)
+        let empty = match self.bsp {
+            Some(b) => b.empty_corners8(&c.ijk[0], &c.ijk[1]),
+            None => 0,
+        };
+        Lanes {
+            t,
+            q,
+            ok: (!(inside & !empty)).trailing_zeros() as usize,
+            c,
+        }
+    }
+
     /// Up to LANES samples from index `k` on into `b`, stopping at the first one the
     /// general loop would not take here (past the block, the ray's end or `stop`, in
     /// empty space, in another cell); returns how many.
     #[inline(always)]
     fn gather(&self, k: f32, b: &mut Batch) -> usize {
-        let mut n = 0;
+        let l = self.lanes(k);
         b.next = None;
-        while n < LANES {
-            let kn = k + n as f32;
-            let t = kn * self.step;
-            if kn > self.k_end || t > self.stop {
-                break;
-            }
-            let q = self.at(t);
-            if !self.slab.contains(q.z) {
-                break;
-            }
+        let mut n = 0;
+        while n < l.ok.min(LANES) {
+            let t = l.t[n];
             // (Every other sample: at steps under a voxel, neighbouring samples' voxels
             // share most of their cache lines; 2–4 % faster than every sample.)
             if n % 2 == 0 {
                 prefetch_next_row(self.vol, self.p, self.slab, self.next_row, t);
             }
-            let (base, f, [i, j, _]) = self.vol.lattice.corner_ij(q, self.p.z0);
-            if let Some(bsp) = self.bsp {
-                debug_assert_eq!(
-                    bsp.empty_corner(i, j),
-                    bsp.empty_at(q.x, q.y, self.dims).is_some()
-                );
-                if bsp.empty_corner(i, j) {
-                    break;
-                }
-            }
-            let r = self.vol.blend_corner(self.p, base, f);
-            if !self.in_cell(q, r.x) {
+            debug_assert!(self
+                .bsp
+                .is_none_or(|b| b.empty_at(l.q[0][n], l.q[1][n], self.dims).is_none()));
+            let r = self.vol.blend_corner(self.p, l.c.base(n), l.c.f(n));
+            if !self.in_cell(l.at(n), r.x) {
                 b.next = Some((t, r));
                 break;
             }
@@ -140,31 +150,133 @@ impl Run<'_> {
     ) -> (f32, u64, Option<(f32, Vec4)>) {
         let mut read = 0;
         loop {
-            let t = k * self.step;
-            if k > self.k_end || t > self.stop {
-                return (k, read, None);
-            }
-            let q = self.at(t);
-            if !self.slab.contains(q.z) {
-                return (k, read, None);
-            }
-            let (base, f, [i, j, kz]) = self.vol.lattice.corner_ij(q, self.p.z0);
-            if self.bsp.is_some_and(|b| b.empty_corner(i, j)) {
-                return (k, read, None);
-            }
-            if mask.has(i, j, kz as usize, self.p.z0) {
-                *last = Some((t, None));
-            } else {
-                let r = self.vol.blend_corner(self.p, base, f);
-                if !self.in_cell(q, r.x) {
-                    // (Counted by the caller, which takes it.)
-                    return (k, read, Some((t, r)));
+            let l = self.lanes(k);
+            for n in 0..l.ok {
+                let (t, kn) = (l.t[n], k + n as f32);
+                let [i, j, kz] = [l.c.ijk[0][n], l.c.ijk[1][n], l.c.ijk[2][n]];
+                if mask.has(i, j, kz as usize, self.p.z0) {
+                    *last = Some((t, None));
+                } else {
+                    let r = self.vol.blend_corner(self.p, l.c.base(n), l.c.f(n));
+                    if !self.in_cell(l.at(n), r.x) {
+                        // (Counted by the caller, which takes it.)
+                        return (kn, read, Some((t, r)));
+                    }
+                    read += 1;
+                    *last = Some((t, Some(r.x)));
                 }
-                read += 1;
-                *last = Some((t, Some(r.x)));
             }
-            k += 1.0;
+            if l.ok < 8 {
+                return (k + l.ok as f32, read, None);
+            }
+            k += 8.0;
         }
+    }
+}
+
+/// Samples `k .. k + 8` of a ray in index space (origin `q0`, direction `dq`, samples
+/// `step` apart): their times and positions, and as bits (lane `l` in bit `l`) which of
+/// them lie at or before sample `k_end` and time `stop` and in `slab` — the same
+/// operations as one sample at a time (`t = (k + l) · step`, `q0 + dq · t`,
+/// [`Slab::contains`]), in 8-wide instructions where the build has AVX2.
+#[inline(always)]
+fn steps8(
+    k: f32,
+    step: f32,
+    q0: Vec3A,
+    dq: Vec3A,
+    k_end: f32,
+    stop: f32,
+    slab: Slab,
+) -> ([f32; 8], [[f32; 8]; 3], u32) {
+    #[cfg(all(target_arch = "x86_64", target_feature = "avx2"))]
+    {
+        use std::arch::x86_64::*;
+        let (q0, dq) = (q0.to_array(), dq.to_array());
+        let (lo, hi) = slab.bounds();
+        let (mut t, mut q) = ([0.0f32; 8], [[0.0f32; 8]; 3]);
+        // SAFETY: the build has AVX2 (`target_feature`); stores are of whole arrays of
+        // eight lanes.
+        unsafe {
+            let kn = _mm256_add_ps(
+                _mm256_set1_ps(k),
+                _mm256_setr_ps(0.0, 1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0),
+            );
+            let tv = _mm256_mul_ps(kn, _mm256_set1_ps(step));
+            _mm256_storeu_ps(t.as_mut_ptr(), tv);
+            // (`q0 + dq · t` with the operands in `Vec3A`'s order.)
+            let at = |a: usize| {
+                _mm256_add_ps(
+                    _mm256_set1_ps(q0[a]),
+                    _mm256_mul_ps(_mm256_set1_ps(dq[a]), tv),
+                )
+            };
+            let z = at(2);
+            _mm256_storeu_ps(q[0].as_mut_ptr(), at(0));
+            _mm256_storeu_ps(q[1].as_mut_ptr(), at(1));
+            _mm256_storeu_ps(q[2].as_mut_ptr(), z);
+            // `!(kn > k_end) && !(t > stop)`: not greater, or unordered (NaN goes on, as
+            // the one-by-one tests let it); then `Slab::contains`.
+            let before = _mm256_and_ps(
+                _mm256_cmp_ps::<_CMP_NGT_UQ>(kn, _mm256_set1_ps(k_end)),
+                _mm256_cmp_ps::<_CMP_NGT_UQ>(tv, _mm256_set1_ps(stop)),
+            );
+            let below = _mm256_or_ps(
+                _mm256_cmp_ps::<_CMP_LT_OQ>(z, _mm256_set1_ps(hi)),
+                _mm256_castsi256_ps(_mm256_set1_epi32(-i32::from(hi == f32::INFINITY))),
+            );
+            let in_slab = _mm256_and_ps(_mm256_cmp_ps::<_CMP_LE_OQ>(_mm256_set1_ps(lo), z), below);
+            let bits = _mm256_movemask_ps(_mm256_and_ps(before, in_slab)) as u32;
+            (t, q, bits)
+        }
+    }
+    #[cfg(not(all(target_arch = "x86_64", target_feature = "avx2")))]
+    {
+        steps8_one_by_one(k, step, q0, dq, k_end, stop, slab)
+    }
+}
+
+/// [`steps8`] one sample at a time (where the build has no AVX2, and the reference its
+/// tests compare with).
+#[cfg_attr(all(target_arch = "x86_64", target_feature = "avx2"), allow(dead_code))]
+fn steps8_one_by_one(
+    k: f32,
+    step: f32,
+    q0: Vec3A,
+    dq: Vec3A,
+    k_end: f32,
+    stop: f32,
+    slab: Slab,
+) -> ([f32; 8], [[f32; 8]; 3], u32) {
+    let (mut t, mut q, mut bits) = ([0.0f32; 8], [[0.0f32; 8]; 3], 0);
+    for l in 0..8 {
+        let kn = k + l as f32;
+        t[l] = kn * step;
+        let p = q0 + dq * t[l];
+        for a in 0..3 {
+            q[a][l] = p[a];
+        }
+        let inside = !(kn > k_end || t[l] > stop) && slab.contains(p.z);
+        bits |= u32::from(inside) << l;
+    }
+    (t, q, bits)
+}
+
+/// Eight consecutive samples of a run worked out side by side ([`Run::lanes`]).
+struct Lanes {
+    t: [f32; 8],
+    /// Positions in index space, `q[axis][lane]`.
+    q: [[f32; 8]; 3],
+    /// How many lanes, from the first, the run may take before reading their values.
+    ok: usize,
+    c: Corners8,
+}
+
+impl Lanes {
+    /// Lane `l`'s position.
+    #[inline(always)]
+    fn at(&self, l: usize) -> Vec3A {
+        Vec3A::new(self.q[0][l], self.q[1][l], self.q[2][l])
     }
 }
 
@@ -1832,5 +1944,52 @@ fn mean(a: Option<f32>, b: Option<f32>, u: f32) -> Option<f32> {
     match (a, b) {
         (Some(a), Some(b)) => Some(a + (b - a) * u),
         (a, b) => a.or(b),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::blocks::BlockPlan;
+    use proptest::prelude::*;
+
+    /// Numbers in `lo..hi` mostly, and now and then an edge case (zeros, infinities, NaN,
+    /// huge).
+    fn number(lo: f32, hi: f32) -> impl Strategy<Value = f32> {
+        prop_oneof![
+            3 => lo..hi,
+            1 => prop::sample::select(vec![
+                0.0f32, -0.0, 0.5, 1.0, 7.0, f32::INFINITY, f32::NEG_INFINITY, f32::NAN, 1e30,
+            ]),
+        ]
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(2048))]
+        /// Eight samples' times, positions and tests side by side are each sample's own,
+        /// bit for bit, in every block's slab (the first and last are open-ended).
+        #[test]
+        fn eight_steps_at_once_are_each_samples_own(
+            k in number(0.0, 60.0),
+            step in number(0.05, 2.0),
+            q0 in prop::array::uniform3(number(-10.0, 50.0)),
+            dq in prop::array::uniform3(number(-1.0, 1.0)),
+            k_end in number(0.0, 70.0),
+            stop in number(0.0, 100.0),
+            (nz, gaps, j) in (2usize..40, 1usize..12, 0usize..8),
+        ) {
+            let plan = BlockPlan::new(nz, gaps);
+            let slab = plan.slab(j % plan.len());
+            let args = (k, step, Vec3A::from_array(q0), Vec3A::from_array(dq), k_end, stop, slab);
+            let (t, q, bits) = steps8(args.0, args.1, args.2, args.3, args.4, args.5, args.6);
+            let (t1, q1, bits1) =
+                steps8_one_by_one(args.0, args.1, args.2, args.3, args.4, args.5, args.6);
+            // (Bits, but any NaN as one: the compiler may swap a product's operands,
+            // which changes only which NaN comes out, and every NaN position reads as 0.)
+            let bits_of = |x: f32| if x.is_nan() { f32::NAN.to_bits() } else { x.to_bits() };
+            prop_assert_eq!(t.map(bits_of), t1.map(bits_of));
+            prop_assert_eq!(q.map(|a| a.map(bits_of)), q1.map(|a| a.map(bits_of)));
+            prop_assert_eq!(bits, bits1);
+        }
     }
 }
