@@ -112,6 +112,10 @@ impl Run<'_> {
     fn gather(&self, k: f32, b: &mut Batch) -> usize {
         let l = self.lanes(k);
         b.next = None;
+        // (All eight times at once, which the batch's 8-wide arithmetic reads back: lane
+        // by lane, the stores could not be forwarded to that load. Lanes past the last
+        // sample taken are not used.)
+        b.t = l.t;
         let mut n = 0;
         while n < l.ok.min(LANES) {
             let t = l.t[n];
@@ -128,7 +132,7 @@ impl Run<'_> {
                 b.next = Some((t, r));
                 break;
             }
-            (b.t[n], b.r[n]) = (t, r);
+            b.r[n] = r;
             n += 1;
         }
         n
