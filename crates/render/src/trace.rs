@@ -88,9 +88,15 @@ impl Run<'_> {
     /// and [`Self::skim`] make first.
     #[inline(always)]
     fn lanes(&self, k: f32) -> Lanes {
-        let (t, q, inside) = steps8(
-            k, self.step, self.q0, self.dq, self.k_end, self.stop, self.slab,
-        );
+        let stride = Stride {
+            q0: self.q0,
+            dq: self.dq,
+            step: self.step,
+            k_end: self.k_end,
+            stop: self.stop,
+            slab: self.slab,
+        };
+        let (t, q, inside) = steps8(k, &stride);
         let c = self.vol.lattice.corners8(&q, self.p.z0);
         // (A `match`, not `map_or`, which the compiler left as a call.)
         let empty = match self.bsp {
@@ -178,26 +184,29 @@ impl Run<'_> {
     }
 }
 
-/// Samples `k .. k + 8` of a ray in index space (origin `q0`, direction `dq`, samples
-/// `step` apart): their times and positions, and as bits (lane `l` in bit `l`) which of
-/// them lie at or before sample `k_end` and time `stop` and in `slab` — the same
-/// operations as one sample at a time (`t = (k + l) · step`, `q0 + dq · t`,
-/// [`Slab::contains`]), in 8-wide instructions where the build has AVX2.
-#[inline(always)]
-fn steps8(
-    k: f32,
-    step: f32,
+/// A ray's samples as a run may take them: in index space from `q0` along `dq`, `step`
+/// apart, up to sample `k_end` and time `stop`, in `slab`.
+#[derive(Clone, Copy, Debug)]
+struct Stride {
     q0: Vec3A,
     dq: Vec3A,
+    step: f32,
     k_end: f32,
     stop: f32,
     slab: Slab,
-) -> ([f32; 8], [[f32; 8]; 3], u32) {
+}
+
+/// Samples `k .. k + 8` of stride `r`: their times and positions, and as bits (lane `l` in
+/// bit `l`) which of them the stride allows — the same operations as one sample at a time
+/// (`t = (k + l) · step`, `q0 + dq · t`, [`Slab::contains`]), in 8-wide instructions where
+/// the build has AVX2.
+#[inline(always)]
+fn steps8(k: f32, r: &Stride) -> ([f32; 8], [[f32; 8]; 3], u32) {
     #[cfg(all(target_arch = "x86_64", target_feature = "avx2"))]
     {
         use std::arch::x86_64::*;
-        let (q0, dq) = (q0.to_array(), dq.to_array());
-        let (lo, hi) = slab.bounds();
+        let (q0, dq, step) = (r.q0.to_array(), r.dq.to_array(), r.step);
+        let ((lo, hi), (k_end, stop)) = (r.slab.bounds(), (r.k_end, r.stop));
         let (mut t, mut q) = ([0.0f32; 8], [[0.0f32; 8]; 3]);
         // SAFETY: the build has AVX2 (`target_feature`); stores are of whole arrays of
         // eight lanes.
@@ -236,31 +245,23 @@ fn steps8(
     }
     #[cfg(not(all(target_arch = "x86_64", target_feature = "avx2")))]
     {
-        steps8_one_by_one(k, step, q0, dq, k_end, stop, slab)
+        steps8_one_by_one(k, r)
     }
 }
 
 /// [`steps8`] one sample at a time (where the build has no AVX2, and the reference its
 /// tests compare with).
 #[cfg_attr(all(target_arch = "x86_64", target_feature = "avx2"), allow(dead_code))]
-fn steps8_one_by_one(
-    k: f32,
-    step: f32,
-    q0: Vec3A,
-    dq: Vec3A,
-    k_end: f32,
-    stop: f32,
-    slab: Slab,
-) -> ([f32; 8], [[f32; 8]; 3], u32) {
+fn steps8_one_by_one(k: f32, r: &Stride) -> ([f32; 8], [[f32; 8]; 3], u32) {
     let (mut t, mut q, mut bits) = ([0.0f32; 8], [[0.0f32; 8]; 3], 0);
     for l in 0..8 {
         let kn = k + l as f32;
-        t[l] = kn * step;
-        let p = q0 + dq * t[l];
+        t[l] = kn * r.step;
+        let p = r.q0 + r.dq * t[l];
         for a in 0..3 {
             q[a][l] = p[a];
         }
-        let inside = !(kn > k_end || t[l] > stop) && slab.contains(p.z);
+        let inside = !(kn > r.k_end || t[l] > r.stop) && r.slab.contains(p.z);
         bits |= u32::from(inside) << l;
     }
     (t, q, bits)
@@ -1984,10 +1985,9 @@ mod tests {
         ) {
             let plan = BlockPlan::new(nz, gaps);
             let slab = plan.slab(j % plan.len());
-            let args = (k, step, Vec3A::from_array(q0), Vec3A::from_array(dq), k_end, stop, slab);
-            let (t, q, bits) = steps8(args.0, args.1, args.2, args.3, args.4, args.5, args.6);
-            let (t1, q1, bits1) =
-                steps8_one_by_one(args.0, args.1, args.2, args.3, args.4, args.5, args.6);
+            let (q0, dq) = (Vec3A::from_array(q0), Vec3A::from_array(dq));
+            let r = Stride { q0, dq, step, k_end, stop, slab };
+            let ((t, q, bits), (t1, q1, bits1)) = (steps8(k, &r), steps8_one_by_one(k, &r));
             // (Bits, but any NaN as one: the compiler may swap a product's operands,
             // which changes only which NaN comes out, and every NaN position reads as 0.)
             let bits_of = |x: f32| if x.is_nan() { f32::NAN.to_bits() } else { x.to_bits() };
