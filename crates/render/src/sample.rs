@@ -415,8 +415,8 @@ impl Lattice {
         for l in 0..8 {
             let at = Vec3A::new(q[0][l], q[1][l], q[2][l]);
             // (From slice 0, which every corner lies at or above.)
-            let (_, f, [i, j, k]) = self.corner_ij(at, 0);
-            let k = k.wrapping_sub(z0 as u32);
+            let (_, f, ijk) = self.corner_ij(at, 0);
+            let [i, j, k] = [ijk[0], ijk[1], ijk[2].wrapping_sub(z0 as u32)];
             c.brick[l] = (k / b8)
                 .wrapping_mul(by)
                 .wrapping_add(j / b8)
@@ -425,7 +425,7 @@ impl Lattice {
             c.within[l] = (k % b8 * e + j % b8) * e + i % b8;
             for a in 0..3 {
                 c.f[a][l] = f[a];
-                c.ijk[a][l] = [i, j, k.wrapping_add(z0 as u32)][a];
+                c.ijk[a][l] = ijk[a];
             }
         }
         c
