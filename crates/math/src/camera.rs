@@ -191,23 +191,24 @@ impl View {
         )
     }
 
+    /// The world point of the screen plane at continuous pixel position `(px, py)`.
+    #[inline]
+    fn world_point(&self, px: f32, py: f32) -> Vec3 {
+        self.screen_to_world
+            .transform_point3(self.screen_point(px, py))
+    }
+
     /// The unit direction of [`Self::ray`] through `(px, py)`, without the ray's
     /// reciprocals (for a guess at a neighbouring ray, which needs no slab tests).
     #[inline]
     pub fn dir(&self, px: f32, py: f32) -> Vec3 {
-        let p = self
-            .screen_to_world
-            .transform_point3(self.screen_point(px, py));
-        (p - self.eye).try_normalize().unwrap_or(Vec3::Z)
+        Ray::direction(self.world_point(px, py) - self.eye)
     }
 
     /// The primary ray through continuous pixel position `(px, py)`.
     #[inline]
     pub fn ray(&self, px: f32, py: f32) -> Ray {
-        let p = self
-            .screen_to_world
-            .transform_point3(self.screen_point(px, py));
-        Ray::new(self.eye, p - self.eye)
+        Ray::new(self.eye, self.world_point(px, py) - self.eye)
     }
 
     /// A copy of this view with the eye moved to `eye_screen` (screen coordinates), the

@@ -15,12 +15,18 @@ pub struct Ray {
 impl Ray {
     /// A ray from `origin` along `dir` (normalised here; a zero `dir` gives +z).
     pub fn new(origin: Vec3, dir: Vec3) -> Ray {
-        let dir = dir.try_normalize().unwrap_or(Vec3::Z);
+        let dir = Ray::direction(dir);
         Ray {
             origin,
             dir,
             inv_dir: Vec3::ONE / dir,
         }
+    }
+
+    /// The unit direction of a ray along `dir` (+z where `dir` has none).
+    #[inline]
+    pub fn direction(dir: Vec3) -> Vec3 {
+        dir.try_normalize().unwrap_or(Vec3::Z)
     }
 
     /// The point at distance `t`.
