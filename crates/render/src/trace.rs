@@ -42,15 +42,11 @@ struct Run<'a> {
     vol: &'a PreparedVolume,
     p: &'a Packed,
     w: &'a Window,
-    q0: Vec3A,
-    dq: Vec3A,
+    /// The ray in index space and where its samples may go.
+    stride: Stride,
     /// The ray that reads these voxels next ([`Scratch::next_row`]) in index space,
-    /// as `q0` and `dq` are.
+    /// as the stride's `q0` and `dq` are.
     next_row: Option<(Vec3A, Vec3A)>,
-    step: f32,
-    k_end: f32,
-    stop: f32,
-    slab: Slab,
     bsp: Option<&'a Bsp>,
     dims: [usize; 3],
     cell: u32,
@@ -78,7 +74,7 @@ impl Run<'_> {
     /// The index-space position at ray distance `t`, as the gathering works it out.
     #[inline(always)]
     fn at(&self, t: f32) -> Vec3A {
-        self.q0 + self.dq * t
+        self.stride.q0 + self.stride.dq * t
     }
 
     /// Samples `k .. k + 8` side by side ([`Lanes`]): their times, positions and lower
@@ -88,15 +84,7 @@ impl Run<'_> {
     /// and [`Self::skim`] make first.
     #[inline(always)]
     fn lanes(&self, k: f32) -> Lanes {
-        let stride = Stride {
-            q0: self.q0,
-            dq: self.dq,
-            step: self.step,
-            k_end: self.k_end,
-            stop: self.stop,
-            slab: self.slab,
-        };
-        let (t, q, inside) = steps8(k, &stride);
+        let (t, q, inside) = steps8(k, &self.stride);
         let c = self.vol.lattice.corners8(&q, self.p.z0);
         // (A `match`, not `map_or`, which the compiler left as a call.)
         let empty = match self.bsp {
@@ -128,7 +116,7 @@ impl Run<'_> {
             // (Every other sample: at steps under a voxel, neighbouring samples' voxels
             // share most of their cache lines; 2–4 % faster than every sample.)
             if n % 2 == 0 {
-                prefetch_next_row(self.vol, self.p, self.slab, self.next_row, t);
+                prefetch_next_row(self.vol, self.p, self.stride.slab, self.next_row, t);
             }
             debug_assert!(self
                 .bsp
@@ -1386,13 +1374,15 @@ impl Tracer<'_> {
             vol,
             p,
             w,
-            q0: q0.into(),
-            dq: dq.into(),
+            stride: Stride {
+                q0: q0.into(),
+                dq: dq.into(),
+                step,
+                k_end,
+                stop,
+                slab,
+            },
             next_row: self.next_row,
-            step,
-            k_end,
-            stop,
-            slab,
             bsp,
             dims,
             cell,
