@@ -289,7 +289,7 @@ pub(crate) struct Lattice {
 
 /// Eight samples' lower corners ([`Lattice::corners8`]), lane by lane: what
 /// [`Lattice::corner_ij`] gives one sample.
-#[derive(Clone, Copy, Debug)]
+#[derive(Clone, Copy, Debug, Default)]
 pub(crate) struct Corners8 {
     /// The corner's brick in the block and its place in the brick: the index among the
     /// block's [`Packed`] voxels is `brick · BRICK_VOXELS + within` ([`Self::base`]). (A
@@ -404,12 +404,7 @@ impl Lattice {
     #[cfg_attr(all(target_arch = "x86_64", target_feature = "avx2"), allow(dead_code))]
     #[allow(clippy::needless_range_loop)] // (lane `l` of several arrays)
     fn corners8_one_by_one(&self, q: &[[f32; 8]; 3], z0: usize) -> Corners8 {
-        let mut c = Corners8 {
-            brick: [0; 8],
-            within: [0; 8],
-            f: [[0.0; 8]; 3],
-            ijk: [[0; 8]; 3],
-        };
+        let mut c = Corners8::default();
         let [bx, by] = self.bricks.map(|b| b as u32);
         let (b8, e) = (BRICK as u32, BRICK_EDGE as u32);
         for l in 0..8 {
@@ -437,12 +432,7 @@ impl Lattice {
     fn corners8_avx2(&self, q: &[[f32; 8]; 3], z0: usize) -> Corners8 {
         use std::arch::x86_64::*;
         let (lim, top) = (self.lim.to_array(), self.top.to_array());
-        let mut c = Corners8 {
-            brick: [0; 8],
-            within: [0; 8],
-            f: [[0.0; 8]; 3],
-            ijk: [[0; 8]; 3],
-        };
+        let mut c = Corners8::default();
         // SAFETY: the build has AVX2 (`target_feature`); loads and stores are of whole
         // arrays of eight lanes. The conversion's lanes are in [0, top] (`max` turned
         // NaN into 0), so it is exact, as `corner_ij`'s is.
