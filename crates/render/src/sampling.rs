@@ -148,30 +148,44 @@ impl Samples {
         (s != UNTRACED).then_some(s as usize)
     }
 
+    /// The traced-pixel index of the region's pixel `p` (row-major), if the scan
+    /// traced it: [`Self::index`] without the division back to coordinates.
+    #[inline]
+    pub fn slot_of(&self, p: usize) -> Option<usize> {
+        let s = self.slot[p];
+        (s != UNTRACED).then_some(s as usize)
+    }
+
     /// The mean of pixel `i`'s rays and, per channel, how far apart they are.
     fn pixel(&self, i: usize) -> (Pixel, f32) {
-        let rays = i * self.per..(i + 1) * self.per;
-        let (mut c, mut a, mut d) = (Vec3::ZERO, 0.0f32, f32::INFINITY);
         let (mut lo, mut hi) = (
             Vec3::splat(f32::INFINITY).extend(f32::INFINITY),
             Vec3::splat(f32::NEG_INFINITY).extend(f32::NEG_INFINITY),
         );
-        for k in rays {
-            c += self.color[k];
-            a += self.alpha[k];
-            d = d.min(self.depth[k]);
+        for k in i * self.per..(i + 1) * self.per {
             let v = self.color[k].extend(self.alpha[k]);
             lo = lo.min(v);
             hi = hi.max(v);
         }
+        (self.mean(i), (hi - lo).max_element())
+    }
+
+    /// The mean of pixel `i`'s rays (colour and coverage; the nearest depth).
+    #[inline]
+    fn mean(&self, i: usize) -> Pixel {
+        let (mut c, mut a, mut d) = (Vec3::ZERO, 0.0f32, f32::INFINITY);
+        for k in i * self.per..(i + 1) * self.per {
+            c += self.color[k];
+            a += self.alpha[k];
+            d = d.min(self.depth[k]);
+        }
         let inv = 1.0 / self.per as f32;
-        let p = Pixel {
+        Pixel {
             color: c * inv,
             alpha: a * inv,
             depth: d,
             cost: self.cost[i],
-        };
-        (p, (hi - lo).max_element())
+        }
     }
 
     /// The compressed transmittance of traced pixel `i` (probe mode).
@@ -250,57 +264,119 @@ pub(crate) fn sample_frame(
         depth: f32::INFINITY,
         cost: 0,
     };
-    let mut est = vec![background; region.pixels() as usize];
-    match (&settings.interleave, settings.antialias) {
-        (Some(il), _) => interleaved(il, view, region, logo, scan, &mut est, stats)?,
-        (None, Antialias::Adaptive { threshold, levels }) => {
-            adaptive(threshold, levels, view, region, logo, scan, &mut est, stats)?
+    let n = region.pixels() as usize;
+    let sampling = match (&settings.interleave, settings.antialias) {
+        (Some(il), _) => Sampling::Interleaved(il),
+        (None, Antialias::Adaptive { threshold, levels }) => Sampling::Adaptive(threshold, levels),
+        (None, Antialias::Jittered { samples }) => {
+            Sampling::Once(Pattern::jittered(samples, settings.seed))
         }
-        (None, aa) => {
-            let pattern = match aa {
-                Antialias::Jittered { samples } => Pattern::jittered(samples, settings.seed),
-                Antialias::Subsample { n } => Pattern::Grid(n),
-                _ => Pattern::Centre,
-            };
-            let s = scan(
-                &Scan {
-                    region,
-                    pattern,
-                    mask: logo,
-                },
-                stats,
-            )?;
-            fill(&s, region, &mut est, |_| true);
+        (None, Antialias::Subsample { n }) => Sampling::Once(Pattern::Grid(n)),
+        (None, _) => Sampling::Once(Pattern::Centre),
+    };
+    let mut once = |pattern, stats: &mut FrameStats| {
+        scan(
+            &Scan {
+                region,
+                pattern,
+                mask: logo,
+            },
+            stats,
+        )
+    };
+    let planes = match sampling {
+        // One pattern of rays everywhere and no logo over it: the frame's planes straight
+        // from the scan's samples, in one parallel pass (no estimate per pixel between).
+        Sampling::Once(pattern) if settings.logo.is_none() => {
+            let s = once(pattern, stats)?;
+            Planes::from_pixels(n, |p| s.slot_of(p).map_or(background, |i| s.mean(i)))
         }
-    }
-    if let Some(l) = &settings.logo {
-        composite_logo(l, region, &mut est, stats);
-    }
-    // The frame's planes, each copied out in parallel.
-    let ((color, alpha), (depth, cost)) = rayon::join(
-        || {
-            rayon::join(
-                || est.par_iter().map(|p| p.color).collect(),
-                || est.par_iter().map(|p| p.alpha).collect(),
-            )
-        },
-        || {
-            rayon::join(
-                || est.par_iter().map(|p| p.depth).collect(),
-                || est.par_iter().map(|p| p.cost).collect(),
-            )
-        },
-    );
+        sampling => {
+            // (Filled in parallel: 24 bytes a pixel, a serial stretch of every frame
+            // otherwise.)
+            let mut est = Vec::with_capacity(n);
+            est.par_extend(rayon::iter::repeat_n(background, n));
+            match sampling {
+                Sampling::Interleaved(il) => {
+                    interleaved(il, view, region, logo, scan, &mut est, stats)?
+                }
+                Sampling::Adaptive(threshold, levels) => {
+                    adaptive(threshold, levels, view, region, logo, scan, &mut est, stats)?
+                }
+                Sampling::Once(pattern) => {
+                    let s = once(pattern, stats)?;
+                    fill(&s, region, &mut est, |_| true);
+                }
+            }
+            if let Some(l) = &settings.logo {
+                composite_logo(l, region, &mut est, stats);
+            }
+            Planes::from_pixels(n, |p| est[p])
+        }
+    };
     Ok(Frame {
         width: region.width(),
         height: region.height(),
         region,
-        color,
-        alpha,
-        depth,
-        cost,
+        color: planes.color,
+        alpha: planes.alpha,
+        depth: planes.depth,
+        cost: planes.cost,
         stats: FrameStats::new("", 0, 0),
     })
+}
+
+/// How a frame's rays are placed: by its settings' interleaving or antialiasing.
+enum Sampling<'a> {
+    /// Interleaved sampling, as the settings give it.
+    Interleaved(&'a Interleave),
+    /// Adaptive oversampling: its threshold and levels.
+    Adaptive(f32, u32),
+    /// One pattern of rays in every pixel.
+    Once(Pattern),
+}
+
+/// A frame's four planes.
+struct Planes {
+    color: Vec<Vec3>,
+    alpha: Vec<f32>,
+    depth: Vec<f32>,
+    cost: Vec<u32>,
+}
+
+impl Planes {
+    /// The planes of `n` pixels, pixel `p` being `pixel(p)`: two planes at a time,
+    /// each pair written in place in parallel (a pixel is cheap to work out twice; an
+    /// unzip into four vectors went through lists of pieces and serial copies).
+    fn from_pixels(n: usize, pixel: impl Fn(usize) -> Pixel + Sync) -> Planes {
+        let (mut color, mut alpha, mut depth, mut cost) = (vec![], vec![], vec![], vec![]);
+        rayon::join(
+            || {
+                (0..n)
+                    .into_par_iter()
+                    .map(|p| {
+                        let px = pixel(p);
+                        (px.color, px.alpha)
+                    })
+                    .unzip_into_vecs(&mut color, &mut alpha)
+            },
+            || {
+                (0..n)
+                    .into_par_iter()
+                    .map(|p| {
+                        let px = pixel(p);
+                        (px.depth, px.cost)
+                    })
+                    .unzip_into_vecs(&mut depth, &mut cost)
+            },
+        );
+        Planes {
+            color,
+            alpha,
+            depth,
+            cost,
+        }
+    }
 }
 
 /// Copy the estimates of the traced pixels of `s` inside `region` for which `keep`
@@ -316,7 +392,7 @@ fn fill(s: &Samples, region: Region, est: &mut [Pixel], keep: impl Fn(usize) -> 
                 let p = r * w + c;
                 if let Some(i) = s.index(region.x0 + c as u32, y) {
                     if keep(p) {
-                        *e = s.pixel(i).0;
+                        *e = s.mean(i);
                     }
                 }
             }
