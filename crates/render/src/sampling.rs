@@ -286,7 +286,7 @@ pub(crate) fn sample_frame(
     };
     let planes = match sampling {
         // One pattern of rays everywhere and no logo over it: the frame's planes straight
-        // from the scan's samples, in one parallel pass (no estimate per pixel between).
+        // from the scan's samples, in parallel (no estimate per pixel between).
         Sampling::Once(pattern) if settings.logo.is_none() => {
             let s = once(pattern, stats)?;
             Planes::from_pixels(n, |p| s.slot_of(p).map_or(background, |i| s.mean(i)))
