@@ -144,12 +144,11 @@ impl Samples {
         if x < r.x0 || x >= r.x1 || y < r.y0 || y >= r.y1 {
             return None;
         }
-        let s = self.slot[((y - r.y0) * r.width() + (x - r.x0)) as usize];
-        (s != UNTRACED).then_some(s as usize)
+        self.slot_of(((y - r.y0) * r.width() + (x - r.x0)) as usize)
     }
 
     /// The traced-pixel index of the region's pixel `p` (row-major), if the scan
-    /// traced it: [`Self::index`] without the division back to coordinates.
+    /// traced it: [`Self::index`] for a pixel already numbered in the region.
     #[inline]
     pub fn slot_of(&self, p: usize) -> Option<usize> {
         let s = self.slot[p];
