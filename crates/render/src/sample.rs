@@ -192,6 +192,91 @@ fn from_half(h: *const u64) -> Vec4 {
     unsafe { Vec4::from(_mm_cvtph_ps(_mm_loadl_epi64(h as *const __m128i))) }
 }
 
+/// Whether this build blends half-precision voxels pairwise ([`blend_half_pairs`]).
+const HALF_PAIRS: bool = cfg!(all(
+    target_arch = "x86_64",
+    target_feature = "avx2",
+    target_feature = "f16c"
+));
+
+/// A block's half-precision voxels whose neighbours along x lie side by side
+/// ([`PreparedVolume::half_pairs`]): [`PreparedVolume::blend_corner`] without its choice of
+/// storage per sample.
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct HalfPairs<'a> {
+    half: &'a [u64],
+    /// As [`Packed`]'s: lower corners below it have all eight voxels in `half`.
+    corners: usize,
+    /// Voxels from a lower corner to the upper one along y and z.
+    dy: usize,
+    dz: usize,
+}
+
+impl HalfPairs<'_> {
+    /// [`PreparedVolume::blend_corner`]: the same bits.
+    #[inline(always)]
+    pub fn blend(&self, base: usize, f: Vec3A) -> Vec4 {
+        // As `blend_corner`'s one check: every voxel read is at most `base + 1 + dy + dz`.
+        assert!(base < self.corners, "sample outside the packed block");
+        #[cfg(all(
+            target_arch = "x86_64",
+            target_feature = "avx2",
+            target_feature = "f16c"
+        ))]
+        // SAFETY: voxels `base + o` and `base + o + 1` for `o` in 0, dy, dz and dz + dy
+        // are at most `base + 1 + dy + dz`, below the pack's length (checked above).
+        return unsafe { blend_half_pairs(self.half.as_ptr().add(base), f, self.dy, self.dz) };
+        #[cfg(not(all(
+            target_arch = "x86_64",
+            target_feature = "avx2",
+            target_feature = "f16c"
+        )))]
+        unreachable!("half-precision pairs need AVX2 and F16C (corner {base}, fractions {f})")
+    }
+}
+
+/// [`PreparedVolume::blend8`] of half-precision voxels from `h`, whose neighbours along x
+/// lie side by side (`dx` = 1): each of the four voxel rows' pair is one 16-byte read, and
+/// two rows' blends along x, then the two halves' along y, go through one 8-wide
+/// instruction each — the same operations lane for lane (`a + (b − a) · f`, along x, y,
+/// then z), so the same bits, in about 28 instructions instead of 40 (the blend is a fifth
+/// of the lean loop's).
+///
+/// # Safety
+/// The voxels `h + o` and `h + o + 1` for `o` in 0, `dy`, `dz` and `dz + dy` must be in
+/// one allocation; the build must have AVX2 and F16C (which the `cfg` asks for).
+#[cfg(all(
+    target_arch = "x86_64",
+    target_feature = "avx2",
+    target_feature = "f16c"
+))]
+#[inline(always)]
+unsafe fn blend_half_pairs(h: *const u64, f: Vec3A, dy: usize, dz: usize) -> Vec4 {
+    use std::arch::x86_64::*;
+    // SAFETY: the reads are of the voxels the caller vouches for; the instructions are
+    // the build's (`cfg`).
+    unsafe {
+        let row = |o: usize| _mm_loadu_si128(h.add(o) as *const __m128i);
+        let (r00, r10, r01, r11) = (row(0), row(dy), row(dz), row(dz + dy));
+        // Rows (y0, z0) and (y0, z1) side by side, their x-lower voxels in `a0` and
+        // x-upper ones in `b0`; rows (y1, z0) and (y1, z1) in `a1` and `b1`.
+        let a0 = _mm256_cvtph_ps(_mm_unpacklo_epi64(r00, r01));
+        let b0 = _mm256_cvtph_ps(_mm_unpackhi_epi64(r00, r01));
+        let a1 = _mm256_cvtph_ps(_mm_unpacklo_epi64(r10, r11));
+        let b1 = _mm256_cvtph_ps(_mm_unpackhi_epi64(r10, r11));
+        let l = |a, b, f| _mm256_add_ps(a, _mm256_mul_ps(_mm256_sub_ps(b, a), f));
+        let fx = _mm256_set1_ps(f.x);
+        // [c00 | c01] and [c10 | c11], then [c0 | c1].
+        let (c0, c1) = (l(a0, b0, fx), l(a1, b1, fx));
+        let d = l(c0, c1, _mm256_set1_ps(f.y));
+        let (lo, hi) = (_mm256_castps256_ps128(d), _mm256_extractf128_ps::<1>(d));
+        Vec4::from(_mm_add_ps(
+            lo,
+            _mm_mul_ps(_mm_sub_ps(hi, lo), _mm_set1_ps(f.z)),
+        ))
+    }
+}
+
 /// Cubic B-spline weights of the four voxels `i − 1 ..= i + 2` at fraction `f`.
 #[inline(always)]
 fn bspline(f: f32) -> [f32; 4] {
@@ -593,6 +678,9 @@ impl PreparedVolume {
         let [dx, dy, dz] = self.lattice.brick_steps;
         // One comparison for all eight reads: every index read is `base` plus a sum of
         // some of dx, dy and dz, so at most `base + dx + dy + dz`.
+        if let Some(pairs) = self.half_pairs(p) {
+            return pairs.blend(base, f);
+        }
         assert!(base < p.corners, "sample outside the packed block");
         #[cfg(target_feature = "f16c")]
         if p.is_half() {
@@ -606,6 +694,20 @@ impl PreparedVolume {
             // SAFETY: `base + i <= base + dx + dy + dz` is below the pack's length
             // (`p.corners`, checked above).
             unsafe { *v.add(base + i) }
+        })
+    }
+
+    /// Block `p`'s voxels as [`HalfPairs`], where they are held that way: in half
+    /// precision, x-neighbours side by side, on a build with AVX2 and F16C. (Asked once
+    /// per run, so that each sample's blend does not choose again.)
+    #[inline(always)]
+    pub fn half_pairs<'a>(&self, p: &'a Packed) -> Option<HalfPairs<'a>> {
+        let [dx, dy, dz] = self.lattice.brick_steps;
+        (HALF_PAIRS && p.is_half() && dx == 1).then_some(HalfPairs {
+            half: &p.half,
+            corners: p.corners,
+            dy,
+            dz,
         })
     }
 
@@ -1010,7 +1112,8 @@ pub(crate) mod tests {
         /// central-difference gradient the unpacked window gives, inside and at the faces,
         /// for volumes one voxel thin along any axis, across several bricks, and for a
         /// block packed from its own window (one slice beyond each end) as for the whole
-        /// volume.
+        /// volume; in single and half precision (the latter pairwise, [`HalfPairs`], where
+        /// x has more than one voxel).
         #[test]
         fn packed_blocks_reproduce_trilinear_values_and_central_gradients_exactly(
             nx in 1usize..22, ny in 1usize..22, nz in 1usize..24, seed in 0u32..1000,

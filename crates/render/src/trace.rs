@@ -18,7 +18,7 @@ use crate::blocks::{BlockPlan, Slab, Window};
 use crate::bsp::{Bsp, CornerMask, LeafLists, CUT_ID};
 use crate::prepare::{LightShadow, PreparedLight};
 use crate::prepare::{PreparedScene, PreparedVolume};
-use crate::sample::{Corners8, Packed};
+use crate::sample::{Corners8, HalfPairs, Packed};
 use crate::shade::{normal_from_gradient, normals_from_gradients, normals_x4};
 use crate::shade::{shade, shade_lanes, shade_x4, Vec3x4};
 use crate::stats::Counters;
@@ -52,6 +52,8 @@ struct Run<'a> {
     cell: u32,
     /// For values without a label volume, the cell's edges (`Classification::bounds`).
     bounds: Option<(Option<f32>, Option<f32>)>,
+    /// The block's voxels where they are blended pairwise ([`PreparedVolume::half_pairs`]).
+    pairs: Option<HalfPairs<'a>>,
 }
 
 impl Run<'_> {
@@ -104,32 +106,76 @@ impl Run<'_> {
     /// empty space, in another cell); returns how many.
     #[inline(always)]
     fn gather(&self, k: f32, b: &mut Batch) -> usize {
+        // (The voxels' storage is chosen here once, not in each sample's blend.)
+        match self.pairs {
+            Some(h) => self.gather_with(k, b, |base, f| h.blend(base, f)),
+            None => self.gather_with(k, b, |base, f| self.vol.blend_corner(self.p, base, f)),
+        }
+    }
+
+    /// [`Self::gather`] with `blend`, [`PreparedVolume::blend_corner`] for this block.
+    #[inline(always)]
+    fn gather_with(&self, k: f32, b: &mut Batch, blend: impl Fn(usize, Vec3A) -> Vec4) -> usize {
         let l = self.lanes(k);
         b.next = None;
         // (All eight times at once, which the batch's 8-wide arithmetic reads back: lane
         // by lane, the stores could not be forwarded to that load. Lanes past the last
         // sample taken are not used.)
         b.t = l.t;
-        let mut n = 0;
-        while n < l.ok.min(LANES) {
-            let t = l.t[n];
+        // Every lane the run may take is blended, then their cells are tested together
+        // (a lane past the first of another cell is read in vain, which happens once a
+        // run).
+        let m = l.ok.min(LANES);
+        for n in 0..m {
             // (Every other sample: at steps under a voxel, neighbouring samples' voxels
             // share most of their cache lines; 2–4 % faster than every sample.)
             if n % 2 == 0 {
-                prefetch_next_row(self.vol, self.p, self.stride.slab, self.next_row, t);
+                prefetch_next_row(self.vol, self.p, self.stride.slab, self.next_row, l.t[n]);
             }
             debug_assert!(self
                 .bsp
                 .is_none_or(|b| b.empty_at(l.q[0][n], l.q[1][n], self.dims).is_none()));
-            let r = self.vol.blend_corner(self.p, l.c.base(n), l.c.f(n));
+            b.r[n] = blend(l.c.base(n), l.c.f(n));
+        }
+        let n = (!self.in_cell8(&l, &b.r, m)).trailing_zeros() as usize;
+        if n < m {
+            b.next = Some((l.t[n], b.r[n]));
+        }
+        n.min(m)
+    }
+
+    /// As bits (lane `l` in bit `l`), which of the first `m` lanes' blends `r` fall into
+    /// the run's cell ([`Self::in_cell`] lane by lane; 8-wide where the cell is two edges
+    /// and the build has AVX2). Bits from `m` on are unset.
+    #[inline(always)]
+    fn in_cell8(&self, l: &Lanes, r: &[Vec4; LANES], m: usize) -> u32 {
+        let first = (1u32 << m) - 1;
+        #[cfg(all(target_arch = "x86_64", target_feature = "avx2"))]
+        if let Some((lo, hi)) = self.bounds {
+            use std::arch::x86_64::*;
+            let v: [f32; LANES] = std::array::from_fn(|i| r[i].x);
+            // SAFETY: the build has AVX2 (`target_feature`); the load is of a whole array
+            // of eight lanes.
+            let bits = unsafe {
+                let v = _mm256_loadu_ps(v.as_ptr());
+                let all = _mm256_castsi256_ps(_mm256_set1_epi32(-1));
+                // `e <= v` (false for NaN) and `!(e <= v)` (true for NaN), as `in_cell`.
+                let above_lo =
+                    lo.map_or(all, |e| _mm256_cmp_ps::<_CMP_LE_OQ>(_mm256_set1_ps(e), v));
+                let below_hi =
+                    hi.map_or(all, |e| _mm256_cmp_ps::<_CMP_NLE_UQ>(_mm256_set1_ps(e), v));
+                _mm256_movemask_ps(_mm256_and_ps(above_lo, below_hi)) as u32
+            };
+            return bits & first;
+        }
+        let mut bits = 0;
+        for (n, r) in r.iter().enumerate().take(m) {
             if !self.in_cell(l.at(n), r.x) {
-                b.next = Some((t, r));
                 break;
             }
-            b.r[n] = r;
-            n += 1;
+            bits |= 1 << n;
         }
-        n
+        bits
     }
 
     /// The samples from `k` on that stay in the run's invisible cell, as
@@ -142,9 +188,26 @@ impl Run<'_> {
     #[inline(always)]
     fn skim(
         &self,
+        k: f32,
+        mask: &CornerMask,
+        last: &mut Option<(f32, Option<f32>)>,
+    ) -> (f32, u64, Option<(f32, Vec4)>) {
+        match self.pairs {
+            Some(h) => self.skim_with(k, mask, last, |base, f| h.blend(base, f)),
+            None => self.skim_with(k, mask, last, |base, f| {
+                self.vol.blend_corner(self.p, base, f)
+            }),
+        }
+    }
+
+    /// [`Self::skim`] with `blend`, [`PreparedVolume::blend_corner`] for this block.
+    #[inline(always)]
+    fn skim_with(
+        &self,
         mut k: f32,
         mask: &CornerMask,
         last: &mut Option<(f32, Option<f32>)>,
+        blend: impl Fn(usize, Vec3A) -> Vec4,
     ) -> (f32, u64, Option<(f32, Vec4)>) {
         let mut read = 0;
         loop {
@@ -155,7 +218,7 @@ impl Run<'_> {
                 if mask.has(i, j, kz as usize, self.p.z0) {
                     *last = Some((t, None));
                 } else {
-                    let r = self.vol.blend_corner(self.p, l.c.base(n), l.c.f(n));
+                    let r = blend(l.c.base(n), l.c.f(n));
                     if !self.in_cell(l.at(n), r.x) {
                         // (Counted by the caller, which takes it.)
                         return (kn, read, Some((t, r)));
@@ -1387,6 +1450,7 @@ impl Tracer<'_> {
             dims,
             cell,
             bounds: vol.class.bounds(cell).filter(|_| w.labels.is_none()),
+            pairs: vol.half_pairs(p),
         };
         let mut b = Batch::default();
         let mut k = self.cur.k_next;
