@@ -675,12 +675,12 @@ impl PreparedVolume {
     /// [`Lattice::corner`] gives.
     #[inline(always)]
     pub fn blend_corner(&self, p: &Packed, base: usize, f: Vec3A) -> Vec4 {
-        let [dx, dy, dz] = self.lattice.brick_steps;
-        // One comparison for all eight reads: every index read is `base` plus a sum of
-        // some of dx, dy and dz, so at most `base + dx + dy + dz`.
         if let Some(pairs) = self.half_pairs(p) {
             return pairs.blend(base, f);
         }
+        let [dx, dy, dz] = self.lattice.brick_steps;
+        // One comparison for all eight reads: every index read is `base` plus a sum of
+        // some of dx, dy and dz, so at most `base + dx + dy + dz`.
         assert!(base < p.corners, "sample outside the packed block");
         #[cfg(target_feature = "f16c")]
         if p.is_half() {
