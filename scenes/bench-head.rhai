@@ -10,7 +10,7 @@
 material("tissue", #{ ambient: 0.2, diffuse: 0.8, specular: 0.2, shininess: 20.0 });
 material("ball", #{ color: [0.35, 0.55, 0.95], ambient: 0.2, diffuse: 0.8, specular: 0.2, shininess: 20.0 });
 
-let head = load_volume("../data/mricron/ch2.nii.gz", #{ origin: [0, 0, 0], spacing: [1.0, 1.0, 1.0] });
+let head = load_volume("../data/mricron/ch2.nii.gz", #{ frame: "index", origin: [0, 0, 0], spacing: [1.0, 1.0, 1.0] });
 transfer(head, #{
     opacity: [[0, 0.0], [40, 0.0], [45, 0.05], [80, 0.05], [90, 0.3], [255, 0.3]],
     color: [[0, [0.9, 0.75, 0.6]], [80, [0.9, 0.75, 0.6]], [90, [1.0, 0.88, 0.86]], [255, [1.0, 0.88, 0.86]]],

@@ -8,8 +8,10 @@ material("fat", #{ color: [1.0, 0.9, 0.6], opacity: 0.05, specular: 0.05 });
 material("brain", #{ color: [0.9, 0.55, 0.58], opacity: 0.6, specular: 0.25, shininess: 30 });
 material("cut", #{ opacity: 0 });
 
-let t1 = load_volume("../data/itk/KmeansTest_T1UCharRaw.nii.gz");
-let labels = load_volume("../data/itk/KmeansTest_T1KmeansPrelimSegmentation.nii.gz");
+// The scene is laid out in the scan's index frame (x, y, z = index × spacing), not its
+// patient frame.
+let t1 = load_volume("../data/itk/KmeansTest_T1UCharRaw.nii.gz", #{ frame: "index" });
+let labels = load_volume("../data/itk/KmeansTest_T1KmeansPrelimSegmentation.nii.gz", #{ frame: "index" });
 // k-means classes: 1 background and bone (dark in T1), 2 soft tissue, 3 fat and scalp,
 // 4–6 brain tissues (CSF, grey and white matter).
 classify(t1, labels, #{ "2": "skin", "3": "fat", "4": "brain", "5": "brain", "6": "brain" });

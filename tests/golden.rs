@@ -179,7 +179,29 @@ fn cases() -> Vec<Case> {
             ),
             "scan-kmeans",
         ),
-        // The farm: two slave processes write the stand-alone frames' bits.
+        // The farm: two slave processes write the stand-alone frames' bits (an oblique
+        // scan too: the slaves trace in its grid frame as the stand-alone render does).
+        same(
+            case(
+                "farm-scan-kmeans",
+                &[
+                    "cluster",
+                    "--slaves",
+                    "2",
+                    "--slave-threads",
+                    "1",
+                    "@data/itk/KmeansTest_T1UCharRaw.nii.gz",
+                    "--width",
+                    "72",
+                    "--height",
+                    "72",
+                    "--png16",
+                    "-o",
+                    "out.png",
+                ],
+            ),
+            "scan-kmeans",
+        ),
         same(
             case(
                 "farm-orbit",

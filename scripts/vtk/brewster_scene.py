@@ -105,7 +105,7 @@ def scene(sc, volume, name, source):
         )
     out += [
         "",
-        f'let head = load_volume("{volume}", #{{ origin: [0, 0, 0], spacing: {spacing} }});',
+        f'let head = load_volume("{volume}", #{{ frame: "index", origin: [0, 0, 0], spacing: {spacing} }});',
         "transfer(head, #{",
         f"    opacity: [{op}],",
         f"    color: [{co}],",

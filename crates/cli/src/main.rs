@@ -4,6 +4,7 @@
 
 mod config;
 mod farm;
+mod info;
 
 use anyhow::{bail, Context, Result};
 use brewster_math::Vec3;
@@ -50,6 +51,9 @@ enum Command {
     Cluster(farm::ClusterArgs),
     /// Make a self-signed TLS certificate and key for a master.
     TlsCert(farm::TlsCertArgs),
+    /// Describe a volume file: dimensions, voxel type, value range, spacing, the
+    /// voxel-to-world matrix and its orientation (as fslhd or nib-ls do).
+    Info(info::InfoArgs),
 }
 
 #[derive(Args, Clone, Debug)]
@@ -169,6 +173,10 @@ pub(crate) struct RenderArgs {
     /// Distance between slices of a slice-image directory.
     #[arg(long)]
     slice_spacing: Option<f32>,
+    /// For a volume file: the side the camera looks from (anterior: at the face,
+    /// superior up; posterior, left, right, superior, inferior).
+    #[arg(long, default_value = "anterior")]
+    view: brewster_scene::AnatomicalView,
 }
 
 const STEREO_MODES: [&str; 13] = [
@@ -257,6 +265,7 @@ fn main() -> ExitCode {
         Command::Slave(args) => farm::slave(args),
         Command::Cluster(args) => farm::cluster(args),
         Command::TlsCert(args) => farm::tls_cert(args),
+        Command::Info(args) => info::info(args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,
@@ -350,6 +359,7 @@ fn jobs(args: &RenderArgs) -> Result<Vec<Job>> {
         raw,
         slice_spacing: args.slice_spacing,
         origin: None,
+        frame: brewster_volume::Placement::default(),
     };
     // With a memory budget the voxels stay in their file and are streamed slice by slice.
     let source: Arc<dyn SliceSource> = if args.memory_mb.is_some() {
@@ -359,7 +369,7 @@ fn jobs(args: &RenderArgs) -> Result<Vec<Job>> {
     };
     let info = source.info();
     tracing::info!(file = %input.display(), dims = ?info.dims, spacing = ?info.spacing, "volume opened");
-    Ok(single(brewster_scene::auto_scene(source)?))
+    Ok(single(brewster_scene::auto_scene(source, args.view)?))
 }
 
 /// Parse `--frames A..B` (inclusive, 0-based) or `--frames N` against `total` frames.

@@ -10,12 +10,14 @@
 mod csg;
 mod load;
 mod mesh;
+mod placed;
 mod shape;
 mod shapes;
 
 pub use csg::{combine, Csg, CsgOp};
 pub use load::{load_mesh, MeshFileError};
 pub use mesh::{Mesh, MeshError};
+pub use placed::Placed;
 pub use shape::{Absent, Shape};
 pub use shapes::{
     intersect_triangle, Cuboid, Cylinder, Plane, Polygon, PolygonError, Sphere, Triangle,

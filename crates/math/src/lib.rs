@@ -4,6 +4,7 @@
 //! * [`View`]: the paper's camera transform `T2 · S · Rz · Ry · Rx · T1` (§4, eqs. 4–7),
 //!   built from a [`CameraDesc`] with the "up"/"right" alignment rule,
 //! * [`hash`]: the deterministic random source addressed by (frame, field, pixel, sample),
+//! * [`Isometry`]: the rigid motion placing an oblique volume's grid in the world,
 //! * [`exp`]: `e^x` with the same bits on every machine (opacities of volume segments).
 //!
 //! New numeric kernels that several crates need go here; anything that knows about voxels,
@@ -12,11 +13,13 @@
 pub mod camera;
 mod exp;
 pub mod hash;
+mod isometry;
 mod ray;
 
 pub use camera::{CameraDesc, View};
 pub use exp::{exp, exp_lanes};
 pub use glam::{BVec4A, Mat3, Mat4, UVec3, Vec2, Vec3, Vec3A, Vec4};
+pub use isometry::Isometry;
 pub use ray::{Aabb, Ray};
 
 /// Linear interpolation `a + (b − a)·t`.

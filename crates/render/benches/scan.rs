@@ -49,6 +49,7 @@ fn sparse() -> Scene {
             dims: [n; 3],
             spacing: Vec3::ONE,
             origin: Vec3::ZERO,
+            direction: brewster_math::Mat3::IDENTITY,
             data: ScalarData::F32(v),
         }),
         labels: None,

@@ -10,6 +10,7 @@
 
 mod blocks;
 mod bsp;
+mod grid_frame;
 mod pipeline;
 mod prepare;
 mod sample;

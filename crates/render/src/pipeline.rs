@@ -8,6 +8,7 @@
 
 use crate::blocks::{loading_order, padded, BlockPlan, Buckets, Footprint, Resident, Window};
 use crate::bsp::{Bsp, LeafLists, CUT_ID};
+use crate::grid_frame::{in_grid_frame, Moved};
 use crate::prepare::LightShadow;
 use crate::prepare::{volume_key, world_step, PreparedScene, PreparedVolume};
 use crate::sample::Packed;
@@ -71,6 +72,8 @@ pub struct Renderer {
     blocks: BlockCache,
     /// Shadow maps of earlier frames.
     shadows: ShadowCache,
+    /// The scene's objects moved into an oblique volume's grid frame, kept across frames.
+    moved: Moved,
 }
 
 /// BSP trees per block, valid for one prepared volume and one block plan.
@@ -129,6 +132,7 @@ impl Renderer {
             full_read: 0,
             blocks: BlockCache::default(),
             shadows: ShadowCache::default(),
+            moved: Moved::default(),
         })
     }
 
@@ -193,6 +197,8 @@ impl Renderer {
         let start = Instant::now();
         let _frame = info_span!("visualization", frame = name).entered();
         check_target(scene, view, &[region])?;
+        let (scene, view) = in_grid_frame(scene, Some(view), &mut self.moved);
+        let (scene, view) = (&*scene, &view.expect("a view was given"));
         let (w, h) = (scene.settings.width, scene.settings.height);
         let mut stats = FrameStats::new(name, region.width(), region.height());
 
@@ -276,6 +282,8 @@ impl Renderer {
     ) -> Result<ShadowPart, RenderError> {
         let _s = info_span!("shadow_calculation", light = layout.light).entered();
         scene.validate()?;
+        let (scene, _) = in_grid_frame(scene, None, &mut self.moved);
+        let scene = &*scene;
         let res = layout.view.width;
         if !region.fits(res, res) {
             return Err(RenderError::Region {
@@ -311,9 +319,10 @@ impl Renderer {
     /// Use `maps` (light index, map: assembled by a farm's master) for frames of
     /// `scene` and of later scenes with the same shadow inputs, instead of building them.
     pub fn install_shadow_maps(&mut self, scene: &Scene, maps: &[(usize, Arc<ShadowMap>)]) {
+        let (scene, _) = in_grid_frame(scene, None, &mut self.moved);
         for (light, map) in maps {
             if let Some(l) = scene.lights.get(*light) {
-                let key = ShadowKey::new(scene, l.kind);
+                let key = ShadowKey::new(&scene, l.kind);
                 self.shadows.maps.retain(|(k, _, _)| !k.same(&key));
                 self.shadows.maps.push((key, *light, map.clone()));
             }
@@ -812,6 +821,8 @@ fn shadow_hybrid(scene: &Scene) -> Aabb {
 /// The shadow maps a frame of `scene` needs (one per shadow-casting light that a map can
 /// serve), with their cameras and depth bins: what a farm splits among its slaves.
 pub fn shadow_layouts(scene: &Scene) -> Vec<ShadowLayout> {
+    let (scene, _) = in_grid_frame(scene, None, &mut Moved::default());
+    let scene = &*scene;
     let s = &scene.settings.shadows;
     if s.method != ShadowMethod::Map {
         return Vec::new();
@@ -839,6 +850,8 @@ pub fn shadow_layouts(scene: &Scene) -> Vec<ShadowLayout> {
 /// region's view frustum, a pixel wider, clipped to the data's box), two texels wider
 /// for filtering. What a farm ships a slave of a map.
 pub fn shadow_tiles(scene: &Scene, view: &View, region: Region, layout: &ShadowLayout) -> Vec<u32> {
+    let (scene, view) = in_grid_frame(scene, Some(view), &mut Moved::default());
+    let (scene, view) = (&*scene, &view.expect("a view was given"));
     let map = ShadowMap::empty(layout);
     let all = || (0..map.tiles.len() as u32).collect::<Vec<u32>>();
     let b = shadow_hybrid(scene);
@@ -982,14 +995,17 @@ pub fn shadow_region_needs(
     regions: &[Region],
     options: &ScanOptions,
 ) -> Result<Vec<RegionNeeds>, RenderError> {
-    let mut light_scene = scene.clone();
+    // The layout's camera is in the grid frame already: move only the scene.
+    let (scene, _) = in_grid_frame(scene, None, &mut Moved::default());
+    let mut light_scene = scene.into_owned();
     let res = layout.view.width;
     light_scene.settings.width = res;
     light_scene.settings.height = res;
     light_scene.settings.antialias = brewster_scene::Antialias::None;
     light_scene.settings.interleave = None;
     light_scene.settings.logo = None;
-    region_needs(&light_scene, &layout.view, regions, options)
+    check_target(&light_scene, &layout.view, regions)?;
+    needs_in_grid_frame(&light_scene, &layout.view, regions, options)
 }
 
 /// The camera a scan's rays come from.
@@ -1753,6 +1769,17 @@ pub fn region_needs(
     options: &ScanOptions,
 ) -> Result<Vec<RegionNeeds>, RenderError> {
     check_target(scene, view, regions)?;
+    let (scene, view) = in_grid_frame(scene, Some(view), &mut Moved::default());
+    needs_in_grid_frame(&scene, &view.expect("a view was given"), regions, options)
+}
+
+/// [`region_needs`] of a scene and view already in the frame the renderer traces in.
+fn needs_in_grid_frame(
+    scene: &Scene,
+    view: &View,
+    regions: &[Region],
+    options: &ScanOptions,
+) -> Result<Vec<RegionNeeds>, RenderError> {
     let (w, h) = (scene.settings.width, scene.settings.height);
     let ps = PreparedScene::new(scene);
     let vol = volume_key(scene, ps.step)

@@ -1017,6 +1017,7 @@ pub(crate) mod tests {
                     dims,
                     spacing,
                     origin: Vec3::ZERO,
+                    direction: brewster_math::Mat3::IDENTITY,
                     data: ScalarData::F32(data.clone()),
                 }),
                 labels: None,

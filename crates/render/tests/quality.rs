@@ -27,6 +27,7 @@ fn grid(dims: [usize; 3], origin: Vec3, f: impl Fn(Vec3) -> f32) -> Grid {
         dims,
         spacing: Vec3::ONE,
         origin,
+        direction: brewster_math::Mat3::IDENTITY,
         data: ScalarData::F32(v),
     }
 }

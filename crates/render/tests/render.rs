@@ -27,6 +27,7 @@ fn sphere_volume(n: usize, r: f32) -> Grid {
         dims: [n; 3],
         spacing: Vec3::ONE,
         origin: Vec3::splat(-c),
+        direction: brewster_math::Mat3::IDENTITY,
         data: ScalarData::F32(v),
     }
 }
@@ -298,6 +299,7 @@ fn label_volume_decides_material_with_nearest_labels() {
             dims: [n; 3],
             spacing: Vec3::ONE,
             origin: Vec3::ZERO,
+            direction: brewster_math::Mat3::IDENTITY,
             data: ScalarData::F32(d),
         })
     };

@@ -1,11 +1,12 @@
 //! Scenes Brewster builds by itself: the embedded demo and the automatic scene for a bare
 //! volume file.
 
-use crate::{Light, LightKind, Material, Role, Scene, SceneObject, VolumeLayer};
+use crate::{AnatomicalView, Light, LightKind, Material, Role, Scene, SceneObject, VolumeLayer};
 use brewster_geometry::{Mesh, Sphere};
 use brewster_math::{CameraDesc, Vec3};
 use brewster_volume::{
     classify, phantom, Classification, Grid, Interpolation, Range, SliceSource, VolumeError,
+    WorldFrame,
 };
 use std::sync::Arc;
 
@@ -117,10 +118,14 @@ pub fn demo_with(grid: Arc<Grid>) -> Scene {
 }
 
 /// A scene for a bare volume file: three-class Otsu thresholds on the histogram give a
-/// semi-transparent "tissue" and a denser "dense" material; a three-quarter view that
-/// frames the whole volume; a headlight.
-pub fn auto_scene(source: Arc<dyn SliceSource>) -> Result<Scene, VolumeError> {
+/// semi-transparent "tissue" and a denser "dense" material; a camera on the `view` side
+/// framing the volume's world box (LPS); a headlight.
+pub fn auto_scene(
+    source: Arc<dyn SliceSource>,
+    view: AnatomicalView,
+) -> Result<Scene, VolumeError> {
     let info = source.info();
+    let world_box = info.world_bounds();
     let mut slice = Vec::with_capacity(info.slice_len());
     let (mut lo, mut hi) = (f32::INFINITY, f32::NEG_INFINITY);
     for k in 0..info.dims[2] {
@@ -158,7 +163,6 @@ pub fn auto_scene(source: Arc<dyn SliceSource>) -> Result<Scene, VolumeError> {
     dense.unit_distance = spacing;
     dense.specular = 0.3;
     let dense = s.materials.add(dense);
-    let b = info.bounds();
     s.volume = Some(VolumeLayer {
         labels: None,
         classification: Classification::ranges(&[
@@ -176,18 +180,7 @@ pub fn auto_scene(source: Arc<dyn SliceSource>) -> Result<Scene, VolumeError> {
         interpolation: Interpolation::Trilinear,
         source,
     });
-    let fov = 30.0f32;
-    let radius = b.size().length() * 0.5;
-    let dist = radius / (fov.to_radians() * 0.5).sin() * 1.02;
-    let dir = Vec3::new(0.55, 1.0, 0.35).normalize();
-    s.camera = CameraDesc {
-        from: b.center() + dir * dist,
-        at: b.center(),
-        up: Vec3::Z,
-        right: None,
-        fov_deg: fov,
-        roll_deg: 0.0,
-    };
+    s.camera = view.camera(&world_box, WorldFrame::Lps, 30.0);
     s.lights.push(Light::headlight());
     Ok(s)
 }

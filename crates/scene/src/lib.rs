@@ -4,10 +4,12 @@
 //! camera and the [`Settings`]. Nothing here renders; `brewster-render` consumes a
 //! [`Scene`]. The embedded demo scene is built by [`demo`].
 
+mod anatomy;
 mod demo;
 mod material;
 mod quality;
 
+pub use anatomy::AnatomicalView;
 pub use demo::{auto_scene, demo, demo_with};
 pub use material::{Material, MaterialDb, Shading};
 pub use quality::{

@@ -11,6 +11,7 @@ use brewster_scene::{
 };
 use brewster_volume::load::{self, FileType, LoadOptions, RawSpec};
 use brewster_volume::{phantom, Range};
+use brewster_volume::{Placement, WorldFrame};
 use rhai::{Array, Dynamic, Engine, EvalAltResult, Map};
 use std::cell::RefCell;
 use std::path::{Path, PathBuf};
@@ -48,6 +49,10 @@ struct State {
     max_frames: usize,
     /// Voxels the script may still make (phantoms), so a loop cannot exhaust memory.
     voxels_left: u64,
+    /// The scene's patient frame (`set("world", …)`), into which files are placed.
+    world: WorldFrame,
+    /// A volume or mesh file was placed (the world frame can no longer change).
+    placed: bool,
 }
 
 type Shared = Rc<RefCell<State>>;
@@ -186,6 +191,8 @@ pub(crate) fn run(
         base: base.to_owned(),
         max_frames: limits.max_frames,
         voxels_left: limits.max_voxels,
+        world: WorldFrame::Lps,
+        placed: false,
     }));
     let mut engine = Engine::new();
     engine
@@ -457,10 +464,19 @@ fn register_scene(e: &mut Engine, st: &Shared) {
     e.register_fn("phantom_head", move || p2(Map::new()));
     e.register_fn("phantom_head", phantom_fn);
 
-    // load_volume(path[, #{ spacing, origin, slice_spacing, raw: #{ dims, type, big_endian, header }, stream }])
+    // load_volume(path[, #{ frame, spacing, origin, slice_spacing, raw: #{ dims, type, big_endian, header }, stream }])
     let s = st.clone();
     let load_fn = move |path: &str, o: Map| -> Result<Vol, Fail> {
         let mut o = Opts::new(o, "load_volume");
+        let index_frame = match o.string("frame")?.as_deref() {
+            None | Some("world") => false,
+            Some("index") => true,
+            Some(f) => {
+                return Err(fail(format!(
+                    "load_volume frame '{f}': use \"world\" (the header's placement, the default) or \"index\""
+                )))
+            }
+        };
         let spacing = o.vec("spacing")?;
         let origin = o.vec("origin")?;
         let slice_spacing = o.num("slice_spacing")?;
@@ -510,7 +526,13 @@ fn register_scene(e: &mut Engine, st: &Shared) {
             raw,
             slice_spacing,
             origin,
+            frame: if index_frame {
+                Placement::Index
+            } else {
+                Placement::Header(st.world)
+            },
         };
+        st.placed = true;
         let src: Arc<dyn SliceSource> = if stream {
             load::open(&p, &opts, &load::cache_dir()).map_err(|e| fail(e.to_string()))?
         } else {
@@ -772,10 +794,17 @@ fn register_scene(e: &mut Engine, st: &Shared) {
         let poly = Polygon::new(p).map_err(|e| fail(format!("polygon: {e}")))?;
         s.borrow_mut().add(Arc::new(poly), m)
     });
-    // load_mesh(path, material[, #{ scale, rotate: [x°, y°, z°], translate }])
+    // load_mesh(path, material[, #{ frame, scale, rotate: [x°, y°, z°], translate }])
     let s = st.clone();
     let mesh_fn = move |path: &str, m: &str, o: Map| -> Result<Obj, Fail> {
         let mut o = Opts::new(o, "load_mesh");
+        let world = s.borrow().world;
+        let frame = match o.string("frame")? {
+            None => world,
+            Some(f) => f
+                .parse::<WorldFrame>()
+                .map_err(|e| fail(format!("load_mesh frame: {e}")))?,
+        };
         let scale = o.num("scale")?.unwrap_or(1.0);
         let rot = o.vec("rotate")?.unwrap_or(Vec3::ZERO);
         let tr = o.vec("translate")?.unwrap_or(Vec3::ZERO);
@@ -785,12 +814,15 @@ fn register_scene(e: &mut Engine, st: &Shared) {
         }
         let p = s.borrow().path(path);
         let mesh = brewster_geometry::load_mesh(&p).map_err(|e| fail(e.to_string()))?;
-        // Scale, then rotate about x, y, z (degrees), then translate.
+        // From the file's frame into the world's, then scale, rotate about x, y, z
+        // (degrees) and translate in the world frame.
         let t = Mat4::from_translation(tr)
             * Mat4::from_rotation_z(rot.z.to_radians())
             * Mat4::from_rotation_y(rot.y.to_radians())
             * Mat4::from_rotation_x(rot.x.to_radians())
-            * Mat4::from_scale(Vec3::splat(scale));
+            * Mat4::from_scale(Vec3::splat(scale))
+            * world.from_frame(frame).matrix();
+        s.borrow_mut().placed = true;
         let mesh = mesh
             .transformed(t)
             .map_err(|e| fail(format!("{}: {e}", p.display())))?;
@@ -977,6 +1009,17 @@ fn register_scene(e: &mut Engine, st: &Shared) {
         let mut st = s.borrow_mut();
         let set = &mut st.scene.settings;
         match name {
+            "world" => {
+                let w = string(&v, "set world")?
+                    .parse::<WorldFrame>()
+                    .map_err(|e| fail(format!("set world: {e}")))?;
+                if st.placed && w != st.world {
+                    return Err(fail(
+                        "set world: the world frame must be chosen before the first load_volume or load_mesh",
+                    ));
+                }
+                st.world = w;
+            }
             "step" => {
                 let x = finite(&v, "set step")?;
                 if x <= 0.0 {

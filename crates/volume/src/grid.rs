@@ -1,5 +1,5 @@
 use crate::VolumeError;
-use brewster_math::{Aabb, Vec3};
+use brewster_math::{Aabb, Mat3, Vec3};
 use serde::{Deserialize, Serialize};
 use std::path::Path;
 
@@ -97,6 +97,8 @@ pub struct Grid {
     pub spacing: Vec3,
     /// World position of voxel (0, 0, 0).
     pub origin: Vec3,
+    /// World directions of the index axes (columns, orthonormal; see [`crate::VolumeInfo`]).
+    pub direction: Mat3,
     /// The voxels.
     pub data: ScalarData,
 }
@@ -145,8 +147,17 @@ impl Grid {
             dims,
             spacing,
             origin,
+            direction: Mat3::IDENTITY,
             data,
         })
+    }
+
+    /// The same voxels with their index axes pointing along `direction`'s columns;
+    /// refused unless `direction` is orthonormal (a sheared grid cannot be traced in its
+    /// own frame).
+    pub fn with_direction(mut self, direction: Mat3, path: &Path) -> Result<Grid, VolumeError> {
+        self.direction = crate::frame::check_direction(direction, path)?;
+        Ok(self)
     }
 
     /// Number of voxels.
@@ -176,13 +187,14 @@ impl Grid {
         crate::SliceSource::info(self).bounds()
     }
 
-    /// World point → continuous voxel index.
+    /// Grid-frame point (`origin + index × spacing`) → continuous voxel index.
     #[inline]
     pub fn to_index(&self, p: Vec3) -> Vec3 {
         (p - self.origin) / self.spacing
     }
 
-    /// Continuous voxel index → world point.
+    /// Continuous voxel index → grid-frame point (the world point when the grid is
+    /// axis-aligned; [`crate::VolumeInfo::index_to_world`] turns it otherwise).
     #[inline]
     pub fn to_world(&self, idx: Vec3) -> Vec3 {
         self.origin + idx * self.spacing

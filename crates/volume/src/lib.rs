@@ -2,13 +2,15 @@
 //! MetaImage, raw, slice stacks), the procedural head [`phantom`], and [`classify`]:
 //! mapping scalar values or labels to material ids with selectable [`Interpolation`].
 //!
-//! World coordinates of voxel `(i, j, k)` are `origin + (i, j, k) × spacing`; the data
-//! is point-sampled at voxel centres and the volume's box runs from the first centre to
-//! the last. Loaders go in `load/`, one file per format; new classification schemes go in
+//! World coordinates of voxel `(i, j, k)` are `origin + direction · ((i, j, k) × spacing)`
+//! in the scene's patient frame ([`frame`]: LPS unless the scene says RAS); the data is
+//! point-sampled at voxel centres and the volume's box runs from the first centre to the
+//! last. Loaders go in `load/`, one file per format; new classification schemes go in
 //! `classify.rs`.
 
 pub mod classify;
 mod error;
+pub mod frame;
 mod grid;
 pub mod load;
 pub mod phantom;
@@ -16,5 +18,6 @@ mod source;
 
 pub use classify::{Classification, Interpolation, MaterialId, Range, Transfer, EMPTY};
 pub use error::VolumeError;
+pub use frame::{Placement, WorldFrame};
 pub use grid::{Grid, ScalarData, ScalarType};
 pub use source::{SliceSource, VolumeInfo};

@@ -235,6 +235,7 @@ pub fn head(dims: [usize; 3], spacing: f32) -> Grid {
         dims,
         spacing: sp,
         origin,
+        direction: brewster_math::Mat3::IDENTITY,
         data: ScalarData::F32(data),
     }
 }

@@ -4,10 +4,11 @@
 //! file-backed sources read slices from disk on demand.
 
 use crate::{Grid, VolumeError};
-use brewster_math::{Aabb, Vec3};
+use brewster_math::{Aabb, Isometry, Mat3, Vec3};
 use std::fmt::Debug;
 
-/// The geometry of a volume: voxel counts, spacing and origin.
+/// The geometry of a volume: voxel counts, spacing, origin and the directions of its
+/// index axes. Voxel `(i, j, k)` sits at `origin + direction · ((i, j, k) × spacing)`.
 #[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct VolumeInfo {
     /// Voxel counts along x, y, z.
@@ -16,9 +17,46 @@ pub struct VolumeInfo {
     pub spacing: Vec3,
     /// World position of voxel (0, 0, 0).
     pub origin: Vec3,
+    /// World directions of the index axes i, j, k (columns, orthonormal); the identity
+    /// when the grid's axes are the world's.
+    pub direction: Mat3,
 }
 
 impl VolumeInfo {
+    /// An axis-aligned volume's geometry.
+    pub fn aligned(dims: [usize; 3], spacing: Vec3, origin: Vec3) -> VolumeInfo {
+        VolumeInfo {
+            dims,
+            spacing,
+            origin,
+            direction: Mat3::IDENTITY,
+        }
+    }
+
+    /// World position of continuous voxel index `idx`.
+    pub fn index_to_world(&self, idx: Vec3) -> Vec3 {
+        self.origin + self.direction * (idx * self.spacing)
+    }
+
+    /// The rigid motion from the grid frame (`origin + index × spacing`, where the
+    /// renderer traces) to the world; the identity for an axis-aligned volume.
+    pub fn grid_to_world(&self) -> Isometry {
+        if self.direction == Mat3::IDENTITY {
+            Isometry::IDENTITY
+        } else {
+            Isometry::about(self.origin, self.direction)
+        }
+    }
+
+    /// The box around the volume in world coordinates (its grid-frame box turned).
+    pub fn world_bounds(&self) -> Aabb {
+        let g = self.grid_to_world();
+        let b = self.bounds();
+        b.corners()
+            .iter()
+            .fold(Aabb::EMPTY, |acc, &c| acc.grow(g.point(c)))
+    }
+
     /// The box from the first voxel centre to the last; an axis with a single voxel gets
     /// the thickness of one voxel around it so the data is never a zero-width slab.
     pub fn bounds(&self) -> Aabb {
@@ -59,6 +97,7 @@ impl SliceSource for Grid {
             dims: self.dims,
             spacing: self.spacing,
             origin: self.origin,
+            direction: self.direction,
         }
     }
 

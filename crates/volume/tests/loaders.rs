@@ -146,7 +146,9 @@ fn nifti_scaling_and_anisotropic_spacing_are_applied() {
     let g = load_nifti(&p).unwrap();
     assert_eq!(g.spacing, Vec3::new(1.0, 2.0, 3.0));
     assert_eq!(g.value(1, 1, 1), 7.0 * 2.0 + 10.0);
-    assert_eq!(g.bounds().max, Vec3::new(1.0, 2.0, 3.0));
+    assert_eq!(g.bounds().size(), Vec3::new(1.0, 2.0, 3.0));
+    // Neither sform nor qform: nibabel's base affine, centred, x flipped; in LPS.
+    assert_eq!(g.origin, Vec3::new(-0.5, 1.0, -1.5));
 }
 
 #[test]

@@ -1,6 +1,8 @@
 //! DICOM series: a directory of single-slice DICOM files (CT, MR), parsed with the `dicom`
 //! crates, sorted by slice position along the slice normal, rescale slope/intercept
-//! applied per slice. Native (uncompressed) transfer syntaxes only.
+//! applied per slice, placed by ImagePositionPatient and ImageOrientationPatient (LPS;
+//! the slice spacing from the positions). A gantry tilt is refused.
+//! Native (uncompressed) transfer syntaxes only.
 
 use crate::{Grid, ScalarData, VolumeError};
 use brewster_math::Vec3;
@@ -12,6 +14,10 @@ use std::path::{Path, PathBuf};
 struct Slice {
     path: PathBuf,
     position: Vec3,
+    /// Patient directions along a row (increasing column) and down a column
+    /// (ImageOrientationPatient), and their normal.
+    row_dir: Vec3,
+    col_dir: Vec3,
     normal: Vec3,
     rows: usize,
     cols: usize,
@@ -69,6 +75,19 @@ pub fn load_dicom_series(dir: &Path) -> Result<Grid, VolumeError> {
         .collect::<Result<Vec<_>, _>>()?;
     let first = &slices[0];
     let (rows, cols, normal) = (first.rows, first.cols, first.normal);
+    let (row_dir, col_dir) = (first.row_dir, first.col_dir);
+    if let Some(s) = slices.iter().find(|s| {
+        (s.row_dir - row_dir).abs().max_element() > 1e-4
+            || (s.col_dir - col_dir).abs().max_element() > 1e-4
+    }) {
+        return Err(VolumeError::format(
+            &s.path,
+            format!(
+                "slice orientation {:?} {:?} differs from the series' first slice's {:?} {:?}",
+                s.row_dir, s.col_dir, row_dir, col_dir
+            ),
+        ));
+    }
     if let Some(s) = slices.iter().find(|s| (s.rows, s.cols) != (rows, cols)) {
         return Err(VolumeError::format(
             &s.path,
@@ -97,6 +116,25 @@ pub fn load_dicom_series(dir: &Path) -> Result<Grid, VolumeError> {
         g[g.len() / 2]
     };
     let (sy, sx) = slices[0].spacing;
+    // The stack must run along the slices' normal: a gantry tilt (slices sheared along
+    // the stack) is refused rather than rendered distorted.
+    if slices.len() > 1 {
+        let run = slices[slices.len() - 1].position - slices[0].position;
+        let along = run.dot(normal);
+        let sideways = (run - normal * along).length() / (slices.len() - 1) as f32;
+        if sideways > 0.01 * sx.min(sy) {
+            let tilt = sideways
+                .atan2(along.abs() / (slices.len() - 1) as f32)
+                .to_degrees();
+            return Err(VolumeError::Unsupported {
+                path: dir.to_owned(),
+                what: format!(
+                    "a gantry tilt of {tilt:.2}° (each slice is {sideways:.3} mm off its \
+                     neighbour's normal); resample the series to a perpendicular stack first"
+                ),
+            });
+        }
+    }
     let n = rows * cols;
     let same_int = slices.iter().all(|s| s.integer == slices[0].integer);
     let all = || slices.iter().flat_map(|s| s.values.iter().copied());
@@ -107,13 +145,17 @@ pub fn load_dicom_series(dir: &Path) -> Result<Grid, VolumeError> {
         _ => ScalarData::F32(all().collect()),
     };
     debug_assert_eq!(data.len(), n * slices.len());
+    // DICOM's patient frame is LPS: index i runs along a row, j down a column, k along
+    // the normal (slices sorted ascending along it), from the first slice's corner pixel.
+    let direction = brewster_math::Mat3::from_cols(row_dir, col_dir, normal);
     Grid::new(
         [cols, rows, slices.len()],
         Vec3::new(sx, sy, dz),
-        Vec3::ZERO,
+        slices[0].position,
         data,
         dir,
-    )
+    )?
+    .with_direction(direction, dir)
 }
 
 fn read_slice(path: &Path) -> Result<Slice, VolumeError> {
@@ -249,16 +291,14 @@ fn read_slice(path: &Path) -> Result<Slice, VolumeError> {
     let position = pos.as_ref().map_or(Vec3::ZERO, |v| {
         Vec3::new(v[0] as f32, v[1] as f32, v[2] as f32)
     });
-    let normal = ori
-        .map(|o| {
-            Vec3::new(o[0] as f32, o[1] as f32, o[2] as f32).cross(Vec3::new(
-                o[3] as f32,
-                o[4] as f32,
-                o[5] as f32,
-            ))
+    let (row_dir, col_dir) = ori
+        .and_then(|o| {
+            let r = Vec3::new(o[0] as f32, o[1] as f32, o[2] as f32).try_normalize()?;
+            let c = Vec3::new(o[3] as f32, o[4] as f32, o[5] as f32).try_normalize()?;
+            Some((r, c))
         })
-        .and_then(|n| n.try_normalize())
-        .unwrap_or(Vec3::Z);
+        .unwrap_or((Vec3::X, Vec3::Y));
+    let normal = row_dir.cross(col_dir).try_normalize().unwrap_or(Vec3::Z);
     let position = if pos.is_none() {
         // No position: fall back to the instance number.
         let k = obj
@@ -279,6 +319,8 @@ fn read_slice(path: &Path) -> Result<Slice, VolumeError> {
     Ok(Slice {
         path: path.to_owned(),
         position,
+        row_dir,
+        col_dir,
         normal,
         rows: rows as usize,
         cols: cols as usize,

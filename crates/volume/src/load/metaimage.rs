@@ -5,7 +5,7 @@
 
 use super::{read_layout, FileType, Layout, Packing};
 use crate::{Grid, VolumeError, VolumeInfo};
-use brewster_math::Vec3;
+use brewster_math::{Mat3, Vec3};
 use std::collections::HashMap;
 use std::fs::File;
 use std::io::{BufRead, BufReader, Read};
@@ -147,10 +147,42 @@ pub fn metaimage_layout(path: &Path) -> Result<Layout, VolumeError> {
     let compressed = is_true("compresseddata");
     let data_file = get("elementdatafile").unwrap_or("LOCAL");
 
+    // TransformMatrix (or its synonyms) lists each index axis's direction in turn, as
+    // ITK's MetaImageIO writes it (the direction matrix's columns).
+    let mut direction = Mat3::IDENTITY;
+    if let Some(m) = nums("transformmatrix")?
+        .or(nums("rotation")?)
+        .or(nums("orientation")?)
+    {
+        if m.len() != nd * nd {
+            return Err(VolumeError::format(
+                path,
+                format!(
+                    "MetaImage TransformMatrix has {} numbers, not {}",
+                    m.len(),
+                    nd * nd
+                ),
+            ));
+        }
+        let mut cols = [[0f32; 3]; 3];
+        for (a, col) in cols.iter_mut().enumerate() {
+            for (r, v) in col.iter_mut().enumerate() {
+                *v = if a < nd && r < nd {
+                    m[a * nd + r] as f32
+                } else if a == r {
+                    1.0
+                } else {
+                    0.0
+                };
+            }
+        }
+        direction = crate::frame::check_direction(Mat3::from_cols_array_2d(&cols), path)?;
+    }
     let info = VolumeInfo {
         dims,
         spacing,
         origin,
+        direction,
     };
     let packing = if compressed {
         Packing::Zlib

@@ -3,6 +3,7 @@
 mod dicom;
 mod metaimage;
 mod nifti;
+mod nrrd;
 mod raw;
 mod slices;
 mod stream;
@@ -10,11 +11,12 @@ mod stream;
 pub use self::dicom::load_dicom_series;
 pub use self::metaimage::{load_metaimage, metaimage_layout};
 pub use self::nifti::{load_nifti, nifti_layout};
+pub use self::nrrd::{load_nrrd, nrrd_layout};
 pub use self::raw::{load_raw, raw_layout, RawSpec};
 pub use self::slices::load_slices;
 pub use self::stream::{cache_dir, open, FileSlices};
 
-use crate::{Grid, ScalarData, VolumeError, VolumeInfo};
+use crate::{Grid, Placement, ScalarData, VolumeError, VolumeInfo};
 use brewster_math::Vec3;
 use flate2::read::{MultiGzDecoder, ZlibDecoder};
 use std::fs::File;
@@ -30,6 +32,8 @@ pub enum Packing {
     Gzip,
     /// The data from the offset on is one zlib stream (MetaImage `CompressedData`).
     Zlib,
+    /// The data from the offset on is one gzip stream (NRRD data after its header).
+    GzipFrom,
 }
 
 /// Where a volume's voxels are and how to decode them: what a header says.
@@ -125,6 +129,11 @@ impl Layout {
                     .map_err(|e| VolumeError::io(p, e))?;
                 Box::new(ZlibDecoder::new(BufReader::new(f)))
             }
+            Packing::GzipFrom => {
+                f.seek(SeekFrom::Start(self.offset))
+                    .map_err(|e| VolumeError::io(p, e))?;
+                Box::new(BufReader::new(MultiGzDecoder::new(BufReader::new(f))))
+            }
             Packing::Gzip => {
                 let mut r: Box<dyn Read> =
                     Box::new(BufReader::new(MultiGzDecoder::new(BufReader::new(f))));
@@ -148,16 +157,18 @@ impl Layout {
 pub fn read_layout(l: &Layout) -> Result<Grid, VolumeError> {
     let bytes =
         read_voxels(l.reader()?, l.data_bytes(), &l.file).map_err(|e| match (e, l.packing) {
-            (VolumeError::Io { path, error }, Packing::Zlib | Packing::Gzip) => {
-                VolumeError::format(
-                    path,
-                    format!("compressed voxel data cannot be inflated: {error}"),
-                )
-            }
+            (
+                VolumeError::Io { path, error },
+                Packing::Zlib | Packing::Gzip | Packing::GzipFrom,
+            ) => VolumeError::format(
+                path,
+                format!("compressed voxel data cannot be inflated: {error}"),
+            ),
             (e, _) => e,
         })?;
     let data = decode(&bytes, l.ty, l.big_endian, l.scale);
-    Grid::new(l.info.dims, l.info.spacing, l.info.origin, data, &l.header)
+    Grid::new(l.info.dims, l.info.spacing, l.info.origin, data, &l.header)?
+        .with_direction(l.info.direction, &l.header)
 }
 
 /// Element types found in files; the ones a [`Grid`] does not store are converted to f32.
@@ -217,12 +228,15 @@ pub struct LoadOptions {
     pub raw: Option<RawSpec>,
     /// Distance between slices of a slice stack (pixel spacing comes from `spacing`).
     pub slice_spacing: Option<f32>,
-    /// Replace the file's origin (world position of voxel 0, 0, 0).
+    /// Replace the file's origin (world position of voxel 0, 0, 0, after placement).
     pub origin: Option<Vec3>,
+    /// Where the volume goes: by its header into a world frame (LPS by default), or its
+    /// index frame.
+    pub frame: Placement,
 }
 
-/// Load a volume, choosing the format by the path: `.nii`/`.nii.gz` (NIfTI-1),
-/// `.mha`/`.mhd` (MetaImage), a directory of DICOM files or of PNG/TIFF slices, or raw
+/// Load a volume, choosing the format by the path: `.nii`/`.nii.gz` (NIfTI-1 and -2),
+/// `.mha`/`.mhd` (MetaImage), `.nrrd`/`.nhdr` (NRRD), a directory of DICOM files or of PNG/TIFF slices, or raw
 /// with [`LoadOptions::raw`].
 pub fn load(path: &Path, opts: &LoadOptions) -> Result<Grid, VolumeError> {
     let name = path
@@ -239,20 +253,35 @@ pub fn load(path: &Path, opts: &LoadOptions) -> Result<Grid, VolumeError> {
         load_nifti(path)?
     } else if name.ends_with(".mha") || name.ends_with(".mhd") {
         load_metaimage(path)?
+    } else if name.ends_with(".nrrd") || name.ends_with(".nhdr") {
+        load_nrrd(path)?
     } else {
         return Err(VolumeError::Unsupported {
             path: path.to_owned(),
-            what: "unknown volume format (expected .nii, .nii.gz, .mha, .mhd, a directory \
-                   of slice images, or raw with explicit dimensions)"
+            what: "unknown volume format (expected .nii, .nii.gz, .mha, .mhd, .nrrd, .nhdr, \
+                   a directory of DICOM files or slice images, or raw with explicit dimensions)"
                 .into(),
         });
     };
-    if opts.spacing.is_some() || opts.origin.is_some() {
-        let spacing = opts.spacing.unwrap_or(grid.spacing);
-        let origin = opts.origin.unwrap_or(grid.origin);
-        grid = Grid::new(grid.dims, spacing, origin, grid.data, path)?;
+    let info = place(crate::SliceSource::info(&grid), opts);
+    if info != crate::SliceSource::info(&grid) {
+        grid = Grid::new(grid.dims, info.spacing, info.origin, grid.data, path)?
+            .with_direction(info.direction, path)?;
     }
     Ok(grid)
+}
+
+/// A volume's geometry as the options want it: placed by [`LoadOptions::frame`], then
+/// the spacing and origin overrides.
+pub(crate) fn place(lps: VolumeInfo, opts: &LoadOptions) -> VolumeInfo {
+    let mut info = opts.frame.apply(lps);
+    if let Some(s) = opts.spacing {
+        info.spacing = s;
+    }
+    if let Some(o) = opts.origin {
+        info.origin = o;
+    }
+    info
 }
 
 /// Read exactly `expected` bytes of voxel data from `r`, or report truncation.

@@ -27,11 +27,7 @@ pub fn load_raw(path: &Path, spec: &RawSpec) -> Result<Grid, VolumeError> {
 
 /// The layout a raw spec describes.
 pub fn raw_layout(path: &Path, spec: &RawSpec) -> Result<Layout, VolumeError> {
-    let info = VolumeInfo {
-        dims: spec.dims,
-        spacing: spec.spacing,
-        origin: Vec3::ZERO,
-    };
+    let info = VolumeInfo::aligned(spec.dims, spec.spacing, Vec3::ZERO);
     Layout::new(
         path,
         path,

@@ -106,20 +106,20 @@ pub fn open(
         nifti_layout(path)?
     } else if name.ends_with(".mha") || name.ends_with(".mhd") {
         metaimage_layout(path)?
+    } else if name.ends_with(".nrrd") || name.ends_with(".nhdr") {
+        super::nrrd_layout(path)?
     } else {
         // Let `load` produce the unsupported-format error.
         return Ok(Arc::new(super::load(path, opts)?) as Arc<dyn SliceSource>);
     };
     let mut layout = layout;
-    if opts.spacing.is_some() || opts.origin.is_some() {
+    let info = super::place(layout.info, opts);
+    if info != layout.info {
+        crate::frame::check_direction(info.direction, &layout.header)?;
         layout = Layout::new(
             &layout.header.clone(),
             &layout.file.clone(),
-            VolumeInfo {
-                spacing: opts.spacing.unwrap_or(layout.info.spacing),
-                origin: opts.origin.unwrap_or(layout.info.origin),
-                ..layout.info
-            },
+            info,
             layout.offset,
             layout.ty,
             layout.big_endian,
