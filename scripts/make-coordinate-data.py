@@ -189,6 +189,53 @@ def main():
     # Where ITK's slice order puts the ball (the centre of its voxels).
     expected["dicom-oblique"]["ball"] = [int(round(c.mean())) for c in np.nonzero(vals == 1000)]
 
+    # The same stack as one enhanced multi-frame file: frames in the shuffled order, each
+    # placed by its PlanePositionSequence; orientation and pixel measures shared. Its
+    # mapping is the series' (the same slices), as SimpleITK gave it above.
+    from pydicom.sequence import Sequence
+    from pydicom.dataset import Dataset
+
+    meta = FileMetaDataset()
+    meta.MediaStorageSOPClassUID = "1.2.840.10008.5.1.4.1.1.2.1"  # Enhanced CT
+    meta.MediaStorageSOPInstanceUID = generate_uid()
+    meta.TransferSyntaxUID = ExplicitVRLittleEndian
+    ds = FileDataset(None, {}, file_meta=meta, preamble=b"\0" * 128)
+    ds.SOPClassUID = meta.MediaStorageSOPClassUID
+    ds.SOPInstanceUID = meta.MediaStorageSOPInstanceUID
+    ds.Modality = "CT"
+    ds.Rows, ds.Columns = DIMS[1], DIMS[0]
+    ds.NumberOfFrames = DIMS[2]
+    ds.SamplesPerPixel = 1
+    ds.PhotometricInterpretation = "MONOCHROME2"
+    ds.BitsAllocated = 16
+    ds.BitsStored = 16
+    ds.HighBit = 15
+    ds.PixelRepresentation = 1
+    shared = Dataset()
+    orient = Dataset()
+    orient.ImageOrientationPatient = [float(x) for x in (*row_dir, *col_dir)]
+    shared.PlaneOrientationSequence = Sequence([orient])
+    measures = Dataset()
+    measures.PixelSpacing = [spacing_ij[1], spacing_ij[0]]
+    measures.SliceThickness = slice_gap
+    shared.PixelMeasuresSequence = Sequence([measures])
+    rescale = Dataset()
+    rescale.RescaleSlope = 1
+    rescale.RescaleIntercept = -1024
+    shared.PixelValueTransformationSequence = Sequence([rescale])
+    ds.SharedFunctionalGroupsSequence = Sequence([shared])
+    frames = []
+    for k in order:
+        item = Dataset()
+        plane = Dataset()
+        plane.ImagePositionPatient = [float(x) for x in origin + k * slice_gap * normal]
+        item.PlanePositionSequence = Sequence([plane])
+        frames.append(item)
+    ds.PerFrameFunctionalGroupsSequence = Sequence(frames)
+    ds.PixelData = b"".join((vol[k] + 1024).astype("<i2").tobytes() for k in order)
+    ds.save_as(os.path.join(OUT, "dicom-multiframe.dcm"), enforce_file_format=True)
+    expected["dicom-multiframe.dcm"] = dict(expected["dicom-oblique"], kind="dicom")
+
     with open(os.path.join(OUT, "expected.json"), "w") as f:
         json.dump(expected, f, indent=1)
         f.write("\n")

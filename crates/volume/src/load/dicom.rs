@@ -1,13 +1,17 @@
 //! DICOM series: a directory of single-slice DICOM files (CT, MR), parsed with the `dicom`
 //! crates, sorted by slice position along the slice normal, rescale slope/intercept
 //! applied per slice, placed by ImagePositionPatient and ImageOrientationPatient (LPS;
-//! the slice spacing from the positions). A gantry tilt is refused.
-//! Native (uncompressed) transfer syntaxes only.
+//! the slice spacing from the positions). A gantry tilt is refused. Native and compressed
+//! pixel data (RLE, JPEG baseline, extended and lossless, JPEG 2000 through
+//! `dicom-pixeldata`; JPEG-LS through `pure_jpegls`); multi-frame files (enhanced CT/MR)
+//! give one slice per frame, placed by their per-frame functional groups.
 
 use crate::{Grid, ScalarData, VolumeError};
 use brewster_math::Vec3;
+use dicom_core::Tag;
 use dicom_dictionary_std::tags;
-use dicom_object::{open_file, DefaultDicomObject};
+use dicom_object::{open_file, DefaultDicomObject, InMemDicomObject};
+use dicom_pixeldata::{ConvertOptions, ModalityLutOption, PixelDecoder};
 use std::path::{Path, PathBuf};
 
 /// One parsed slice.
@@ -55,13 +59,18 @@ pub(crate) fn dir_has_dicom(dir: &Path) -> bool {
         .unwrap_or(false)
 }
 
-/// Load every DICOM file in `dir` as one volume.
+/// Load every DICOM file in `dir` (or the one file `dir` names: a multi-frame image) as
+/// one volume.
 pub fn load_dicom_series(dir: &Path) -> Result<Grid, VolumeError> {
-    let mut files: Vec<PathBuf> = std::fs::read_dir(dir)
-        .map_err(|e| VolumeError::io(dir, e))?
-        .filter_map(|e| e.ok().map(|e| e.path()))
-        .filter(|p| p.is_file() && looks_like_dicom(p))
-        .collect();
+    let mut files: Vec<PathBuf> = if dir.is_file() {
+        vec![dir.to_owned()]
+    } else {
+        std::fs::read_dir(dir)
+            .map_err(|e| VolumeError::io(dir, e))?
+            .filter_map(|e| e.ok().map(|e| e.path()))
+            .filter(|p| p.is_file() && looks_like_dicom(p))
+            .collect()
+    };
     files.sort();
     if files.is_empty() {
         return Err(VolumeError::format(
@@ -69,10 +78,10 @@ pub fn load_dicom_series(dir: &Path) -> Result<Grid, VolumeError> {
             "no DICOM files (nor PNG/TIFF slices) in the directory",
         ));
     }
-    let mut slices = files
-        .iter()
-        .map(|p| read_slice(p))
-        .collect::<Result<Vec<_>, _>>()?;
+    let mut slices = Vec::new();
+    for p in &files {
+        slices.extend(read_slices(p)?);
+    }
     let first = &slices[0];
     let (rows, cols, normal) = (first.rows, first.cols, first.normal);
     let (row_dir, col_dir) = (first.row_dir, first.col_dir);
@@ -158,7 +167,40 @@ pub fn load_dicom_series(dir: &Path) -> Result<Grid, VolumeError> {
     .with_direction(direction, dir)
 }
 
-fn read_slice(path: &Path) -> Result<Slice, VolumeError> {
+/// JPEG-LS transfer syntaxes (lossless, near-lossless), decoded with `pure_jpegls`.
+const JPEG_LS: [&str; 2] = ["1.2.840.10008.1.2.4.80", "1.2.840.10008.1.2.4.81"];
+
+/// A float attribute of `obj` or of the first item of one of its functional-group
+/// sequences (enhanced multi-frame files keep plane and pixel attributes there).
+fn attribute(obj: &InMemDicomObject, groups: &[(Tag, Tag)], tag: Tag) -> Option<Vec<f64>> {
+    let floats = |o: &InMemDicomObject| {
+        o.element_opt(tag)
+            .ok()
+            .flatten()
+            .and_then(|e| e.value().to_multi_float64().ok())
+    };
+    for &(group, inner) in groups {
+        let item = obj
+            .element_opt(group)
+            .ok()
+            .flatten()
+            .and_then(|e| e.value().items().and_then(|i| i.first().cloned()));
+        let inner = item.and_then(|it| {
+            it.element_opt(inner)
+                .ok()
+                .flatten()
+                .and_then(|e| e.value().items().and_then(|i| i.first().cloned()))
+        });
+        if let Some(v) = inner.as_ref().and_then(floats) {
+            return Some(v);
+        }
+    }
+    floats(obj)
+}
+
+/// Every frame of one file as slices (one for a classic single-frame image, one per frame
+/// of a multi-frame file, positioned by its per-frame functional groups).
+fn read_slices(path: &Path) -> Result<Vec<Slice>, VolumeError> {
     let bad = |m: String| VolumeError::format(path, m);
     let obj: DefaultDicomObject =
         open_file(path).map_err(|e| bad(format!("cannot read DICOM: {e}")))?;
@@ -167,18 +209,6 @@ fn read_slice(path: &Path) -> Result<Slice, VolumeError> {
         .transfer_syntax()
         .trim_end_matches('\0')
         .to_owned();
-    let big = match ts.as_str() {
-        "1.2.840.10008.1.2" | "1.2.840.10008.1.2.1" => false,
-        "1.2.840.10008.1.2.2" => true,
-        other => {
-            return Err(VolumeError::Unsupported {
-                path: path.to_owned(),
-                what: format!(
-                    "compressed DICOM transfer syntax {other} (decompress the series first)"
-                ),
-            })
-        }
-    };
     let int = |tag, name: &str| -> Result<i64, VolumeError> {
         obj.element(tag)
             .map_err(|_| bad(format!("missing {name}")))?
@@ -186,17 +216,11 @@ fn read_slice(path: &Path) -> Result<Slice, VolumeError> {
             .to_int::<i64>()
             .map_err(|e| bad(format!("{name}: {e}")))
     };
-    let floats = |tag| -> Option<Vec<f64>> {
+    let opt_int = |tag| -> Option<i64> {
         obj.element_opt(tag)
             .ok()
             .flatten()
-            .and_then(|e| e.value().to_multi_float64().ok())
-    };
-    let float = |tag| -> Option<f64> {
-        obj.element_opt(tag)
-            .ok()
-            .flatten()
-            .and_then(|e| e.value().to_float64().ok())
+            .and_then(|e| e.value().to_int::<i64>().ok())
     };
     let rows = int(tags::ROWS, "Rows")?;
     let cols = int(tags::COLUMNS, "Columns")?;
@@ -204,129 +228,258 @@ fn read_slice(path: &Path) -> Result<Slice, VolumeError> {
         return Err(bad(format!("image size {cols}×{rows} is invalid")));
     }
     let bits = int(tags::BITS_ALLOCATED, "BitsAllocated")?;
-    let signed = obj
-        .element_opt(tags::PIXEL_REPRESENTATION)
-        .ok()
-        .flatten()
-        .and_then(|e| e.value().to_int::<i64>().ok())
-        .unwrap_or(0)
-        == 1;
-    let samples = obj
-        .element_opt(tags::SAMPLES_PER_PIXEL)
-        .ok()
-        .flatten()
-        .and_then(|e| e.value().to_int::<i64>().ok())
-        .unwrap_or(1);
+    let signed = opt_int(tags::PIXEL_REPRESENTATION).unwrap_or(0) == 1;
+    let samples = opt_int(tags::SAMPLES_PER_PIXEL).unwrap_or(1);
     if samples != 1 {
         return Err(VolumeError::Unsupported {
             path: path.to_owned(),
             what: format!("{samples} samples per pixel (colour DICOM)"),
         });
     }
-    let pixels = obj
-        .element(tags::PIXEL_DATA)
-        .map_err(|_| bad("missing PixelData".into()))?
-        .value()
-        .to_bytes()
-        .map_err(|e| bad(format!("PixelData: {e}")))?;
-    let n = (rows * cols) as usize;
-    let need = n * (bits as usize / 8).max(1);
     if !(bits == 8 || bits == 16) {
         return Err(VolumeError::Unsupported {
             path: path.to_owned(),
             what: format!("{bits} bits allocated per pixel"),
         });
     }
-    if pixels.len() < need {
-        return Err(VolumeError::Truncated {
-            path: path.to_owned(),
-            expected: need as u64,
-            found: pixels.len() as u64,
-        });
+    let frames = opt_int(tags::NUMBER_OF_FRAMES).unwrap_or(1).max(1) as usize;
+    if frames > 65536 {
+        return Err(bad(format!("{frames} frames")));
     }
-    let mut values: Vec<f32> = match (bits, signed) {
-        (8, false) => pixels[..n].iter().map(|&b| b as f32).collect(),
-        (8, true) => pixels[..n].iter().map(|&b| b as i8 as f32).collect(),
-        (_, s) => pixels[..2 * n]
-            .chunks_exact(2)
-            .map(|c| {
-                let a = [c[0], c[1]];
-                match (big, s) {
-                    (false, false) => u16::from_le_bytes(a) as f32,
-                    (false, true) => i16::from_le_bytes(a) as f32,
-                    (true, false) => u16::from_be_bytes(a) as f32,
-                    (true, true) => i16::from_be_bytes(a) as f32,
-                }
-            })
-            .collect(),
-    };
-    let slope = float(tags::RESCALE_SLOPE).unwrap_or(1.0) as f32;
-    let inter = float(tags::RESCALE_INTERCEPT).unwrap_or(0.0) as f32;
-    let identity = slope == 1.0 && inter == 0.0;
-    if !identity {
-        for v in &mut values {
-            *v = *v * slope + inter;
+    let n = (rows * cols) as usize;
+    let stored = if JPEG_LS.contains(&ts.as_str()) {
+        jpeg_ls_frames(&obj, frames, rows as u32, cols as u32, bits, signed, path)?
+    } else {
+        let pixels = obj
+            .element(tags::PIXEL_DATA)
+            .map_err(|_| bad("missing PixelData".into()))?;
+        if pixels.value().fragments().is_none() {
+            // Native data: check the length before a decoder trusts it.
+            let have = pixels.value().to_bytes().map(|b| b.len()).unwrap_or(0);
+            let need = n * frames * (bits as usize / 8);
+            if have < need {
+                return Err(VolumeError::Truncated {
+                    path: path.to_owned(),
+                    expected: need as u64,
+                    found: have as u64,
+                });
+            }
         }
-    }
-    // Keep integer storage where the values allow it (CT: slope 1, intercept −1024 → i16).
-    let (lo, hi) = values
-        .iter()
-        .fold((f32::INFINITY, f32::NEG_INFINITY), |(a, b), &v| {
-            (a.min(v), b.max(v))
+        let decoded = obj
+            .decode_pixel_data()
+            .map_err(|e| VolumeError::Unsupported {
+                path: path.to_owned(),
+                what: format!("pixel data of transfer syntax {ts}: {e}"),
+            })?;
+        let raw = ConvertOptions::new().with_modality_lut(ModalityLutOption::None);
+        (0..frames as u32)
+            .map(|f| {
+                decoded
+                    .to_vec_frame_with_options::<f32>(f, &raw)
+                    .map_err(|e| bad(format!("frame {f}: {e}")))
+                    .and_then(|v| {
+                        if v.len() < n {
+                            Err(bad(format!("frame {f} has {} of {n} pixels", v.len())))
+                        } else {
+                            Ok(v[..n].to_vec())
+                        }
+                    })
+            })
+            .collect::<Result<Vec<_>, _>>()?
+    };
+
+    let per_frame = obj
+        .element_opt(tags::PER_FRAME_FUNCTIONAL_GROUPS_SEQUENCE)
+        .ok()
+        .flatten()
+        .and_then(|e| e.value().items().map(|i| i.to_vec()))
+        .unwrap_or_default();
+    let shared = obj
+        .element_opt(tags::SHARED_FUNCTIONAL_GROUPS_SEQUENCE)
+        .ok()
+        .flatten()
+        .and_then(|e| e.value().items().and_then(|i| i.first().cloned()));
+    // An attribute of frame `f`: its own functional group, the shared one, or the top level.
+    let frame_attr = |f: usize, group: Tag, tag: Tag| -> Option<Vec<f64>> {
+        let from = |item: &InMemDicomObject| {
+            item.element_opt(group)
+                .ok()
+                .flatten()
+                .and_then(|e| e.value().items().and_then(|i| i.first().cloned()))
+                .and_then(|g| {
+                    g.element_opt(tag)
+                        .ok()
+                        .flatten()
+                        .and_then(|e| e.value().to_multi_float64().ok())
+                })
+        };
+        per_frame
+            .get(f)
+            .and_then(from)
+            .or_else(|| shared.as_ref().and_then(from))
+            .or_else(|| attribute(&obj, &[], tag))
+    };
+
+    let mut out = Vec::with_capacity(frames);
+    for (f, mut values) in stored.into_iter().enumerate() {
+        let rescale = |tag| frame_attr(f, tags::PIXEL_VALUE_TRANSFORMATION_SEQUENCE, tag);
+        let slope = rescale(tags::RESCALE_SLOPE)
+            .and_then(|v| v.first().copied())
+            .unwrap_or(1.0) as f32;
+        let inter = rescale(tags::RESCALE_INTERCEPT)
+            .and_then(|v| v.first().copied())
+            .unwrap_or(0.0) as f32;
+        let identity = slope == 1.0 && inter == 0.0;
+        if !identity {
+            for v in &mut values {
+                *v = *v * slope + inter;
+            }
+        }
+        // Keep integer storage where the values allow it (CT: slope 1, intercept −1024 → i16).
+        let (lo, hi) = values
+            .iter()
+            .fold((f32::INFINITY, f32::NEG_INFINITY), |(a, b), &v| {
+                (a.min(v), b.max(v))
+            });
+        let whole = slope.fract() == 0.0 && inter.fract() == 0.0;
+        let integer = if !whole {
+            None
+        } else if bits == 8 && !signed && identity {
+            Some(Storage::U8)
+        } else if lo >= -32768.0 && hi <= 32767.0 {
+            Some(Storage::I16)
+        } else if lo >= 0.0 && hi <= 65535.0 {
+            Some(Storage::U16)
+        } else {
+            None
+        };
+        let pos = frame_attr(
+            f,
+            tags::PLANE_POSITION_SEQUENCE,
+            tags::IMAGE_POSITION_PATIENT,
+        )
+        .filter(|v| v.len() == 3);
+        let ori = frame_attr(
+            f,
+            tags::PLANE_ORIENTATION_SEQUENCE,
+            tags::IMAGE_ORIENTATION_PATIENT,
+        )
+        .filter(|v| v.len() == 6);
+        let (row_dir, col_dir) = ori
+            .and_then(|o| {
+                let r = Vec3::new(o[0] as f32, o[1] as f32, o[2] as f32).try_normalize()?;
+                let c = Vec3::new(o[3] as f32, o[4] as f32, o[5] as f32).try_normalize()?;
+                Some((r, c))
+            })
+            .unwrap_or((Vec3::X, Vec3::Y));
+        let normal = row_dir.cross(col_dir).try_normalize().unwrap_or(Vec3::Z);
+        let measures = |tag| frame_attr(f, tags::PIXEL_MEASURES_SEQUENCE, tag);
+        let thickness = measures(tags::SLICE_THICKNESS)
+            .and_then(|v| v.first().copied())
+            .map(|t| t as f32)
+            .filter(|t| *t > 0.0);
+        let position = match (&pos, per_frame.is_empty() && frames > 1) {
+            (Some(v), false) => Vec3::new(v[0] as f32, v[1] as f32, v[2] as f32),
+            (first, _) => {
+                // No position of its own: the file's position (or the instance number)
+                // plus the frame's place in the stack.
+                let base = first.as_ref().map_or_else(
+                    || normal * opt_int(tags::INSTANCE_NUMBER).unwrap_or(0) as f32,
+                    |v| Vec3::new(v[0] as f32, v[1] as f32, v[2] as f32),
+                );
+                let gap = attribute(&obj, &[], tags::SPACING_BETWEEN_SLICES)
+                    .and_then(|v| v.first().copied())
+                    .map(|g| g as f32)
+                    .or(thickness)
+                    .unwrap_or(1.0);
+                base + normal * gap * f as f32
+            }
+        };
+        let sp = measures(tags::PIXEL_SPACING).filter(|v| v.len() == 2 && v[0] > 0.0 && v[1] > 0.0);
+        let spacing = sp.map_or((1.0, 1.0), |v| (v[0] as f32, v[1] as f32));
+        let name = if frames > 1 {
+            PathBuf::from(format!("{} (frame {})", path.display(), f + 1))
+        } else {
+            path.to_owned()
+        };
+        out.push(Slice {
+            path: name,
+            position,
+            row_dir,
+            col_dir,
+            normal,
+            rows: rows as usize,
+            cols: cols as usize,
+            spacing,
+            thickness,
+            values,
+            integer,
         });
-    let whole = slope.fract() == 0.0 && inter.fract() == 0.0;
-    let integer = if !whole {
-        None
-    } else if bits == 8 && !signed && identity {
-        Some(Storage::U8)
-    } else if lo >= -32768.0 && hi <= 32767.0 {
-        Some(Storage::I16)
-    } else if lo >= 0.0 && hi <= 65535.0 {
-        Some(Storage::U16)
+    }
+    Ok(out)
+}
+
+/// The stored values of each frame of a JPEG-LS file (one fragment per frame, or the
+/// fragments of a single frame joined).
+fn jpeg_ls_frames(
+    obj: &DefaultDicomObject,
+    frames: usize,
+    rows: u32,
+    cols: u32,
+    bits: i64,
+    signed: bool,
+    path: &Path,
+) -> Result<Vec<Vec<f32>>, VolumeError> {
+    let bad = |m: String| VolumeError::format(path, m);
+    let e = obj
+        .element(tags::PIXEL_DATA)
+        .map_err(|_| bad("missing PixelData".into()))?;
+    let fragments = e
+        .value()
+        .fragments()
+        .ok_or_else(|| bad("JPEG-LS pixel data is not encapsulated".into()))?;
+    let streams: Vec<Vec<u8>> = if frames == 1 {
+        vec![fragments.concat()]
+    } else if fragments.len() == frames {
+        fragments.to_vec()
     } else {
-        None
+        return Err(VolumeError::Unsupported {
+            path: path.to_owned(),
+            what: format!(
+                "JPEG-LS with {} fragments for {frames} frames",
+                fragments.len()
+            ),
+        });
     };
-    let pos = floats(tags::IMAGE_POSITION_PATIENT).filter(|v| v.len() == 3);
-    let ori = floats(tags::IMAGE_ORIENTATION_PATIENT).filter(|v| v.len() == 6);
-    let position = pos.as_ref().map_or(Vec3::ZERO, |v| {
-        Vec3::new(v[0] as f32, v[1] as f32, v[2] as f32)
-    });
-    let (row_dir, col_dir) = ori
-        .and_then(|o| {
-            let r = Vec3::new(o[0] as f32, o[1] as f32, o[2] as f32).try_normalize()?;
-            let c = Vec3::new(o[3] as f32, o[4] as f32, o[5] as f32).try_normalize()?;
-            Some((r, c))
+    let stored_bits = obj
+        .element_opt(tags::BITS_STORED)
+        .ok()
+        .flatten()
+        .and_then(|e| e.value().to_int::<u32>().ok())
+        .unwrap_or(bits as u32)
+        .clamp(1, 16);
+    streams
+        .iter()
+        .enumerate()
+        .map(|(f, s)| {
+            let (v, w, h) = jpegls::decode(s, cols, rows)
+                .map_err(|e| bad(format!("JPEG-LS frame {f}: {e}")))?;
+            if (w, h) != (cols, rows) || v.len() < (rows * cols) as usize {
+                return Err(bad(format!(
+                    "JPEG-LS frame {f} is {w}×{h}, the header says {cols}×{rows}"
+                )));
+            }
+            // Stored bits as the pixel representation reads them (two's complement).
+            let shift = 32 - stored_bits;
+            Ok(v.iter()
+                .map(|&x| {
+                    if signed {
+                        (((x as u32) << shift) as i32 >> shift) as f32
+                    } else {
+                        x as f32
+                    }
+                })
+                .collect())
         })
-        .unwrap_or((Vec3::X, Vec3::Y));
-    let normal = row_dir.cross(col_dir).try_normalize().unwrap_or(Vec3::Z);
-    let position = if pos.is_none() {
-        // No position: fall back to the instance number.
-        let k = obj
-            .element_opt(tags::INSTANCE_NUMBER)
-            .ok()
-            .flatten()
-            .and_then(|e| e.value().to_int::<i64>().ok())
-            .unwrap_or(0);
-        normal * k as f32
-    } else {
-        position
-    };
-    let sp = floats(tags::PIXEL_SPACING).filter(|v| v.len() == 2 && v[0] > 0.0 && v[1] > 0.0);
-    let spacing = sp.map_or((1.0, 1.0), |v| (v[0] as f32, v[1] as f32));
-    let thickness = float(tags::SLICE_THICKNESS)
-        .map(|t| t as f32)
-        .filter(|t| *t > 0.0);
-    Ok(Slice {
-        path: path.to_owned(),
-        position,
-        row_dir,
-        col_dir,
-        normal,
-        rows: rows as usize,
-        cols: cols as usize,
-        spacing,
-        thickness,
-        values,
-        integer,
-    })
+        .collect()
 }

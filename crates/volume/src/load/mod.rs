@@ -245,7 +245,9 @@ pub fn load(path: &Path, opts: &LoadOptions) -> Result<Grid, VolumeError> {
         .unwrap_or_default();
     let mut grid = if let Some(spec) = &opts.raw {
         load_raw(path, spec)?
-    } else if path.is_dir() && dicom::dir_has_dicom(path) {
+    } else if (path.is_dir() && dicom::dir_has_dicom(path))
+        || (path.is_file() && dicom::looks_like_dicom(path))
+    {
         self::dicom::load_dicom_series(path)?
     } else if path.is_dir() {
         load_slices(path, opts.slice_spacing.unwrap_or(1.0))?
