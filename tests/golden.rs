@@ -147,6 +147,24 @@ fn cases() -> Vec<Case> {
             ],
         ),
         case(
+            "scan-colin27-mr-brain-left",
+            &[
+                "render",
+                "@data/mricron/ch2.nii.gz",
+                "--preset",
+                "mr-brain",
+                "--view",
+                "left",
+                "--width",
+                "72",
+                "--height",
+                "72",
+                "--png16",
+                "-o",
+                "out.png",
+            ],
+        ),
+        case(
             "scan-kmeans",
             &[
                 "render",

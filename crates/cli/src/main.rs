@@ -177,6 +177,11 @@ pub(crate) struct RenderArgs {
     /// superior up; posterior, left, right, superior, inferior).
     #[arg(long, default_value = "anterior")]
     view: brewster_scene::AnatomicalView,
+    /// For a volume file: the transfer function, after 3D Slicer's presets: auto (Otsu
+    /// thresholds of the histogram), ct-bone, ct-soft-tissue, ct-lung, ct-angio (CT in
+    /// Hounsfield units), mr-default, mr-brain (MR stretched to the 1st–99th percentile).
+    #[arg(long, default_value = "auto")]
+    preset: brewster_scene::Preset,
 }
 
 const STEREO_MODES: [&str; 13] = [
@@ -369,7 +374,11 @@ fn jobs(args: &RenderArgs) -> Result<Vec<Job>> {
     };
     let info = source.info();
     tracing::info!(file = %input.display(), dims = ?info.dims, spacing = ?info.spacing, "volume opened");
-    Ok(single(brewster_scene::auto_scene(source, args.view)?))
+    Ok(single(brewster_scene::auto_scene(
+        source,
+        args.view,
+        args.preset,
+    )?))
 }
 
 /// Parse `--frames A..B` (inclusive, 0-based) or `--frames N` against `total` frames.

@@ -1,7 +1,9 @@
 //! Scenes Brewster builds by itself: the embedded demo and the automatic scene for a bare
 //! volume file.
 
-use crate::{AnatomicalView, Light, LightKind, Material, Role, Scene, SceneObject, VolumeLayer};
+use crate::{
+    AnatomicalView, Light, LightKind, Material, Preset, Role, Scene, SceneObject, VolumeLayer,
+};
 use brewster_geometry::{Mesh, Sphere};
 use brewster_math::{CameraDesc, Vec3};
 use brewster_volume::{
@@ -119,13 +121,38 @@ pub fn demo_with(grid: Arc<Grid>) -> Scene {
 
 /// A scene for a bare volume file: three-class Otsu thresholds on the histogram give a
 /// semi-transparent "tissue" and a denser "dense" material; a camera on the `view` side
-/// framing the volume's world box (LPS); a headlight.
+/// framing the volume's world box (LPS); a headlight. A `preset` other than
+/// [`Preset::Auto`] replaces the two materials by its transfer function.
 pub fn auto_scene(
     source: Arc<dyn SliceSource>,
     view: AnatomicalView,
+    preset: Preset,
 ) -> Result<Scene, VolumeError> {
     let info = source.info();
     let world_box = info.world_bounds();
+    let mut s = Scene::default();
+    let classification = classify_by_preset(source.as_ref(), preset, &mut s.materials)?;
+    s.volume = Some(VolumeLayer {
+        labels: None,
+        classification,
+        interpolation: Interpolation::Trilinear,
+        source,
+    });
+    s.camera = view.camera(&world_box, WorldFrame::Lps, 30.0);
+    s.lights.push(Light::headlight());
+    Ok(s)
+}
+
+/// A volume's classification by `preset`, from its value histogram: the preset's
+/// transfer function (MR presets stretched to the 1st–99th percentile), or for
+/// [`Preset::Auto`] three-class Otsu thresholds giving a translucent "tissue" and a
+/// denser "dense" material. New materials go into `materials`.
+pub fn classify_by_preset(
+    source: &dyn SliceSource,
+    preset: Preset,
+    materials: &mut crate::MaterialDb,
+) -> Result<Classification, VolumeError> {
+    let info = source.info();
     let mut slice = Vec::with_capacity(info.slice_len());
     let (mut lo, mut hi) = (f32::INFINITY, f32::NEG_INFINITY);
     for k in 0..info.dims[2] {
@@ -153,34 +180,33 @@ pub fn auto_scene(
             hist[(((v - lo) * scale) as usize).min(bins - 1)] += 1;
         }
     }
-    let (t1, t2) = classify::otsu3(&hist, lo, hi + (hi - lo) / bins as f32);
-    let mut s = Scene::default();
     let spacing = info.spacing.min_element();
-    let mut tissue = Material::new("tissue", Vec3::new(0.9, 0.72, 0.6), 0.08);
-    tissue.unit_distance = spacing;
-    let tissue = s.materials.add(tissue);
-    let mut dense = Material::new("dense", Vec3::new(1.0, 0.96, 0.9), 0.6);
-    dense.unit_distance = spacing;
-    dense.specular = 0.3;
-    let dense = s.materials.add(dense);
-    s.volume = Some(VolumeLayer {
-        labels: None,
-        classification: Classification::ranges(&[
-            Range {
-                from: t1,
-                to: t2,
-                material: tissue,
-            },
-            Range {
-                from: t2,
-                to: f32::INFINITY,
-                material: dense,
-            },
-        ]),
-        interpolation: Interpolation::Trilinear,
-        source,
-    });
-    s.camera = view.camera(&world_box, WorldFrame::Lps, 30.0);
-    s.lights.push(Light::headlight());
-    Ok(s)
+    let top = hi + (hi - lo) / bins as f32;
+    let p = crate::presets::percentiles(&hist, lo, top, &[0.01, 0.99]);
+    let classification = match preset.classification(materials, spacing, (p[0], p[1])) {
+        Some(c) => c,
+        None => {
+            let (t1, t2) = classify::otsu3(&hist, lo, top);
+            let mut tissue = Material::new("tissue", Vec3::new(0.9, 0.72, 0.6), 0.08);
+            tissue.unit_distance = spacing;
+            let tissue = materials.add(tissue);
+            let mut dense = Material::new("dense", Vec3::new(1.0, 0.96, 0.9), 0.6);
+            dense.unit_distance = spacing;
+            dense.specular = 0.3;
+            let dense = materials.add(dense);
+            Classification::ranges(&[
+                Range {
+                    from: t1,
+                    to: t2,
+                    material: tissue,
+                },
+                Range {
+                    from: t2,
+                    to: f32::INFINITY,
+                    material: dense,
+                },
+            ])
+        }
+    };
+    Ok(classification)
 }

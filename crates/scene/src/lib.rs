@@ -7,11 +7,13 @@
 mod anatomy;
 mod demo;
 mod material;
+mod presets;
 mod quality;
 
 pub use anatomy::AnatomicalView;
-pub use demo::{auto_scene, demo, demo_with};
+pub use demo::{auto_scene, classify_by_preset, demo, demo_with};
 pub use material::{Material, MaterialDb, Shading};
+pub use presets::{percentiles, Preset};
 pub use quality::{
     Antialias, BoundaryEmphasis, DepthCue, Gradient, Interleave, Logo, Picture, ShadowMethod,
     ShadowSettings, Texture,

@@ -615,6 +615,24 @@ fn register_scene(e: &mut Engine, st: &Shared) {
         st.classify(v, Classification::transfer(tf, id), "transfer")
     });
 
+    // preset(volume, name): a transfer function after 3D Slicer's presets.
+    let s = st.clone();
+    e.register_fn("preset", move |v: Vol, name: &str| -> Result<(), Fail> {
+        let preset = name
+            .parse::<brewster_scene::Preset>()
+            .map_err(|e| fail(format!("preset: {e}")))?;
+        let mut st = s.borrow_mut();
+        let source = st
+            .volumes
+            .get(v.0)
+            .cloned()
+            .ok_or_else(|| fail("preset: unknown volume"))?;
+        let c =
+            brewster_scene::classify_by_preset(source.as_ref(), preset, &mut st.scene.materials)
+                .map_err(|e| fail(e.to_string()))?;
+        st.classify(v, c, "preset")
+    });
+
     // clip_plane(point, normal): keep the half-space the normal points into, for volume
     // and geometry alike.
     let s = st.clone();

@@ -374,3 +374,71 @@ fn transfer_functions_clip_planes_origins_and_quality_settings() {
         assert!(e.message.contains(want), "{src}: {e}");
     }
 }
+
+fn coords(name: &str) -> String {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../volume/tests/data/coords")
+        .join(name)
+        .to_string_lossy()
+        .into_owned()
+}
+
+#[test]
+fn volumes_and_meshes_are_placed_in_the_scenes_world_frame() {
+    use brewster_scene::SliceSource;
+    let f = coords("nifti1-qform.nii");
+    let place = |world: &str, frame: &str| {
+        let p = ok(&format!(
+            r#"set("world", "{world}"); let v = load_volume("{f}"{frame}); preset(v, "mr-default"); render("a");"#
+        ));
+        p.frames[0].scene.volume.as_ref().unwrap().source.info()
+    };
+    let (lps, ras, index) = (
+        place("lps", ""),
+        place("ras", ""),
+        place("lps", r#", #{ frame: "index" }"#),
+    );
+    assert_eq!(ras.origin, lps.origin * Vec3::new(-1.0, -1.0, 1.0));
+    assert_eq!(index.origin, Vec3::ZERO);
+    assert_eq!(index.direction, brewster_math::Mat3::IDENTITY);
+    // A mesh file in RAS lands mirrored in x and y in an LPS scene.
+    let mesh = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../scenes/assets/screw.obj");
+    let bounds = |frame: &str| {
+        let p = ok(&format!(
+            r#"material("m", #{{}}); load_mesh("{}", "m", #{{ frame: "{frame}" }}); render("a");"#,
+            mesh.display()
+        ));
+        p.frames[0].scene.objects[0].object.bounds()
+    };
+    let (a, b) = (bounds("lps"), bounds("ras"));
+    assert!((a.min.x + b.max.x).abs() < 1e-4 && (a.min.y + b.max.y).abs() < 1e-4);
+    assert_eq!(a.min.z, b.min.z);
+}
+
+#[test]
+fn frames_and_presets_refuse_unknown_names_and_late_world_changes() {
+    let f = coords("nifti1-qform.nii");
+    for (src, says) in [
+        (
+            format!(r#"let v = load_volume("{f}"); set("world", "ras");"#),
+            "before the first load_volume",
+        ),
+        (
+            format!(r#"let v = load_volume("{f}", #{{ frame: "voxel" }});"#),
+            "\"index\"",
+        ),
+        (
+            format!(r#"let v = load_volume("{f}"); preset(v, "bone");"#),
+            "ct-bone, ct-soft-tissue",
+        ),
+        (r#"set("world", "xyz");"#.to_string(), "lps, ras"),
+        (
+            r#"material("m", #{}); load_mesh("x.obj", "m", #{ frame: "abc" });"#.to_string(),
+            "lps, ras",
+        ),
+    ] {
+        let e = run(&src).unwrap_err().to_string();
+        assert!(e.contains(says), "{src}: {e}");
+        assert!(e.starts_with("test.rhai:1:"), "{e}");
+    }
+}
