@@ -385,7 +385,6 @@ fn coords(name: &str) -> String {
 
 #[test]
 fn volumes_and_meshes_are_placed_in_the_scenes_world_frame() {
-    use brewster_scene::SliceSource;
     let f = coords("nifti1-qform.nii");
     let place = |world: &str, frame: &str| {
         let p = ok(&format!(
