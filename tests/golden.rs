@@ -126,6 +126,7 @@ fn cases() -> Vec<Case> {
         scene("scene-orbit", "scenes/orbit.rhai", &orbit_frames),
         scene("scene-head", "scenes/head.rhai", &small),
         scene("scene-bench-head", "scenes/bench-head.rhai", &small),
+        scene("scene-mni", "scenes/mni.rhai", &small),
         // Feature scenes of this folder.
         scene("geometry", "tests/golden/scenes/geometry.rhai", &[]),
         scene("effects", "tests/golden/scenes/effects.rhai", &[]),
