@@ -84,6 +84,24 @@ fn scene(name: &'static str, script: &str, extra: &[&str]) -> Case {
     case(name, &a)
 }
 
+/// A real scan through `command` (`render` or `cluster`) at 72², 16-bit.
+fn scan(name: &'static str, command: &str, file: &str, extra: &[&str]) -> Case {
+    let file = format!("@{file}");
+    let mut a = vec![
+        command,
+        file.as_str(),
+        "--width",
+        "72",
+        "--height",
+        "72",
+        "--png16",
+        "-o",
+        "out.png",
+    ];
+    a.extend_from_slice(extra);
+    case(name, &a)
+}
+
 fn cases() -> Vec<Case> {
     let small = ["--width", "80", "--height", "80"];
     let orbit_frames = ["--frames", "0..2", "--width", "64", "--height", "64"];
@@ -133,91 +151,36 @@ fn cases() -> Vec<Case> {
         scene("transfer", "tests/golden/scenes/transfer.rhai", &[]),
         scene("interleave", "tests/golden/scenes/interleave.rhai", &[]),
         // Real scans with the automatic materials, one of them streamed from its file.
-        case(
-            "scan-colin27",
-            &[
-                "render",
-                "@data/mricron/ch2.nii.gz",
-                "--width",
-                "72",
-                "--height",
-                "72",
-                "--png16",
-                "-o",
-                "out.png",
-            ],
-        ),
-        case(
+        scan("scan-colin27", "render", "data/mricron/ch2.nii.gz", &[]),
+        scan(
             "scan-colin27-mr-brain-left",
-            &[
-                "render",
-                "@data/mricron/ch2.nii.gz",
-                "--preset",
-                "mr-brain",
-                "--view",
-                "left",
-                "--width",
-                "72",
-                "--height",
-                "72",
-                "--png16",
-                "-o",
-                "out.png",
-            ],
+            "render",
+            "data/mricron/ch2.nii.gz",
+            &["--preset", "mr-brain", "--view", "left"],
         ),
-        case(
+        scan(
             "scan-kmeans",
-            &[
-                "render",
-                "@data/itk/KmeansTest_T1UCharRaw.nii.gz",
-                "--width",
-                "72",
-                "--height",
-                "72",
-                "--png16",
-                "-o",
-                "out.png",
-            ],
+            "render",
+            "data/itk/KmeansTest_T1UCharRaw.nii.gz",
+            &[],
         ),
         same(
-            case(
+            scan(
                 "scan-kmeans-streamed",
-                &[
-                    "render",
-                    "@data/itk/KmeansTest_T1UCharRaw.nii.gz",
-                    "--width",
-                    "72",
-                    "--height",
-                    "72",
-                    "--png16",
-                    "-o",
-                    "out.png",
-                    "--memory-mb",
-                    "1",
-                ],
+                "render",
+                "data/itk/KmeansTest_T1UCharRaw.nii.gz",
+                &["--memory-mb", "1"],
             ),
             "scan-kmeans",
         ),
         // The farm: two slave processes write the stand-alone frames' bits (an oblique
         // scan too: the slaves trace in its grid frame as the stand-alone render does).
         same(
-            case(
+            scan(
                 "farm-scan-kmeans",
-                &[
-                    "cluster",
-                    "--slaves",
-                    "2",
-                    "--slave-threads",
-                    "1",
-                    "@data/itk/KmeansTest_T1UCharRaw.nii.gz",
-                    "--width",
-                    "72",
-                    "--height",
-                    "72",
-                    "--png16",
-                    "-o",
-                    "out.png",
-                ],
+                "cluster",
+                "data/itk/KmeansTest_T1UCharRaw.nii.gz",
+                &["--slaves", "2", "--slave-threads", "1"],
             ),
             "scan-kmeans",
         ),

@@ -2,6 +2,8 @@
 //! turns inputs into a scene, runs the renderer and writes files; every error leaves as
 //! one line on stderr with a non-zero exit code.
 
+#![forbid(unsafe_code)]
+
 mod config;
 mod farm;
 mod info;
@@ -14,7 +16,7 @@ use brewster_output::{
     VideoFrame,
 };
 use brewster_render::{Frame, FrameStats, Renderer, ScanOptions, StageState};
-use brewster_scene::{Encoding, Interpolation, Scene, SliceSource, StereoDesc};
+use brewster_scene::{Encoding, Interpolation, Scene, SliceSource, StereoDesc, StereoMode};
 use brewster_stereo::autostereo::{self, Pattern};
 use brewster_stereo::display::{self, Glasses, Picture};
 use brewster_stereo::{Field, Limit, StartCondition, StereoSystem};
@@ -94,12 +96,12 @@ pub(crate) struct RenderArgs {
     step: Option<f32>,
     /// Reconstruction between voxels: "trilinear" (scalar, then classify), "nearest" or
     /// "cubic" (B-spline).
-    #[arg(long, value_parser = ["trilinear", "nearest", "cubic"])]
-    interpolation: Option<String>,
+    #[arg(long)]
+    interpolation: Option<Interpolation>,
     /// Shading gradients: "central" differences, "sobel", or "cubic" (the B-spline's
     /// derivative).
-    #[arg(long, value_parser = ["central", "sobel", "cubic"])]
-    gradient: Option<String>,
+    #[arg(long)]
+    gradient: Option<brewster_scene::Gradient>,
     /// Anti-aliasing: none, jittered:N (stratified, N rays), adaptive:THRESHOLD[:LEVELS],
     /// subsample:N (N×N grid). Deterministic: the image does not depend on tiling.
     #[arg(long, value_name = "METHOD", value_parser = parse_antialias)]
@@ -119,8 +121,8 @@ pub(crate) struct RenderArgs {
     /// Stereo output: separate, frame-sequential, anaglyph-gray (red/cyan), anaglyph-gray-rg,
     /// anaglyph-color, anaglyph-dubois, wide-eyed, cross-eyed, side-by-side, top-bottom,
     /// autostereogram, autostereogram-texture, mpo.
-    #[arg(long, value_parser = STEREO_MODES)]
-    stereo: Option<String>,
+    #[arg(long)]
+    stereo: Option<StereoMode>,
     /// Stereo: distance between the eyes (any unit, the same for all stereo lengths).
     #[arg(long, default_value_t = 6.4)]
     eye_distance: f32,
@@ -183,22 +185,6 @@ pub(crate) struct RenderArgs {
     #[arg(long, default_value = "auto")]
     preset: brewster_scene::Preset,
 }
-
-const STEREO_MODES: [&str; 13] = [
-    "separate",
-    "frame-sequential",
-    "autostereogram",
-    "autostereogram-texture",
-    "mpo",
-    "anaglyph-gray",
-    "anaglyph-gray-rg",
-    "anaglyph-color",
-    "anaglyph-dubois",
-    "wide-eyed",
-    "cross-eyed",
-    "side-by-side",
-    "top-bottom",
-];
 
 /// Parse "X,Y,Z" into three values of `T`.
 fn parse_triple<T: std::str::FromStr + Copy>(s: &str, what: &str) -> Result<[T; 3], String> {
@@ -418,19 +404,11 @@ fn apply_overrides(args: &RenderArgs, scene: &mut Scene) {
     if args.linear {
         scene.settings.encoding = Encoding::Linear;
     }
-    if let (Some(i), Some(v)) = (&args.interpolation, scene.volume.as_mut()) {
-        v.interpolation = match i.as_str() {
-            "nearest" => Interpolation::Nearest,
-            "cubic" => Interpolation::Cubic,
-            _ => Interpolation::Trilinear,
-        };
+    if let (Some(i), Some(v)) = (args.interpolation, scene.volume.as_mut()) {
+        v.interpolation = i;
     }
-    if let Some(g) = &args.gradient {
-        scene.settings.gradient = match g.as_str() {
-            "sobel" => brewster_scene::Gradient::Sobel,
-            "cubic" => brewster_scene::Gradient::Cubic,
-            _ => brewster_scene::Gradient::Central,
-        };
+    if let Some(g) = args.gradient {
+        scene.settings.gradient = g;
     }
     if let Some(a) = args.antialias {
         scene.settings.antialias = a;
@@ -638,7 +616,7 @@ enum Plan {
     Pair {
         system: StereoSystem,
         start: Option<StartCondition>,
-        mode: String,
+        mode: StereoMode,
     },
 }
 
@@ -660,19 +638,12 @@ impl Plan {
                 "|object distance| exceeds viewing distance / 3 (eq. 10): the fields may not fuse"
             );
         }
-        if !STEREO_MODES.contains(&st.mode.as_str()) {
-            bail!(
-                "unknown stereo mode {:?} (known: {})",
-                st.mode,
-                STEREO_MODES.join(", ")
-            );
-        }
-        Ok(match st.mode.as_str() {
-            "autostereogram" => Plan::Auto {
+        Ok(match st.mode {
+            StereoMode::Autostereogram => Plan::Auto {
                 system,
                 pattern: Pattern::RandomDot,
             },
-            "autostereogram-texture" => Plan::Auto {
+            StereoMode::AutostereogramTexture => Plan::Auto {
                 system,
                 pattern: Pattern::Texture,
             },
@@ -685,7 +656,7 @@ impl Plan {
                         fov_deg,
                         readjust,
                     }),
-                mode: mode.to_owned(),
+                mode,
             },
         })
     }
@@ -796,7 +767,7 @@ pub(crate) fn run(args: &RenderArgs, fields: &mut dyn Fields, mode: &RunMode) ->
                 viewing_distance: args.viewing_distance,
                 screen_width: args.screen_width,
                 object_distance: args.object_distance,
-                mode: mode.clone(),
+                mode: *mode,
                 start: None,
             }),
             (None, s) => s.clone(),
@@ -930,20 +901,20 @@ fn write_frame(
                 fields.push(pic(f));
             }
             let (l, r) = (&fields[0], &fields[1]);
-            let shown = match mode.as_str() {
-                "separate" | "frame-sequential" => {
+            let shown = match *mode {
+                StereoMode::Separate | StereoMode::FrameSequential => {
                     for (p, suffix) in [(l, "left"), (r, "right")] {
                         let file = sibling(out, suffix);
                         write_png_rgb(&file, p.width, p.height, &p.color, enc, depth)?;
                         files.push(file);
                     }
-                    if mode == "separate" {
+                    if *mode == StereoMode::Separate {
                         vec![l.clone()]
                     } else {
                         vec![l.clone(), r.clone()]
                     }
                 }
-                "mpo" => {
+                StereoMode::Mpo => {
                     let f = |p: &Picture| video_frame(p, enc);
                     let file = out.with_extension("mpo");
                     write_mpo(&file, &f(l), &f(r), 92)?;
@@ -952,14 +923,23 @@ fn write_frame(
                 }
                 m => {
                     let c = match m {
-                        "anaglyph-gray" => display::anaglyph_gray(l, r, Glasses::RedCyan),
-                        "anaglyph-gray-rg" => display::anaglyph_gray(l, r, Glasses::RedGreen),
-                        "anaglyph-color" => display::anaglyph_color(l, r),
-                        "anaglyph-dubois" => display::anaglyph_dubois(l, r),
-                        "wide-eyed" => display::wide_eyed(l, r, args.gap),
-                        "cross-eyed" => display::cross_eyed(l, r, args.gap),
-                        "side-by-side" => display::side_by_side(l, r),
-                        _ => display::top_bottom(l, r),
+                        StereoMode::AnaglyphGray => display::anaglyph_gray(l, r, Glasses::RedCyan),
+                        StereoMode::AnaglyphGrayRg => {
+                            display::anaglyph_gray(l, r, Glasses::RedGreen)
+                        }
+                        StereoMode::AnaglyphColor => display::anaglyph_color(l, r),
+                        StereoMode::AnaglyphDubois => display::anaglyph_dubois(l, r),
+                        StereoMode::WideEyed => display::wide_eyed(l, r, args.gap),
+                        StereoMode::CrossEyed => display::cross_eyed(l, r, args.gap),
+                        StereoMode::SideBySide => display::side_by_side(l, r),
+                        StereoMode::TopBottom => display::top_bottom(l, r),
+                        StereoMode::Separate
+                        | StereoMode::FrameSequential
+                        | StereoMode::Mpo
+                        | StereoMode::Autostereogram
+                        | StereoMode::AutostereogramTexture => {
+                            unreachable!("{m} is not a combined picture (handled above)")
+                        }
                     };
                     write_png_rgb(out, c.width, c.height, &c.color, enc, depth)?;
                     files.push(out.clone());

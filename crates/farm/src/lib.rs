@@ -10,6 +10,8 @@
 //! - `partition.rs`: the load equaliser as pure functions, and its simulation.
 //! - `registry.rs` / `shipped.rs`: the two ends of shipping.
 
+#![forbid(unsafe_code)]
+
 pub mod master;
 pub mod partition;
 mod registry;

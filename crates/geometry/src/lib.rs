@@ -7,6 +7,8 @@
 //! implement it; a new class is a new type implementing [`Object`], nothing else changes.
 //! Objects know no materials: the scene pairs each object with one.
 
+#![forbid(unsafe_code)]
+
 mod csg;
 mod load;
 mod mesh;

@@ -14,6 +14,7 @@ pub mod camera;
 mod exp;
 pub mod hash;
 mod isometry;
+mod names;
 mod ray;
 
 pub use camera::{CameraDesc, View};

@@ -7,6 +7,8 @@
 //! a copyleft licence (dssim) or compute a variant (per-channel hybrids, box windows)
 //! whose figures cannot be compared with the usual reference implementations.
 
+#![forbid(unsafe_code)]
+
 /// An RGB image with channels in `[0, 1]` (display-encoded), row by row.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Rgb {

@@ -3,6 +3,8 @@
 //! under the final name. Colour is linear inside Brewster and sRGB-encoded here (unless
 //! the scene asks for linear output).
 
+#![forbid(unsafe_code)]
+
 use brewster_math::Vec3;
 use brewster_render::Frame;
 use brewster_scene::Encoding;

@@ -15,6 +15,8 @@
 //! browser asks, and a browser that is slow (or gone) only ever sees the latest version:
 //! updates are coalesced, never queued.
 
+#![forbid(unsafe_code)]
+
 use axum::extract::State;
 use axum::http::{header, StatusCode};
 use axum::response::sse::{Event, KeepAlive, Sse};

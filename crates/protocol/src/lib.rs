@@ -4,6 +4,8 @@
 //! challenge–response in both directions ([`handshake`]); TLS when a peer is off
 //! loopback ([`tls`]). Decoding never allocates more than the frame it decodes.
 
+#![forbid(unsafe_code)]
+
 mod conn;
 pub mod handshake;
 pub mod rows;

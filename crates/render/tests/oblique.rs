@@ -115,6 +115,13 @@ fn ball_grid(direction: Mat3, spacing: Vec3, origin: Vec3, c: Vec3, r: f32) -> G
     .unwrap()
 }
 
+/// The world position of the middle of [`ball_grid`]'s grid.
+fn middle(direction: Mat3, spacing: Vec3, origin: Vec3) -> Vec3 {
+    let mut info = brewster_volume::VolumeInfo::aligned([36; 3], spacing, origin);
+    info.direction = direction;
+    info.index_to_world(Vec3::splat(17.5))
+}
+
 #[test]
 fn an_oblique_ball_of_voxels_coincides_with_a_sphere_at_its_world_point() {
     let spacing = Vec3::new(1.1, 0.9, 1.4);
@@ -126,14 +133,7 @@ fn an_oblique_ball_of_voxels_coincides_with_a_sphere_at_its_world_point() {
         ("turned", turned),
         ("mirrored", mirrored),
     ] {
-        // The ball in the grid's middle, in world coordinates.
-        let mid = brewster_volume::VolumeInfo {
-            dims: [36; 3],
-            spacing,
-            origin,
-            direction,
-        }
-        .index_to_world(Vec3::splat(17.5));
+        let mid = middle(direction, spacing, origin);
         let r = 9.0;
         let grid = ball_grid(direction, spacing, origin, mid, r);
         let from = mid + Vec3::new(-70.0, -160.0, 55.0);
@@ -185,13 +185,7 @@ fn a_directional_light_lights_the_same_side_of_a_turned_volume() {
     let spacing = Vec3::splat(1.0);
     let origin = Vec3::ZERO;
     let direction = Mat3::from_rotation_y(2.4) * Mat3::from_rotation_z(-1.1);
-    let mid = brewster_volume::VolumeInfo {
-        dims: [36; 3],
-        spacing,
-        origin,
-        direction,
-    }
-    .index_to_world(Vec3::splat(17.5));
+    let mid = middle(direction, spacing, origin);
     let grid = ball_grid(direction, spacing, origin, mid, 10.0);
     let mut s = scene(Arc::new(grid), 128.0, mid - Vec3::Y * 200.0, mid, 48);
     s.camera.up = Vec3::Z;

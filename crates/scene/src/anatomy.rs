@@ -22,25 +22,6 @@ pub enum AnatomicalView {
 }
 
 impl AnatomicalView {
-    /// Every view, in the order of [`AnatomicalView::NAMES`].
-    pub const ALL: [AnatomicalView; 6] = [
-        AnatomicalView::Anterior,
-        AnatomicalView::Posterior,
-        AnatomicalView::Left,
-        AnatomicalView::Right,
-        AnatomicalView::Superior,
-        AnatomicalView::Inferior,
-    ];
-    /// The names flags and scripts use.
-    pub const NAMES: [&'static str; 6] = [
-        "anterior",
-        "posterior",
-        "left",
-        "right",
-        "superior",
-        "inferior",
-    ];
-
     /// Unit vectors (in LPS) from the centre towards the eye, and the screen's up.
     fn lps(self) -> (Vec3, Vec3) {
         let (a, s) = (-Vec3::Y, Vec3::Z);
@@ -73,31 +54,14 @@ impl AnatomicalView {
     }
 }
 
-impl std::fmt::Display for AnatomicalView {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        let i = AnatomicalView::ALL
-            .iter()
-            .position(|v| v == self)
-            .expect("every view is listed");
-        f.write_str(AnatomicalView::NAMES[i])
-    }
-}
-
-impl std::str::FromStr for AnatomicalView {
-    type Err = String;
-    fn from_str(s: &str) -> Result<Self, String> {
-        AnatomicalView::NAMES
-            .iter()
-            .position(|n| n.eq_ignore_ascii_case(s))
-            .map(|i| AnatomicalView::ALL[i])
-            .ok_or_else(|| {
-                format!(
-                    "unknown view {s:?} (known: {})",
-                    AnatomicalView::NAMES.join(", ")
-                )
-            })
-    }
-}
+brewster_math::names!(AnatomicalView, "view", [
+    AnatomicalView::Anterior => "anterior",
+    AnatomicalView::Posterior => "posterior",
+    AnatomicalView::Left => "left",
+    AnatomicalView::Right => "right",
+    AnatomicalView::Superior => "superior",
+    AnatomicalView::Inferior => "inferior",
+]);
 
 #[cfg(test)]
 mod tests {
@@ -114,7 +78,7 @@ mod tests {
         let r = AnatomicalView::Anterior.camera(&b, WorldFrame::Ras, 30.0);
         assert!(r.from.y > 10.0, "anterior is +y in RAS");
         for n in AnatomicalView::NAMES {
-            assert_eq!(n.parse::<AnatomicalView>().unwrap().to_string(), n);
+            assert_eq!(n.parse::<AnatomicalView>().unwrap().to_string(), *n);
         }
         assert!("front"
             .parse::<AnatomicalView>()

@@ -4,6 +4,8 @@
 //! camera and the [`Settings`]. Nothing here renders; `brewster-render` consumes a
 //! [`Scene`]. The embedded demo scene is built by [`demo`].
 
+#![forbid(unsafe_code)]
+
 mod anatomy;
 mod demo;
 mod material;
@@ -192,6 +194,54 @@ impl Default for Settings {
     }
 }
 
+/// How the two fields of a stereo frame are shown (paper §5).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub enum StereoMode {
+    /// Both fields as their own files (`NAME_left.png`, `NAME_right.png`).
+    Separate,
+    /// Both fields as files, and a video showing L, R, L, R … (shutter glasses).
+    FrameSequential,
+    /// A random-dot single-image stereogram from the depth (eq. 19).
+    Autostereogram,
+    /// A textured single-image stereogram.
+    AutostereogramTexture,
+    /// A multi-picture object (`NAME.mpo`) holding both fields.
+    Mpo,
+    /// Grey anaglyph for red/cyan glasses.
+    AnaglyphGray,
+    /// Grey anaglyph for red/green glasses.
+    AnaglyphGrayRg,
+    /// Colour anaglyph: red from the left field, green and blue from the right.
+    #[default]
+    AnaglyphColor,
+    /// Dubois' least-squares colour anaglyph.
+    AnaglyphDubois,
+    /// The two fields side by side for parallel viewing.
+    WideEyed,
+    /// The two fields swapped for crossed viewing.
+    CrossEyed,
+    /// Left and right halves of one picture.
+    SideBySide,
+    /// Top and bottom halves of one picture.
+    TopBottom,
+}
+
+brewster_math::names!(StereoMode, "stereo mode", [
+    StereoMode::Separate => "separate",
+    StereoMode::FrameSequential => "frame-sequential",
+    StereoMode::Autostereogram => "autostereogram",
+    StereoMode::AutostereogramTexture => "autostereogram-texture",
+    StereoMode::Mpo => "mpo",
+    StereoMode::AnaglyphGray => "anaglyph-gray",
+    StereoMode::AnaglyphGrayRg => "anaglyph-gray-rg",
+    StereoMode::AnaglyphColor => "anaglyph-color",
+    StereoMode::AnaglyphDubois => "anaglyph-dubois",
+    StereoMode::WideEyed => "wide-eyed",
+    StereoMode::CrossEyed => "cross-eyed",
+    StereoMode::SideBySide => "side-by-side",
+    StereoMode::TopBottom => "top-bottom",
+]);
+
 /// A scene's stereo request (paper §4), as plain data: lengths in one unit of the user's
 /// choice; the screen width in pixels is the image width.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -204,8 +254,8 @@ pub struct StereoDesc {
     pub screen_width: f32,
     /// Where the look-at point sits: > 0 behind the screen, 0 in it, < 0 in front.
     pub object_distance: f32,
-    /// Display method, e.g. `"anaglyph-color"` (see `docs/scene-language.md`).
-    pub mode: String,
+    /// Display method.
+    pub mode: StereoMode,
     /// Animation start condition (eqs. 12–14): camera distance `|D0 − M0|` and field of
     /// view when `stereo` was called with `readjust`, and whether to re-adjust.
     pub start: Option<(f32, f32, bool)>,
@@ -218,7 +268,7 @@ impl Default for StereoDesc {
             viewing_distance: 76.0,
             screen_width: 40.0,
             object_distance: 0.0,
-            mode: "anaglyph-color".into(),
+            mode: StereoMode::AnaglyphColor,
             start: None,
         }
     }

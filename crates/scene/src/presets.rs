@@ -50,27 +50,6 @@ struct Table {
 }
 
 impl Preset {
-    /// Every preset, in the order of [`Preset::NAMES`].
-    pub const ALL: [Preset; 7] = [
-        Preset::Auto,
-        Preset::CtBone,
-        Preset::CtSoftTissue,
-        Preset::CtLung,
-        Preset::CtAngio,
-        Preset::MrDefault,
-        Preset::MrBrain,
-    ];
-    /// The names flags and scripts use.
-    pub const NAMES: [&'static str; 7] = [
-        "auto",
-        "ct-bone",
-        "ct-soft-tissue",
-        "ct-lung",
-        "ct-angio",
-        "mr-default",
-        "mr-brain",
-    ];
-
     fn table(self) -> Option<Table> {
         Some(match self {
             Preset::Auto => return None,
@@ -257,33 +236,17 @@ impl Preset {
         let id = materials.add(m);
         Some(Classification::transfer(tf, id))
     }
-
-    /// The preset's name.
-    pub fn name(self) -> &'static str {
-        let i = Preset::ALL
-            .iter()
-            .position(|p| *p == self)
-            .expect("every preset is listed");
-        Preset::NAMES[i]
-    }
 }
 
-impl std::fmt::Display for Preset {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.write_str(self.name())
-    }
-}
-
-impl std::str::FromStr for Preset {
-    type Err = String;
-    fn from_str(s: &str) -> Result<Self, String> {
-        Preset::NAMES
-            .iter()
-            .position(|n| n.eq_ignore_ascii_case(s))
-            .map(|i| Preset::ALL[i])
-            .ok_or_else(|| format!("unknown preset {s:?} (known: {})", Preset::NAMES.join(", ")))
-    }
-}
+brewster_math::names!(Preset, "preset", [
+    Preset::Auto => "auto",
+    Preset::CtBone => "ct-bone",
+    Preset::CtSoftTissue => "ct-soft-tissue",
+    Preset::CtLung => "ct-lung",
+    Preset::CtAngio => "ct-angio",
+    Preset::MrDefault => "mr-default",
+    Preset::MrBrain => "mr-brain",
+]);
 
 /// The values below which `fraction` of the voxels lie, for each fraction (from a
 /// histogram of `counts` over `[lo, hi)`).
@@ -330,7 +293,7 @@ mod tests {
             .classification(&mut db, 1.0, (0.0, 1.0))
             .is_none());
         for n in Preset::NAMES {
-            assert_eq!(n.parse::<Preset>().unwrap().to_string(), n);
+            assert_eq!(n.parse::<Preset>().unwrap().to_string(), *n);
         }
         assert!("bone".parse::<Preset>().unwrap_err().contains("ct-bone"));
         let p = percentiles(&[0, 10, 80, 10], 0.0, 4.0, &[0.01, 0.5, 0.99]);

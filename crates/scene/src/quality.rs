@@ -184,6 +184,12 @@ pub enum Gradient {
     Cubic,
 }
 
+brewster_math::names!(Gradient, "gradient", [
+    Gradient::Central => "central",
+    Gradient::Sobel => "sobel",
+    Gradient::Cubic => "cubic",
+]);
+
 /// Levoy's boundary emphasis: a sample's opacity is scaled by
 /// `1 − strength + strength · min(1, |∇f| / reference)`, so homogeneous interiors fade
 /// and boundaries between tissues stand out where thresholds alone cannot separate them.

@@ -7,7 +7,7 @@ use brewster_geometry::{Csg, CsgOp, Cuboid, Cylinder, Object, Polygon, Sphere, T
 use brewster_math::{Mat4, Vec3};
 use brewster_scene::{
     Classification, Encoding, Interpolation, Light, LightKind, Material, Role, Scene, SceneObject,
-    Shading, SliceSource, StereoDesc, VolumeLayer,
+    Shading, SliceSource, StereoDesc, StereoMode, VolumeLayer,
 };
 use brewster_volume::load::{self, FileType, LoadOptions, RawSpec};
 use brewster_volume::{phantom, Range};
@@ -1061,12 +1061,9 @@ fn register_scene(e: &mut Engine, st: &Shared) {
                 }
             }
             "interpolation" => {
-                let i = match string(&v, "set interpolation")?.as_str() {
-                    "trilinear" => Interpolation::Trilinear,
-                    "nearest" => Interpolation::Nearest,
-                    "cubic" => Interpolation::Cubic,
-                    o => return Err(fail(format!("set interpolation '{o}': use \"trilinear\", \"nearest\" or \"cubic\""))),
-                };
+                let i = string(&v, "set interpolation")?
+                    .parse::<Interpolation>()
+                    .map_err(|e| fail(format!("set interpolation: {e}")))?;
                 match st.scene.volume.as_mut() {
                     Some(l) => l.interpolation = i,
                     None => return Err(fail("set interpolation: classify a volume first")),
@@ -1100,7 +1097,9 @@ fn register_scene(e: &mut Engine, st: &Shared) {
             }
         }
         if let Some(m) = o.string("mode")? {
-            d.mode = m;
+            d.mode = m
+                .parse::<StereoMode>()
+                .map_err(|e| fail(format!("stereo: {e}")))?;
         }
         if let Some(r) = o.bool("readjust")? {
             // The start condition of eqs. 12–14 is the camera now.

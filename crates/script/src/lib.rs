@@ -7,6 +7,8 @@
 //!
 //! Every function and option is documented in `docs/scene-language.md`.
 
+#![forbid(unsafe_code)]
+
 mod api;
 mod opts;
 mod quality;

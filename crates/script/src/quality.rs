@@ -127,16 +127,9 @@ pub fn set(s: &mut Settings, name: &str, v: &Dynamic) -> Result<bool, Fail> {
                 .clone()
                 .into_string()
                 .map_err(|t| fail(format!("set gradient: expected a name, got {t}")))?;
-            s.gradient = match g.as_str() {
-                "central" => Gradient::Central,
-                "sobel" => Gradient::Sobel,
-                "cubic" => Gradient::Cubic,
-                o => {
-                    return Err(fail(format!(
-                        "set gradient '{o}': use \"central\", \"sobel\" or \"cubic\""
-                    )))
-                }
-            };
+            s.gradient = g
+                .parse::<Gradient>()
+                .map_err(|e| fail(format!("set gradient: {e}")))?;
         }
         "boundary" => {
             s.boundary = match map_or_off(v, "boundary")? {

@@ -230,10 +230,7 @@ fn stereo_settings_travel_with_frames() {
                   stereo(#{ eye_distance: 6.5, viewing_distance: 60, screen_width: 50, object_distance: 5, mode: "anaglyph-dubois" });
                   render("s"); stereo(false); render("m");"#);
     let st = p.frames[0].stereo.as_ref().unwrap();
-    assert_eq!(
-        (st.eye_distance, st.mode.as_str()),
-        (6.5, "anaglyph-dubois")
-    );
+    assert_eq!((st.eye_distance, st.mode.name()), (6.5, "anaglyph-dubois"));
     assert!(p.frames[1].stereo.is_none());
 }
 

@@ -7,6 +7,8 @@
 //! never toed-in. `display.rs` combines two rendered fields into the display formats.
 //! Everything here is a pure function of its inputs.
 
+#![forbid(unsafe_code)]
+
 pub mod autostereo;
 pub mod display;
 mod rig;

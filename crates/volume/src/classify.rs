@@ -38,6 +38,12 @@ pub enum Interpolation {
     Cubic,
 }
 
+brewster_math::names!(Interpolation, "interpolation", [
+    Interpolation::Trilinear => "trilinear",
+    Interpolation::Nearest => "nearest",
+    Interpolation::Cubic => "cubic",
+]);
+
 /// Scalar ranges or a label table, compiled into cells.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Classification {

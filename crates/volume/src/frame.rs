@@ -19,10 +19,9 @@ pub enum WorldFrame {
     Ras,
 }
 
-impl WorldFrame {
-    /// The names scripts and flags use.
-    pub const NAMES: [&'static str; 2] = ["lps", "ras"];
+brewster_math::names!(WorldFrame, "world frame", [WorldFrame::Lps => "lps", WorldFrame::Ras => "ras"]);
 
+impl WorldFrame {
     /// The matrix taking LPS coordinates into this frame (its own inverse).
     pub fn from_lps(self) -> Mat3 {
         match self {
@@ -44,29 +43,6 @@ impl WorldFrame {
         match self {
             WorldFrame::Lps => (['L', 'P', 'S'], ['R', 'A', 'I']),
             WorldFrame::Ras => (['R', 'A', 'S'], ['L', 'P', 'I']),
-        }
-    }
-}
-
-impl std::fmt::Display for WorldFrame {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.write_str(match self {
-            WorldFrame::Lps => "lps",
-            WorldFrame::Ras => "ras",
-        })
-    }
-}
-
-impl std::str::FromStr for WorldFrame {
-    type Err = String;
-    fn from_str(s: &str) -> Result<Self, String> {
-        match s.to_ascii_lowercase().as_str() {
-            "lps" => Ok(WorldFrame::Lps),
-            "ras" => Ok(WorldFrame::Ras),
-            _ => Err(format!(
-                "unknown world frame {s:?} (known: {})",
-                WorldFrame::NAMES.join(", ")
-            )),
         }
     }
 }

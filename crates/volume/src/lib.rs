@@ -8,6 +8,8 @@
 //! last. Loaders go in `load/`, one file per format; new classification schemes go in
 //! `classify.rs`.
 
+#![forbid(unsafe_code)]
+
 pub mod classify;
 mod error;
 pub mod frame;
