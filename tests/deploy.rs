@@ -8,19 +8,24 @@ fn root() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("../..")
 }
 
-/// Parse only: exit status and stderr of `brewster ARGS` with BREWSTER_PARSE_ONLY.
-fn parses(args: &[String]) -> Result<(), String> {
+/// `brewster --check ARGS`: the options the command line comes to (stdout), or why it
+/// is refused (stderr).
+fn checked(args: &[String]) -> Result<String, String> {
     let o = Command::new(env!("CARGO_BIN_EXE_brewster"))
+        .arg("--check")
         .args(args)
         .current_dir(root())
-        .env("BREWSTER_PARSE_ONLY", "1")
         .output()
         .expect("run brewster");
     if o.status.success() {
-        Ok(())
+        Ok(String::from_utf8_lossy(&o.stdout).into_owned())
     } else {
         Err(String::from_utf8_lossy(&o.stderr).into_owned())
     }
+}
+
+fn parses(args: &[String]) -> Result<(), String> {
+    checked(args).map(|_| ())
 }
 
 /// The JSON-style lists after `key:` in a YAML file (`command: [...]`, `args: [...]`).
@@ -121,11 +126,19 @@ fn example_configurations_parse_and_flags_override_them() {
         ("slave", "config/slave.toml"),
     ] {
         let args = vec![sub.to_owned(), "--config".into(), file.into()];
-        parses(&args).unwrap_or_else(|e| panic!("{file}: {e}"));
+        let from_file = checked(&args).unwrap_or_else(|e| panic!("{file}: {e}"));
+        assert!(
+            from_file.contains("\"/etc/brewster/token\""),
+            "{file}: the file's token_file is not in force:\n{from_file}"
+        );
         // A flag on the command line wins over the file's value.
         let mut over = args.clone();
         over.extend(["--token-file".into(), "/elsewhere".into()]);
-        parses(&over).unwrap_or_else(|e| panic!("{file} + flag: {e}"));
+        let flagged = checked(&over).unwrap_or_else(|e| panic!("{file} + flag: {e}"));
+        assert!(
+            flagged.contains("\"/elsewhere\"") && !flagged.contains("/etc/brewster/token"),
+            "{file}: the flag did not win over the file:\n{flagged}"
+        );
     }
     // A bad file names itself and the line.
     let t = tempfile::tempdir().unwrap();

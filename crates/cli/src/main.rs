@@ -35,11 +35,15 @@ use std::sync::Arc;
     about = "Hybrid volume + geometry ray caster and render farm"
 )]
 struct Cli {
+    /// Check the command line (and its --config file) and print the options it comes
+    /// to, then exit without doing anything (as `nginx -t` does for a deployment).
+    #[arg(long)]
+    check: bool,
     #[command(subcommand)]
     command: Command,
 }
 
-#[derive(Subcommand)]
+#[derive(Subcommand, Debug)]
 enum Command {
     /// Render the embedded demo, a volume file (with an automatic transfer function), or
     /// a scene.
@@ -246,8 +250,8 @@ fn main() -> ExitCode {
         }
     };
     let cli = Cli::parse_from(args);
-    // Deployment files are checked by parsing their command lines (tests/deploy.rs).
-    if std::env::var_os("BREWSTER_PARSE_ONLY").is_some() {
+    if cli.check {
+        println!("{:#?}", cli.command);
         return ExitCode::SUCCESS;
     }
     let result = match cli.command {
