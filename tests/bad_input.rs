@@ -291,31 +291,56 @@ fn meshes_that_cannot_be_read_name_themselves() {
 
 #[test]
 fn non_finite_voxels_read_as_empty_and_the_picture_stays_finite() {
+    // NaN and ±∞ voxels must read as 0: the picture is the very picture of a twin volume
+    // with zeros in their place (a 16-bit PNG could not show a NaN, so compare twins).
     let t = tempfile::tempdir().unwrap();
     let d = t.path();
-    let mut data = Vec::new();
-    for i in 0..64 {
-        let v = match i % 4 {
-            0 => f32::NAN,
-            1 => f32::INFINITY,
-            2 => f32::NEG_INFINITY,
-            _ => 100.0,
-        };
-        data.extend_from_slice(&v.to_le_bytes());
+    let volume = |non_finite: bool| {
+        let mut data = Vec::new();
+        for i in 0..64 {
+            let v = match (i % 4, non_finite) {
+                (0, true) => f32::NAN,
+                (1, true) => f32::INFINITY,
+                (2, true) => f32::NEG_INFINITY,
+                (0..=2, false) => 0.0,
+                _ => 100.0 + i as f32,
+            };
+            data.extend_from_slice(&v.to_le_bytes());
+        }
+        nifti([4, 4, 4], 16, 32, 348, [1.0; 3], &data)
+    };
+    std::fs::write(d.join("nan.nii"), volume(true)).unwrap();
+    std::fs::write(d.join("zero.nii"), volume(false)).unwrap();
+    let mut pictures = Vec::new();
+    for (input, out) in [("nan.nii", "nan.png"), ("zero.nii", "zero.png")] {
+        let o = brewster(
+            d,
+            &[
+                "render",
+                input,
+                "-o",
+                out,
+                "--width",
+                "16",
+                "--height",
+                "16",
+                "--png16",
+                "--linear",
+                "--preset",
+                "mr-default",
+            ],
+        );
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        let img = image::open(d.join(out)).unwrap().to_rgb16();
+        assert_eq!(img.dimensions(), (16, 16));
+        pictures.push(img);
     }
-    std::fs::write(
-        d.join("nan.nii"),
-        nifti([4, 4, 4], 16, 32, 348, [1.0; 3], &data),
-    )
-    .unwrap();
-    let o = brewster(
-        d,
-        &[
-            "render", "nan.nii", "-o", "out.png", "--width", "16", "--height", "16", "--png16",
-            "--linear",
-        ],
+    assert!(
+        pictures[1].pixels().any(|p| p.0 != [0, 0, 0]),
+        "the twin's picture is empty: nothing was compared"
     );
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    let img = image::open(d.join("out.png")).unwrap().to_rgb16();
-    assert_eq!(img.dimensions(), (16, 16));
+    assert!(
+        pictures[0] == pictures[1],
+        "non-finite voxels did not read as 0"
+    );
 }

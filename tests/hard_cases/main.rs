@@ -18,8 +18,39 @@ use std::sync::Arc;
 /// Objects of a case with their material ids.
 type Objects = Vec<(Arc<dyn brewster_geometry::Object>, usize)>;
 
-/// Largest colour or coverage change allowed off silhouettes.
-const TOL: f32 = 0.03;
+/// Per case, the largest colour or coverage change allowed off silhouettes when the
+/// camera moves by 1e-6 of the scene size, and at other world scales: about four times
+/// what each measured, at most 0.03 (the tolerance once shared by all) unless the
+/// measurement itself is near it (the renders are deterministic, so these are
+/// reproducible; a case's own bound catches a regression a shared one would hide).
+const BOUNDS: &[(&str, f32, f32)] = &[
+    ("outside, oblique", 1.9e-3, 1.2e-5),
+    ("camera inside the volume", 8.4e-5, 3.4e-6),
+    ("camera inside a sphere", 2.6e-4, 7.4e-6),
+    ("camera exactly on a slice plane", 3.3e-4, 8.7e-6),
+    ("view along +x", 6.3e-5, 3.9e-6),
+    ("view along −y", 5.5e-5, 5.8e-6),
+    ("view along +z", 3.0e-2, 3.0e-2),
+    ("45° view", 2.3e-4, 9.1e-6),
+    ("up parallel to the view", 8.2e-4, 3.0e-2),
+    ("single-slice volume", 3.2e-2, 3.1e-5),
+    ("1×1×N volume", 1.0e-6, 1.0e-6),
+    ("N×1×1 volume", 1.0e-6, 1.0e-6),
+    ("spacing 0.1 × 0.1 × 10", 6.3e-4, 7.0e-6),
+    ("geometry on the volume's faces", 1.0e-6, 1.0e-6),
+    ("sheet one voxel thick", 2.0e-4, 1.3e-5),
+    ("1×1 image", 2.5e-5, 1.0e-6),
+    ("4096×16 image", 1.0e-6, 1.0e-6),
+];
+
+/// The bounds of case `name`.
+fn bounds(name: &str) -> (f32, f32) {
+    let (_, n, s) = BOUNDS
+        .iter()
+        .find(|(c, _, _)| *c == name)
+        .unwrap_or_else(|| panic!("{name}: no bounds in BOUNDS"));
+    (*n, *s)
+}
 
 /// The knobs of one hard case, at world scale 1 (everything is multiplied by `scale`).
 #[derive(Clone)]
@@ -349,7 +380,7 @@ fn silhouettes(s: &Scene, reference: &Frame) -> Vec<bool> {
 
 /// Largest change off the silhouettes, and how many covered (non-background) pixels
 /// were compared.
-fn difference(edge: &[bool], reference: &Frame, other: &Frame) -> (f32, usize) {
+fn difference(edge: &[bool], reference: &Frame, other: &Frame, tol: f32) -> (f32, usize) {
     let mut worst = 0.0f32;
     let mut n = 0;
     for (p, &on_edge) in edge.iter().enumerate() {
@@ -363,7 +394,7 @@ fn difference(edge: &[bool], reference: &Frame, other: &Frame) -> (f32, usize) {
             .abs()
             .max_element()
             .max((reference.alpha[p] - other.alpha[p]).abs());
-        if d > TOL && std::env::var_os("HARD_DEBUG").is_some() {
+        if d > tol && std::env::var_os("HARD_DEBUG").is_some() {
             eprintln!(
                 "pixel ({}, {}): {:?} a {} z {} vs {:?} a {} z {}",
                 p as u32 % reference.width,
@@ -385,6 +416,7 @@ fn difference(edge: &[bool], reference: &Frame, other: &Frame) -> (f32, usize) {
 fn hard_cases_are_finite_stable_and_scale_free() {
     let mut report = Vec::new();
     for c in cases() {
+        let (nudge_bound, scale_bound) = bounds(c.name);
         let s1 = scene(&c, 1.0);
         let reference = render(&s1);
         finite(&reference, c.name);
@@ -396,20 +428,20 @@ fn hard_cases_are_finite_stable_and_scale_free() {
         moved.camera.at += nudge;
         let m = render(&moved);
         finite(&m, c.name);
-        let (d, n) = difference(&edge, &reference, &m);
+        let (d, n) = difference(&edge, &reference, &m, nudge_bound);
         assert!(
-            d <= TOL,
-            "{}: moving the camera by 1e-6 changed a pixel by {d}",
+            d <= nudge_bound,
+            "{}: moving the camera by 1e-6 changed a pixel by {d} (bound {nudge_bound})",
             c.name
         );
         let mut worst_scale = 0.0f32;
         for scale in [1e-6f32, 1e-3, 1e3, 1e6] {
             let f = render(&scene(&c, scale));
             finite(&f, c.name);
-            let (d, _) = difference(&edge, &reference, &f);
+            let (d, _) = difference(&edge, &reference, &f, scale_bound);
             assert!(
-                d <= TOL,
-                "{}: at world scale {scale:e} a pixel differs by {d}",
+                d <= scale_bound,
+                "{}: at world scale {scale:e} a pixel differs by {d} (bound {scale_bound})",
                 c.name
             );
             worst_scale = worst_scale.max(d);

@@ -2024,7 +2024,9 @@ mod tests {
     }
 
     proptest! {
-        #![proptest_config(ProptestConfig::with_cases(2048))]
+        // Eight times the default case count, scaled with PROPTEST_CASES
+        // (scripts/proptest-long.sh raises it).
+        #![proptest_config(ProptestConfig::with_cases(8 * ProptestConfig::default().cases))]
         /// Eight samples' times, positions and tests side by side are each sample's own,
         /// bit for bit, in every block's slab (the first and last are open-ended).
         #[test]
