@@ -527,8 +527,10 @@ fn scan_options(args: &RenderArgs) -> Result<ScanOptions> {
     })
 }
 
-/// A build for x86-64-v3 (`.cargo/config.toml`) on a processor without its extensions
-/// would stop at the first instruction it lacks: say so instead, before any is run.
+/// Refuse, with the reason, a processor without x86-64-v3's extensions. In a build that
+/// enables them (`.cargo/config.toml`) `is_x86_feature_detected!` is constant `true`, so
+/// the check cannot fire there (such a binary stops at the first instruction the
+/// processor lacks, README); it speaks only for builds that detect at run time.
 fn check_processor() -> Result<()> {
     #[cfg(all(target_arch = "x86_64", target_feature = "avx2"))]
     if !(std::arch::is_x86_feature_detected!("avx2")
