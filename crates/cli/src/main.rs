@@ -527,10 +527,10 @@ fn scan_options(args: &RenderArgs) -> Result<ScanOptions> {
     })
 }
 
-/// Refuse, with the reason, a processor without x86-64-v3's extensions. In a build that
-/// enables them (`.cargo/config.toml`) `is_x86_feature_detected!` is constant `true`, so
-/// the check cannot fire there (such a binary stops at the first instruction the
-/// processor lacks, README); it speaks only for builds that detect at run time.
+/// Refuse, with the reason, a processor without x86-64-v3's extensions. Compiled only
+/// into builds that enable them (`.cargo/config.toml`), where `is_x86_feature_detected!`
+/// is constant `true`: it cannot fire yet, and such a binary stops at the first
+/// instruction the processor lacks (README). It becomes real with run-time dispatch.
 fn check_processor() -> Result<()> {
     #[cfg(all(target_arch = "x86_64", target_feature = "avx2"))]
     if !(std::arch::is_x86_feature_detected!("avx2")
