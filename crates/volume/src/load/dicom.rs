@@ -170,32 +170,12 @@ pub fn load_dicom_series(dir: &Path) -> Result<Grid, VolumeError> {
 /// JPEG-LS transfer syntaxes (lossless, near-lossless), decoded with `pure_jpegls`.
 const JPEG_LS: [&str; 2] = ["1.2.840.10008.1.2.4.80", "1.2.840.10008.1.2.4.81"];
 
-/// A float attribute of `obj` or of the first item of one of its functional-group
-/// sequences (enhanced multi-frame files keep plane and pixel attributes there).
-fn attribute(obj: &InMemDicomObject, groups: &[(Tag, Tag)], tag: Tag) -> Option<Vec<f64>> {
-    let floats = |o: &InMemDicomObject| {
-        o.element_opt(tag)
-            .ok()
-            .flatten()
-            .and_then(|e| e.value().to_multi_float64().ok())
-    };
-    for &(group, inner) in groups {
-        let item = obj
-            .element_opt(group)
-            .ok()
-            .flatten()
-            .and_then(|e| e.value().items().and_then(|i| i.first().cloned()));
-        let inner = item.and_then(|it| {
-            it.element_opt(inner)
-                .ok()
-                .flatten()
-                .and_then(|e| e.value().items().and_then(|i| i.first().cloned()))
-        });
-        if let Some(v) = inner.as_ref().and_then(floats) {
-            return Some(v);
-        }
-    }
-    floats(obj)
+/// A top-level float attribute of `obj` (one number or several).
+fn floats_of(obj: &InMemDicomObject, tag: Tag) -> Option<Vec<f64>> {
+    obj.element_opt(tag)
+        .ok()
+        .flatten()
+        .and_then(|e| e.value().to_multi_float64().ok())
 }
 
 /// Every frame of one file as slices (one for a classic single-frame image, one per frame
@@ -317,7 +297,7 @@ fn read_slices(path: &Path) -> Result<Vec<Slice>, VolumeError> {
             .get(f)
             .and_then(from)
             .or_else(|| shared.as_ref().and_then(from))
-            .or_else(|| attribute(&obj, &[], tag))
+            .or_else(|| floats_of(&obj, tag))
     };
 
     let mut out = Vec::with_capacity(frames);
@@ -387,7 +367,7 @@ fn read_slices(path: &Path) -> Result<Vec<Slice>, VolumeError> {
                     || normal * opt_int(tags::INSTANCE_NUMBER).unwrap_or(0) as f32,
                     |v| Vec3::new(v[0] as f32, v[1] as f32, v[2] as f32),
                 );
-                let gap = attribute(&obj, &[], tags::SPACING_BETWEEN_SLICES)
+                let gap = floats_of(&obj, tags::SPACING_BETWEEN_SLICES)
                     .and_then(|v| v.first().copied())
                     .map(|g| g as f32)
                     .or(thickness)
