@@ -423,3 +423,45 @@ fn dicom_series_is_sorted_by_position_with_rescale_applied() {
     let e = load(dir.path(), &LoadOptions::default()).unwrap_err();
     assert!(e.to_string().contains("e.dcm"), "{e}");
 }
+
+#[test]
+fn a_sheared_sform_falls_back_to_the_qform_or_is_refused_naming_the_file() {
+    let dir = tempfile::tempdir().unwrap();
+    let put = |h: &mut Vec<u8>, at: usize, v: f32| h[at..at + 4].copy_from_slice(&v.to_le_bytes());
+    let header = |qform: bool| {
+        let mut h = nifti_header([2, 2, 2], 512, 16);
+        // A sform whose first two axes are not perpendicular (sform_code 1).
+        h[254..256].copy_from_slice(&1i16.to_le_bytes());
+        for (r, row) in [
+            [1.0f32, 0.5, 0.0, 0.0],
+            [0.0, 2.0, 0.0, 0.0],
+            [0.0, 0.0, 3.0, 0.0],
+        ]
+        .iter()
+        .enumerate()
+        {
+            for (c, v) in row.iter().enumerate() {
+                put(&mut h, 280 + 16 * r + 4 * c, *v);
+            }
+        }
+        if qform {
+            // The identity rotation, offset (5, 6, 7) in RAS.
+            h[252..254].copy_from_slice(&1i16.to_le_bytes());
+            for (i, v) in [5.0f32, 6.0, 7.0].iter().enumerate() {
+                put(&mut h, 268 + 4 * i, *v);
+            }
+        }
+        for v in 0u16..8 {
+            h.extend_from_slice(&v.to_le_bytes());
+        }
+        h
+    };
+    let with = write(dir.path(), "with-qform.nii", &header(true));
+    let g = load_nifti(&with).unwrap();
+    assert_eq!(g.spacing, Vec3::new(1.0, 2.0, 3.0));
+    assert_eq!(g.origin, Vec3::new(-5.0, -6.0, 7.0));
+    let without = write(dir.path(), "sform-only.nii", &header(false));
+    let e = load_nifti(&without).unwrap_err();
+    assert_names_file(&e, &without);
+    assert!(e.to_string().contains("not orthonormal"), "{e}");
+}

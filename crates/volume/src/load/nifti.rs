@@ -232,9 +232,10 @@ fn layout(h: &Header, gzip: bool, path: &Path) -> Result<Layout, VolumeError> {
     )
 }
 
-/// The best affine of a header (nibabel's rule), in RAS: rows of `[linear | offset]`.
-fn best_affine(h: &Header, dims: [usize; 3], path: &Path) -> [[f64; 4]; 3] {
-    if h.sform_code > 0 {
+/// The best affine of a header (nibabel's rule), in RAS: rows of `[linear | offset]`;
+/// with `skip_sform`, the one after the sform (qform, else pixdim).
+fn best_affine(h: &Header, dims: [usize; 3], path: &Path, skip_sform: bool) -> [[f64; 4]; 3] {
+    if h.sform_code > 0 && !skip_sform {
         return h.srow;
     }
     let zooms = |a: usize| {
@@ -291,9 +292,27 @@ fn best_affine(h: &Header, dims: [usize; 3], path: &Path) -> [[f64; 4]; 3] {
     })
 }
 
-/// Spacing, LPS directions and LPS origin of a header.
+/// Spacing, LPS directions and LPS origin of a header. A sheared sform cannot be traced
+/// in its grid's frame; where the header also has a qform (always rigid) that is used
+/// instead, with a warning, as ITK does.
 fn placement(h: &Header, dims: [usize; 3], path: &Path) -> Result<(Vec3, Mat3, Vec3), VolumeError> {
-    let ras = best_affine(h, dims, path);
+    match placement_of(h, dims, path, false) {
+        Err(VolumeError::Unsupported { what, .. }) if h.sform_code > 0 && h.qform_code > 0 => {
+            tracing::warn!(file = %path.display(), sform = %what,
+                "the sform is sheared: placing the volume by its qform");
+            placement_of(h, dims, path, true)
+        }
+        other => other,
+    }
+}
+
+fn placement_of(
+    h: &Header,
+    dims: [usize; 3],
+    path: &Path,
+    skip_sform: bool,
+) -> Result<(Vec3, Mat3, Vec3), VolumeError> {
+    let ras = best_affine(h, dims, path, skip_sform);
     if ras.iter().flatten().any(|v| !v.is_finite()) {
         return Err(VolumeError::format(
             path,
