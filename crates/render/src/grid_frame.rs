@@ -87,15 +87,11 @@ impl Moved {
     }
 }
 
-/// `scene` and `view` in the frame the renderer traces in (borrowed unchanged when that
-/// is the world). `moved` keeps the moved objects from frame to frame.
-pub(crate) fn in_grid_frame<'a>(
-    scene: &'a Scene,
-    view: Option<&View>,
-    moved: &mut Moved,
-) -> (Cow<'a, Scene>, Option<View>) {
+/// `scene` in the frame the renderer traces in (borrowed unchanged when that is the
+/// world). `moved` keeps the moved objects from frame to frame.
+pub(crate) fn in_grid_frame<'a>(scene: &'a Scene, moved: &mut Moved) -> Cow<'a, Scene> {
     let Some(frame) = GridFrame::of(scene) else {
-        return (Cow::Borrowed(scene), view.copied());
+        return Cow::Borrowed(scene);
     };
     moved.retain(scene);
     let objects = scene
@@ -108,10 +104,14 @@ pub(crate) fn in_grid_frame<'a>(
         })
         .collect();
     let lights = scene.lights.iter().map(|l| frame.light(l)).collect();
-    let moved_scene = Scene {
+    Cow::Owned(Scene {
         objects,
         lights,
         ..scene.clone()
-    };
-    (Cow::Owned(moved_scene), view.map(|v| frame.view(v)))
+    })
+}
+
+/// A world `view` of `scene` in the frame the renderer traces in.
+pub(crate) fn view_in_grid_frame(scene: &Scene, view: &View) -> View {
+    GridFrame::of(scene).map_or(*view, |f| f.view(view))
 }

@@ -8,7 +8,7 @@
 
 use crate::blocks::{loading_order, padded, BlockPlan, Buckets, Footprint, Resident, Window};
 use crate::bsp::{Bsp, LeafLists, CUT_ID};
-use crate::grid_frame::{in_grid_frame, Moved};
+use crate::grid_frame::{in_grid_frame, view_in_grid_frame, Moved};
 use crate::prepare::LightShadow;
 use crate::prepare::{volume_key, world_step, PreparedScene, PreparedVolume};
 use crate::sample::Packed;
@@ -197,8 +197,8 @@ impl Renderer {
         let start = Instant::now();
         let _frame = info_span!("visualization", frame = name).entered();
         check_target(scene, view, &[region])?;
-        let (scene, view) = in_grid_frame(scene, Some(view), &mut self.moved);
-        let (scene, view) = (&*scene, &view.expect("a view was given"));
+        let view = &view_in_grid_frame(scene, view);
+        let scene = &*in_grid_frame(scene, &mut self.moved);
         let (w, h) = (scene.settings.width, scene.settings.height);
         let mut stats = FrameStats::new(name, region.width(), region.height());
 
@@ -282,8 +282,7 @@ impl Renderer {
     ) -> Result<ShadowPart, RenderError> {
         let _s = info_span!("shadow_calculation", light = layout.light).entered();
         scene.validate()?;
-        let (scene, _) = in_grid_frame(scene, None, &mut self.moved);
-        let scene = &*scene;
+        let scene = &*in_grid_frame(scene, &mut self.moved);
         let res = layout.view.width;
         if !region.fits(res, res) {
             return Err(RenderError::Region {
@@ -319,7 +318,7 @@ impl Renderer {
     /// Use `maps` (light index, map: assembled by a farm's master) for frames of
     /// `scene` and of later scenes with the same shadow inputs, instead of building them.
     pub fn install_shadow_maps(&mut self, scene: &Scene, maps: &[(usize, Arc<ShadowMap>)]) {
-        let (scene, _) = in_grid_frame(scene, None, &mut self.moved);
+        let scene = in_grid_frame(scene, &mut self.moved);
         for (light, map) in maps {
             if let Some(l) = scene.lights.get(*light) {
                 let key = ShadowKey::new(&scene, l.kind);
@@ -821,8 +820,7 @@ fn shadow_hybrid(scene: &Scene) -> Aabb {
 /// The shadow maps a frame of `scene` needs (one per shadow-casting light that a map can
 /// serve), with their cameras and depth bins: what a farm splits among its slaves.
 pub fn shadow_layouts(scene: &Scene) -> Vec<ShadowLayout> {
-    let (scene, _) = in_grid_frame(scene, None, &mut Moved::default());
-    let scene = &*scene;
+    let scene = &*in_grid_frame(scene, &mut Moved::default());
     let s = &scene.settings.shadows;
     if s.method != ShadowMethod::Map {
         return Vec::new();
@@ -850,8 +848,8 @@ pub fn shadow_layouts(scene: &Scene) -> Vec<ShadowLayout> {
 /// region's view frustum, a pixel wider, clipped to the data's box), two texels wider
 /// for filtering. What a farm ships a slave of a map.
 pub fn shadow_tiles(scene: &Scene, view: &View, region: Region, layout: &ShadowLayout) -> Vec<u32> {
-    let (scene, view) = in_grid_frame(scene, Some(view), &mut Moved::default());
-    let (scene, view) = (&*scene, &view.expect("a view was given"));
+    let view = &view_in_grid_frame(scene, view);
+    let scene = &*in_grid_frame(scene, &mut Moved::default());
     let map = ShadowMap::empty(layout);
     let all = || (0..map.tiles.len() as u32).collect::<Vec<u32>>();
     let b = shadow_hybrid(scene);
@@ -996,8 +994,7 @@ pub fn shadow_region_needs(
     options: &ScanOptions,
 ) -> Result<Vec<RegionNeeds>, RenderError> {
     // The layout's camera is in the grid frame already: move only the scene.
-    let (scene, _) = in_grid_frame(scene, None, &mut Moved::default());
-    let mut light_scene = scene.into_owned();
+    let mut light_scene = in_grid_frame(scene, &mut Moved::default()).into_owned();
     let res = layout.view.width;
     light_scene.settings.width = res;
     light_scene.settings.height = res;
@@ -1769,8 +1766,13 @@ pub fn region_needs(
     options: &ScanOptions,
 ) -> Result<Vec<RegionNeeds>, RenderError> {
     check_target(scene, view, regions)?;
-    let (scene, view) = in_grid_frame(scene, Some(view), &mut Moved::default());
-    needs_in_grid_frame(&scene, &view.expect("a view was given"), regions, options)
+    let view = view_in_grid_frame(scene, view);
+    needs_in_grid_frame(
+        &in_grid_frame(scene, &mut Moved::default()),
+        &view,
+        regions,
+        options,
+    )
 }
 
 /// [`region_needs`] of a scene and view already in the frame the renderer traces in.
