@@ -117,6 +117,38 @@ fn stats_json_lists_every_stage_and_counters() {
     assert_eq!(f["stages"]["global_relocate"], "skipped");
 }
 
+/// `--stats-json` names the sample loop's kernels: the processor's choice, or the
+/// portable copy when `BREWSTER_ISA=portable` asks for it (the same image either way).
+#[test]
+fn stats_json_names_the_kernels_and_portable_gives_the_same_image() {
+    let dir = tempfile::tempdir().unwrap();
+    let run = |isa: Option<&str>, out: &str, stats: &str| {
+        let mut c = Command::new(env!("CARGO_BIN_EXE_brewster"));
+        c.args(["render", "--width", "48", "--height", "40", "-o", out])
+            .args(["--stats-json", stats])
+            .current_dir(dir.path())
+            .env_remove("BREWSTER_ISA");
+        if let Some(isa) = isa {
+            c.env("BREWSTER_ISA", isa);
+        }
+        ok(&c.output().expect("run brewster"));
+        let v: serde_json::Value =
+            serde_json::from_slice(&std::fs::read(dir.path().join(stats)).unwrap()).unwrap();
+        v["kernels"].as_str().unwrap().to_string()
+    };
+    let chosen = run(None, "a.png", "a.json");
+    assert!(
+        ["x86-64-v3", "portable"].contains(&chosen.as_str()),
+        "{chosen}"
+    );
+    assert_eq!(run(Some("portable"), "b.png", "b.json"), "portable");
+    let (a, b) = (
+        std::fs::read(dir.path().join("a.png")).unwrap(),
+        std::fs::read(dir.path().join("b.png")).unwrap(),
+    );
+    assert!(a == b, "the {chosen} and portable kernels differ");
+}
+
 #[test]
 fn a_real_scan_renders_with_the_automatic_transfer_function() {
     let dir = tempfile::tempdir().unwrap();

@@ -16,6 +16,8 @@ struct Case {
     name: &'static str,
     args: Vec<String>,
     same_as: Option<&'static str>,
+    /// Environment of the run (`BREWSTER_ISA=portable` forces the portable sample loop).
+    env: Vec<(&'static str, &'static str)>,
 }
 
 fn repo() -> PathBuf {
@@ -42,12 +44,20 @@ fn case(name: &'static str, args: &[&str]) -> Case {
         name,
         args,
         same_as: None,
+        env: Vec::new(),
     }
 }
 
 fn same(mut c: Case, as_case: &'static str) -> Case {
     c.same_as = Some(as_case);
     c
+}
+
+/// `c` on the portable sample loop, held to the images of `as_case` (which the x86-64-v3
+/// loop renders where the processor has it): the two loops give the same bits.
+fn portable(mut c: Case, as_case: &'static str) -> Case {
+    c.env.push(("BREWSTER_ISA", "portable"));
+    same(c, as_case)
 }
 
 /// The demo at a small size, 16-bit so that a change below 8 bits shows too.
@@ -138,6 +148,30 @@ fn cases() -> Vec<Case> {
         ),
         same(demo("demo-no-bsp", &["--no-bsp"]), "demo"),
         same(demo("demo-one-thread", &["--threads", "1"]), "demo"),
+        // The portable sample loop gives the x86-64-v3 loop's bits: shadows, half-
+        // precision packs blended pairwise, a label volume, streaming.
+        portable(demo("demo-portable", &[]), "demo"),
+        portable(
+            scene(
+                "scene-bench-head-portable",
+                "scenes/bench-head.rhai",
+                &small,
+            ),
+            "scene-bench-head",
+        ),
+        portable(
+            scene("scene-head-portable", "scenes/head.rhai", &small),
+            "scene-head",
+        ),
+        portable(
+            scan(
+                "scan-kmeans-streamed-portable",
+                "render",
+                "data/itk/KmeansTest_T1UCharRaw.nii.gz",
+                &["--memory-mb", "1"],
+            ),
+            "scan-kmeans",
+        ),
         // Every shipped scene.
         scene("scene-hybrid", "scenes/hybrid.rhai", &small),
         scene("scene-side", "scenes/side.rhai", &small),
@@ -323,6 +357,7 @@ fn golden_name(case: &str, file: &str, lone: bool) -> String {
 fn run(case: &Case, dir: &Path) -> Result<(), String> {
     let out = Command::new(env!("CARGO_BIN_EXE_brewster"))
         .args(&case.args)
+        .envs(case.env.iter().copied())
         .current_dir(dir)
         .output()
         .map_err(|e| format!("cannot start brewster: {e}"))?;

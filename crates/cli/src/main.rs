@@ -223,10 +223,6 @@ fn parse_dims(s: &str) -> Result<[usize; 3], String> {
 }
 
 fn main() -> ExitCode {
-    if let Err(e) = check_processor() {
-        eprintln!("brewster: {e}");
-        return ExitCode::from(2);
-    }
     tracing_subscriber::fmt()
         .with_env_filter(
             tracing_subscriber::EnvFilter::try_from_env("BREWSTER_LOG")
@@ -242,6 +238,9 @@ fn main() -> ExitCode {
             tracing_subscriber::fmt::format::FmtSpan::NONE
         })
         .init();
+    // Chosen at run time: x86-64-v3 where the processor has AVX2, FMA and F16C, the
+    // portable kernels elsewhere (the same images).
+    tracing::info!(kernels = brewster_render::isa::name(), "sample loop");
     let args = match config::expand(std::env::args_os().collect()) {
         Ok(a) => a,
         Err(e) => {
@@ -525,24 +524,6 @@ fn scan_options(args: &RenderArgs) -> Result<ScanOptions> {
         no_bsp: args.no_bsp,
         no_lean: false,
     })
-}
-
-/// Refuse, with the reason, a processor without x86-64-v3's extensions. Compiled only
-/// into builds that enable them (`.cargo/config.toml`), where `is_x86_feature_detected!`
-/// is constant `true`: it cannot fire yet, and such a binary stops at the first
-/// instruction the processor lacks (README). It becomes real with run-time dispatch.
-fn check_processor() -> Result<()> {
-    #[cfg(all(target_arch = "x86_64", target_feature = "avx2"))]
-    if !(std::arch::is_x86_feature_detected!("avx2")
-        && std::arch::is_x86_feature_detected!("fma")
-        && std::arch::is_x86_feature_detected!("f16c"))
-    {
-        bail!(
-            "this build needs an x86-64-v3 processor (AVX2, FMA, F16C); for an older one, \
-             build with RUSTFLAGS=\"-C target-cpu=x86-64\""
-        );
-    }
-    Ok(())
 }
 
 /// `--block-slices` names at least two slices.
@@ -1090,9 +1071,13 @@ fn sibling(file: &Path, suffix: &str) -> PathBuf {
     file.with_file_name(format!("{stem}_{suffix}.{ext}"))
 }
 
-/// Write the `--stats-json` document: `{"frames": [...]}`.
+/// Write the `--stats-json` document: `{"kernels": ..., "frames": [...]}`, `kernels`
+/// naming the sample loop's copy this processor runs (`x86-64-v3` or `portable`).
 fn write_stats(path: &Path, frames: &[FrameStats], farm: Option<serde_json::Value>) -> Result<()> {
-    let mut doc = serde_json::json!({ "frames": frames });
+    let mut doc = serde_json::json!({
+        "kernels": brewster_render::isa::name(),
+        "frames": frames,
+    });
     if let Some(f) = farm {
         doc["farm"] = f;
     }

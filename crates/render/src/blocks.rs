@@ -127,10 +127,6 @@ impl Slab {
 
     /// The slab's lower and upper bound (`∞` for the last block's).
     #[inline(always)]
-    #[cfg_attr(
-        not(all(target_arch = "x86_64", target_feature = "avx2")),
-        allow(dead_code)
-    )]
     pub fn bounds(self) -> (f32, f32) {
         (self.lo, self.hi)
     }

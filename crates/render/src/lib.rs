@@ -11,6 +11,7 @@
 mod blocks;
 mod bsp;
 mod grid_frame;
+pub mod isa;
 mod pipeline;
 mod prepare;
 mod sample;

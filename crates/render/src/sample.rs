@@ -67,7 +67,11 @@ impl Packed {
         // element first: a tenth of a first frame).
         if Self::halves(slices) {
             let mut half: Vec<u64> = bytemuck::zeroed_vec(n);
-            Self::fill(vol, w, (z0, z1), &mut half, to_half);
+            // SAFETY: half-precision packs are made only where the x86-64-v3 kernels run
+            // (`halves`), on a processor with F16C.
+            Self::fill(vol, w, (z0, z1), &mut half, |b, out| unsafe {
+                to_half(b, out)
+            });
             return Packed {
                 z0,
                 z1,
@@ -77,7 +81,9 @@ impl Packed {
             };
         }
         let mut voxels: Vec<Vec4> = bytemuck::zeroed_vec(n);
-        Self::fill(vol, w, (z0, z1), &mut voxels, |v| v);
+        Self::fill(vol, w, (z0, z1), &mut voxels, |b, out| {
+            out.copy_from_slice(b)
+        });
         Packed {
             z0,
             z1,
@@ -89,23 +95,29 @@ impl Packed {
 
     /// Whether half-precision floats hold a block's numbers exactly, its voxels' values
     /// being `values`: integers of at most 1024 in magnitude (so their differences are
-    /// integers of at most 2048, which half precision has all of), on a processor this
-    /// build converts half precision on (F16C).
+    /// integers of at most 2048, which half precision has all of), where the x86-64-v3
+    /// kernels run ([`crate::isa::fast`]: they read them with F16C).
     fn halves(values: &[f32]) -> bool {
-        cfg!(target_feature = "f16c")
+        crate::isa::fast()
             && values
                 .par_chunks(1 << 16)
-                .all(|c| c.iter().all(|&v| v.abs() <= 1024.0 && v == v.round()))
+                // (A whole number: `as` truncates; `round` is a library call on baseline
+                // x86-64.)
+                .all(|c| {
+                    c.iter()
+                        .all(|&v| v.abs() <= 1024.0 && (v as i32) as f32 == v)
+                })
     }
 
     /// Fill `out` brick by brick with the block's voxels `(value, Δx, Δy, Δz)`, each
-    /// stored as `put` makes it.
+    /// brick stored as `store` makes it (from a brick's worth of voxels into its part of
+    /// `out`).
     fn fill<T: Send>(
         vol: &PreparedVolume,
         w: &Window,
         (z0, z1): (usize, usize),
         out: &mut [T],
-        put: impl Fn(Vec4) -> T + Sync,
+        store: impl Fn(&[Vec4], &mut [T]) + Sync,
     ) {
         let [nx, ny, nz] = vol.info.dims;
         let row = |y: usize, z: usize| {
@@ -115,7 +127,8 @@ impl Packed {
         let [bx, by] = vol.lattice.bricks;
         out.par_chunks_mut(BRICK_VOXELS)
             .enumerate()
-            .for_each(|(b, out)| {
+            .for_each(|(b, stored)| {
+                let mut brick = [Vec4::ZERO; BRICK_VOXELS];
                 let (cx, cy, cz) = (b % bx, (b / bx) % by, b / (bx * by));
                 for lz in 0..BRICK_EDGE {
                     let z = (z0 + cz * BRICK + lz).min(z1);
@@ -125,7 +138,7 @@ impl Packed {
                         let (ym, yp) = (row(y.saturating_sub(1), z), row((y + 1).min(ny - 1), z));
                         let (zm, zp) = (row(y, z.saturating_sub(1)), row(y, (z + 1).min(nz - 1)));
                         let at = BRICK_EDGE * (ly + BRICK_EDGE * lz);
-                        let out = &mut out[at..at + BRICK_EDGE];
+                        let out = &mut brick[at..at + BRICK_EDGE];
                         let x0 = cx * BRICK;
                         if x0 >= 1 && x0 + BRICK_EDGE < nx {
                             // Inside the volume's faces (most rows): neighbours from
@@ -136,7 +149,7 @@ impl Packed {
                                 .zip(ym[x0..].iter().zip(&yp[x0..]))
                                 .zip(zm[x0..].iter().zip(&zp[x0..]));
                             for (((o, v), (ym, yp)), (zm, zp)) in inner {
-                                *o = put(Vec4::new(v[1], v[2] - v[0], yp - ym, zp - zm));
+                                *o = Vec4::new(v[1], v[2] - v[0], yp - ym, zp - zm);
                             }
                             continue;
                         }
@@ -149,10 +162,11 @@ impl Packed {
                                 x if x == nx - 1 => c[x] - c[x - 1],
                                 x => c[x + 1] - c[x - 1],
                             };
-                            *o = put(Vec4::new(c[x], dx, yp[x] - ym[x], zp[x] - zm[x]));
+                            *o = Vec4::new(c[x], dx, yp[x] - ym[x], zp[x] - zm[x]);
                         }
                     }
                 }
+                store(&brick, stored);
             });
     }
 
@@ -167,37 +181,43 @@ impl Packed {
     }
 }
 
-/// `v` as four half-precision floats (rounded to nearest; exact where [`Packed::halves`]
-/// says so).
-#[cfg(target_feature = "f16c")]
-#[inline(always)]
-fn to_half(v: Vec4) -> u64 {
+/// Voxels `b` as half-precision floats into `out`, four to a `u64` (F16C's conversion,
+/// rounded to nearest; exact where [`Packed::halves`] says so).
+///
+/// # Safety
+/// The processor has AVX2, FMA and F16C (half-precision packs are made only there).
+#[cfg(target_arch = "x86_64")]
+#[target_feature(
+    enable = "avx,avx2,bmi1,bmi2,f16c,fma,lzcnt,movbe,popcnt,sse3,ssse3,sse4.1,sse4.2"
+)]
+unsafe fn to_half(b: &[Vec4], out: &mut [u64]) {
     use std::arch::x86_64::{_mm_cvtps_ph, _mm_cvtsi128_si64, _MM_FROUND_TO_NEAREST_INT};
-    // SAFETY: F16C, which this build has (`target_feature`).
-    unsafe { _mm_cvtsi128_si64(_mm_cvtps_ph::<_MM_FROUND_TO_NEAREST_INT>(v.into())) as u64 }
+    for (o, &v) in out.iter_mut().zip(b) {
+        *o = _mm_cvtsi128_si64(_mm_cvtps_ph::<_MM_FROUND_TO_NEAREST_INT>(v.into())) as u64;
+    }
 }
 
-/// Without F16C no block is packed in half precision ([`Packed::halves`]).
-#[cfg(not(target_feature = "f16c"))]
-fn to_half(_: Vec4) -> u64 {
+/// Without x86-64 no block is packed in half precision ([`Packed::halves`]).
+#[cfg(not(target_arch = "x86_64"))]
+unsafe fn to_half(_: &[Vec4], _: &mut [u64]) {
     unreachable!("half-precision packs need F16C")
 }
 
-/// Four half-precision floats as `v`'s lanes.
-#[cfg(target_feature = "f16c")]
-#[inline(always)]
-fn from_half(h: *const u64) -> Vec4 {
+/// Four half-precision floats as `v`'s lanes (F16C).
+///
+/// # Safety
+/// `h` points into a pack; the caller runs where the processor has F16C (the x86-64-v3
+/// kernels, [`crate::isa::fast`]).
+#[cfg(target_arch = "x86_64")]
+#[target_feature(
+    enable = "avx,avx2,bmi1,bmi2,f16c,fma,lzcnt,movbe,popcnt,sse3,ssse3,sse4.1,sse4.2"
+)]
+#[inline]
+unsafe fn from_half(h: *const u64) -> Vec4 {
     use std::arch::x86_64::{__m128i, _mm_cvtph_ps, _mm_loadl_epi64};
-    // SAFETY: F16C, which this build has; `h` points into a pack (the caller's check).
+    // SAFETY: as the caller vouches.
     unsafe { Vec4::from(_mm_cvtph_ps(_mm_loadl_epi64(h as *const __m128i))) }
 }
-
-/// Whether this build blends half-precision voxels pairwise ([`blend_half_pairs`]).
-const HALF_PAIRS: bool = cfg!(all(
-    target_arch = "x86_64",
-    target_feature = "avx2",
-    target_feature = "f16c"
-));
 
 /// A block's half-precision voxels whose neighbours along x lie side by side
 /// ([`PreparedVolume::half_pairs`]): [`PreparedVolume::blend_corner`] without its choice of
@@ -214,23 +234,20 @@ pub(crate) struct HalfPairs<'a> {
 
 impl HalfPairs<'_> {
     /// [`PreparedVolume::blend_corner`]: the same bits.
+    ///
+    /// # Safety
+    /// The caller runs where the processor has AVX2 and F16C (the x86-64-v3 kernels:
+    /// half-precision pairs exist only there).
     #[inline(always)]
-    pub fn blend(&self, base: usize, f: Vec3A) -> Vec4 {
+    pub unsafe fn blend(&self, base: usize, f: Vec3A) -> Vec4 {
         // As `blend_corner`'s one check: every voxel read is at most `base + 1 + dy + dz`.
         assert!(base < self.corners, "sample outside the packed block");
-        #[cfg(all(
-            target_arch = "x86_64",
-            target_feature = "avx2",
-            target_feature = "f16c"
-        ))]
+        #[cfg(target_arch = "x86_64")]
         // SAFETY: voxels `base + o` and `base + o + 1` for `o` in 0, dy, dz and dz + dy
-        // are at most `base + 1 + dy + dz`, below the pack's length (checked above).
+        // are at most `base + 1 + dy + dz`, below the pack's length (checked above); the
+        // instructions are the caller's to vouch for.
         return unsafe { blend_half_pairs(self.half.as_ptr().add(base), f, self.dy, self.dz) };
-        #[cfg(not(all(
-            target_arch = "x86_64",
-            target_feature = "avx2",
-            target_feature = "f16c"
-        )))]
+        #[cfg(not(target_arch = "x86_64"))]
         unreachable!("half-precision pairs need AVX2 and F16C (corner {base}, fractions {f})")
     }
 }
@@ -244,17 +261,16 @@ impl HalfPairs<'_> {
 ///
 /// # Safety
 /// The voxels `h + o` and `h + o + 1` for `o` in 0, `dy`, `dz` and `dz + dy` must be in
-/// one allocation; the build must have AVX2 and F16C (which the `cfg` asks for).
-#[cfg(all(
-    target_arch = "x86_64",
-    target_feature = "avx2",
-    target_feature = "f16c"
-))]
-#[inline(always)]
+/// one allocation; the processor must have AVX2 and F16C.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(
+    enable = "avx,avx2,bmi1,bmi2,f16c,fma,lzcnt,movbe,popcnt,sse3,ssse3,sse4.1,sse4.2"
+)]
+#[inline]
 unsafe fn blend_half_pairs(h: *const u64, f: Vec3A, dy: usize, dz: usize) -> Vec4 {
     use std::arch::x86_64::*;
-    // SAFETY: the reads are of the voxels the caller vouches for; the instructions are
-    // the build's (`cfg`).
+    // SAFETY: the reads are of the voxels the caller vouches for, and so are the
+    // instructions.
     unsafe {
         let row = |o: usize| _mm_loadu_si128(h.add(o) as *const __m128i);
         let (r00, r10, r01, r11) = (row(0), row(dy), row(dz), row(dz + dy));
@@ -472,21 +488,20 @@ impl Lattice {
     /// instructions where the build has AVX2 (one sample at a time, this had been half
     /// of the lean loop's instructions). Lanes whose samples lie outside the block give
     /// numbers that are never read (the arithmetic wraps instead of failing).
+    /// `FAST`: in the x86-64-v3 kernels ([`crate::isa::fast`]), whose caller vouches for
+    /// AVX2.
     #[inline(always)]
-    pub fn corners8(&self, q: &[[f32; 8]; 3], z0: usize) -> Corners8 {
-        #[cfg(all(target_arch = "x86_64", target_feature = "avx2"))]
-        {
-            self.corners8_avx2(q, z0)
+    pub fn corners8<const FAST: bool>(&self, q: &[[f32; 8]; 3], z0: usize) -> Corners8 {
+        #[cfg(target_arch = "x86_64")]
+        if FAST {
+            // SAFETY: the x86-64-v3 kernels run where the processor has AVX2.
+            return unsafe { self.corners8_avx2(q, z0) };
         }
-        #[cfg(not(all(target_arch = "x86_64", target_feature = "avx2")))]
-        {
-            self.corners8_one_by_one(q, z0)
-        }
+        self.corners8_one_by_one(q, z0)
     }
 
     /// [`Self::corners8`] one lane at a time, from [`Self::corner_ij`]'s clamps and
     /// fractions (where the build has no AVX2, and the reference its tests compare with).
-    #[cfg_attr(all(target_arch = "x86_64", target_feature = "avx2"), allow(dead_code))]
     #[allow(clippy::needless_range_loop)] // (lane `l` of several arrays)
     fn corners8_one_by_one(&self, q: &[[f32; 8]; 3], z0: usize) -> Corners8 {
         let mut c = Corners8::default();
@@ -512,14 +527,20 @@ impl Lattice {
     }
 
     /// [`Self::corners8`] in AVX2's 8-wide registers.
-    #[cfg(all(target_arch = "x86_64", target_feature = "avx2"))]
-    #[inline(always)]
-    fn corners8_avx2(&self, q: &[[f32; 8]; 3], z0: usize) -> Corners8 {
+    ///
+    /// # Safety
+    /// The processor has AVX2.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(
+        enable = "avx,avx2,bmi1,bmi2,f16c,fma,lzcnt,movbe,popcnt,sse3,ssse3,sse4.1,sse4.2"
+    )]
+    #[inline]
+    unsafe fn corners8_avx2(&self, q: &[[f32; 8]; 3], z0: usize) -> Corners8 {
         use std::arch::x86_64::*;
         let (lim, top) = (self.lim.to_array(), self.top.to_array());
         let mut c = Corners8::default();
-        // SAFETY: the build has AVX2 (`target_feature`); loads and stores are of whole
-        // arrays of eight lanes. The conversion's lanes are in [0, top] (`max` turned
+        // SAFETY: the processor has AVX2 (the caller's promise); loads and stores are of
+        // whole arrays of eight lanes. The conversion's lanes are in [0, top] (`max` turned
         // NaN into 0), so it is exact, as `corner_ij`'s is.
         unsafe {
             let mut i = [_mm256_setzero_si256(); 3];
@@ -672,22 +693,51 @@ impl PreparedVolume {
     }
 
     /// [`Self::blend`] from the lower corner `base` and fractions `f` that
-    /// [`Lattice::corner`] gives.
+    /// [`Lattice::corner`] gives. Half-precision packs are read by an x86-64-v3 kernel
+    /// ([`Self::blend_half`]), inlined where the caller is compiled for x86-64-v3 (the
+    /// lean loop's copy, `Tracer::march_lean_v3`) and called elsewhere.
     #[inline(always)]
     pub fn blend_corner(&self, p: &Packed, base: usize, f: Vec3A) -> Vec4 {
+        #[cfg(target_arch = "x86_64")]
+        if p.is_half() {
+            // SAFETY: half-precision packs are made only where the x86-64-v3 kernels run
+            // (`Packed::halves`), on a processor with AVX2, FMA and F16C.
+            return unsafe { self.blend_half(p, base, f) };
+        }
+        self.blend_f32(p, base, f)
+    }
+
+    /// The blend of a half-precision pack: pairwise where x-neighbours lie side by side,
+    /// else voxel by voxel through F16C.
+    ///
+    /// # Safety
+    /// The processor has AVX2 and F16C.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(
+        enable = "avx,avx2,bmi1,bmi2,f16c,fma,lzcnt,movbe,popcnt,sse3,ssse3,sse4.1,sse4.2"
+    )]
+    #[inline]
+    unsafe fn blend_half(&self, p: &Packed, base: usize, f: Vec3A) -> Vec4 {
         if let Some(pairs) = self.half_pairs(p) {
-            return pairs.blend(base, f);
+            // SAFETY: as the caller vouches.
+            return unsafe { pairs.blend(base, f) };
         }
         let [dx, dy, dz] = self.lattice.brick_steps;
         // One comparison for all eight reads: every index read is `base` plus a sum of
         // some of dx, dy and dz, so at most `base + dx + dy + dz`.
         assert!(base < p.corners, "sample outside the packed block");
-        #[cfg(target_feature = "f16c")]
-        if p.is_half() {
-            let h = p.half.as_ptr();
-            // SAFETY: as below, in `p.half`.
-            return Self::blend8(f, [dx, dy, dz], |i| from_half(unsafe { h.add(base + i) }));
-        }
+        let h = p.half.as_ptr();
+        // SAFETY: as in `blend_f32`, in `p.half`; F16C as the caller vouches.
+        Self::blend8(f, [dx, dy, dz], |i| unsafe { from_half(h.add(base + i)) })
+    }
+
+    /// The blend of a single-precision pack.
+    #[inline(always)]
+    fn blend_f32(&self, p: &Packed, base: usize, f: Vec3A) -> Vec4 {
+        let [dx, dy, dz] = self.lattice.brick_steps;
+        // One comparison for all eight reads: every index read is `base` plus a sum of
+        // some of dx, dy and dz, so at most `base + dx + dy + dz`.
+        assert!(base < p.corners, "sample outside the packed block");
         let v = p.voxels.as_ptr();
         Self::blend8(f, [dx, dy, dz], |i| {
             debug_assert!(i <= dx + dy + dz);
@@ -698,12 +748,12 @@ impl PreparedVolume {
     }
 
     /// Block `p`'s voxels as [`HalfPairs`], where they are held that way: in half
-    /// precision, x-neighbours side by side, on a build with AVX2 and F16C. (Asked once
-    /// per run, so that each sample's blend does not choose again.)
+    /// precision (only where the x86-64-v3 kernels run), x-neighbours side by side.
+    /// (Asked once per run, so that each sample's blend does not choose again.)
     #[inline(always)]
     pub fn half_pairs<'a>(&self, p: &'a Packed) -> Option<HalfPairs<'a>> {
         let [dx, dy, dz] = self.lattice.brick_steps;
-        (HALF_PAIRS && p.is_half() && dx == 1).then_some(HalfPairs {
+        (p.is_half() && dx == 1).then_some(HalfPairs {
             half: &p.half,
             corners: p.corners,
             dy,
@@ -1093,7 +1143,14 @@ pub(crate) mod tests {
         ) {
             let lattice = Lattice::new(dims);
             let z0 = z0.min(dims[2].saturating_sub(2));
-            let (wide, one) = (lattice.corners8(&q, z0), lattice.corners8_one_by_one(&q, z0));
+            // The x-86-64-v3 kernel where the processor has it (else the portable one,
+            // which this compares with itself).
+            let wide = if crate::isa::fast() {
+                lattice.corners8::<true>(&q, z0)
+            } else {
+                lattice.corners8::<false>(&q, z0)
+            };
+            let one = lattice.corners8_one_by_one(&q, z0);
             prop_assert_eq!(wide.brick, one.brick);
             prop_assert_eq!(wide.within, one.within);
             prop_assert_eq!(wide.ijk, one.ijk);
@@ -1141,7 +1198,7 @@ pub(crate) mod tests {
                 labels: None,
             };
             let packed = Packed::build(&v, &window, z0, z1);
-            prop_assert_eq!(packed.half.is_empty(), !(integer && cfg!(target_feature = "f16c")));
+            prop_assert_eq!(packed.half.is_empty(), !(integer && crate::isa::fast()));
             for k in 0..=8 {
                 let fz = k as f32 / 8.0;
                 let qz = z0 as f32 + fz * (z1 - z0) as f32;
@@ -1165,7 +1222,7 @@ pub(crate) mod tests {
     /// differences up to 2048), not 1025 or a fraction.
     #[test]
     fn only_exact_numbers_are_packed_in_half_precision() {
-        let f16c = cfg!(target_feature = "f16c");
+        let f16c = crate::isa::fast();
         for (top, half) in [(1024.0, f16c), (1025.0, false), (1023.5, false)] {
             let (v, w) = volume_of([9, 7, 5], 3, |u| if u < 0.5 { -top } else { top });
             let p = Packed::build(&v, &w, 0, 4);

@@ -37,8 +37,10 @@ const QUADS: usize = LANES / 4;
 
 /// What the lean loop's gathering reads, copied out of the tracer so that it sits in
 /// registers: the ray in index space, where its samples may go, the cell they must stay in.
+/// `FAST`: the run is in the lean loop's x86-64-v3 copy ([`crate::isa::fast`]), which
+/// vouches for AVX2, FMA and F16C.
 #[derive(Clone, Copy)]
-struct Run<'a> {
+struct Run<'a, const FAST: bool> {
     vol: &'a PreparedVolume,
     p: &'a Packed,
     w: &'a Window,
@@ -56,7 +58,7 @@ struct Run<'a> {
     pairs: Option<HalfPairs<'a>>,
 }
 
-impl Run<'_> {
+impl<const FAST: bool> Run<'_, FAST> {
     /// Whether value `v` at `q` falls into the run's cell: for plain values the cell's two
     /// edges, exactly `cell_at`'s count of edges at or below `v`.
     #[inline(always)]
@@ -86,8 +88,8 @@ impl Run<'_> {
     /// and [`Self::skim`] make first.
     #[inline(always)]
     fn lanes(&self, k: f32) -> Lanes {
-        let (t, q, inside) = steps8(k, &self.stride);
-        let c = self.vol.lattice.corners8(&q, self.p.z0);
+        let (t, q, inside) = steps8::<FAST>(k, &self.stride);
+        let c = self.vol.lattice.corners8::<FAST>(&q, self.p.z0);
         // (A `match`, not `map_or`, which the compiler left as a call.)
         let empty = match self.bsp {
             Some(b) => b.empty_corners8(&c.ijk[0], &c.ijk[1]),
@@ -108,14 +110,14 @@ impl Run<'_> {
     fn gather(&self, k: f32, b: &mut Batch) -> usize {
         // (The voxels' storage is chosen here once, not in each sample's blend.)
         match self.pairs {
-            Some(h) => self.gather_with(k, b, |base, f| h.blend(base, f)),
-            None => self.gather_with(k, b, |base, f| self.vol.blend_corner(self.p, base, f)),
+            Some(h) => self.gather_with(k, b, &PairBlend(h)),
+            None => self.gather_with(k, b, &CornerBlend(self.vol, self.p)),
         }
     }
 
     /// [`Self::gather`] with `blend`, [`PreparedVolume::blend_corner`] for this block.
     #[inline(always)]
-    fn gather_with(&self, k: f32, b: &mut Batch, blend: impl Fn(usize, Vec3A) -> Vec4) -> usize {
+    fn gather_with(&self, k: f32, b: &mut Batch, blend: &impl Blend) -> usize {
         let l = self.lanes(k);
         b.next = None;
         // (All eight times at once, which the batch's 8-wide arithmetic reads back: lane
@@ -135,7 +137,7 @@ impl Run<'_> {
             debug_assert!(self
                 .bsp
                 .is_none_or(|b| b.empty_at(l.q[0][n], l.q[1][n], self.dims).is_none()));
-            b.r[n] = blend(l.c.base(n), l.c.f(n));
+            b.r[n] = blend.blend(l.c.base(n), l.c.f(n));
         }
         let n = (!self.in_cell8(&l, &b.r, m)).trailing_zeros() as usize;
         if n < m {
@@ -150,23 +152,11 @@ impl Run<'_> {
     #[inline(always)]
     fn in_cell8(&self, l: &Lanes, r: &[Vec4; LANES], m: usize) -> u32 {
         let first = (1u32 << m) - 1;
-        #[cfg(all(target_arch = "x86_64", target_feature = "avx2"))]
-        if let Some((lo, hi)) = self.bounds {
-            use std::arch::x86_64::*;
+        #[cfg(target_arch = "x86_64")]
+        if let (true, Some((lo, hi))) = (FAST, self.bounds) {
             let v: [f32; LANES] = std::array::from_fn(|i| r[i].x);
-            // SAFETY: the build has AVX2 (`target_feature`); the load is of a whole array
-            // of eight lanes.
-            let bits = unsafe {
-                let v = _mm256_loadu_ps(v.as_ptr());
-                let all = _mm256_castsi256_ps(_mm256_set1_epi32(-1));
-                // `e <= v` (false for NaN) and `!(e <= v)` (true for NaN), as `in_cell`.
-                let above_lo =
-                    lo.map_or(all, |e| _mm256_cmp_ps::<_CMP_LE_OQ>(_mm256_set1_ps(e), v));
-                let below_hi =
-                    hi.map_or(all, |e| _mm256_cmp_ps::<_CMP_NLE_UQ>(_mm256_set1_ps(e), v));
-                _mm256_movemask_ps(_mm256_and_ps(above_lo, below_hi)) as u32
-            };
-            return bits & first;
+            // SAFETY: the x86-64-v3 copy runs where the processor has AVX2.
+            return unsafe { in_edges8_avx2(&v, lo, hi) } & first;
         }
         let mut bits = 0;
         for (n, r) in r.iter().enumerate().take(m) {
@@ -193,10 +183,8 @@ impl Run<'_> {
         last: &mut Option<(f32, Option<f32>)>,
     ) -> (f32, u64, Option<(f32, Vec4)>) {
         match self.pairs {
-            Some(h) => self.skim_with(k, mask, last, |base, f| h.blend(base, f)),
-            None => self.skim_with(k, mask, last, |base, f| {
-                self.vol.blend_corner(self.p, base, f)
-            }),
+            Some(h) => self.skim_with(k, mask, last, &PairBlend(h)),
+            None => self.skim_with(k, mask, last, &CornerBlend(self.vol, self.p)),
         }
     }
 
@@ -207,7 +195,7 @@ impl Run<'_> {
         mut k: f32,
         mask: &CornerMask,
         last: &mut Option<(f32, Option<f32>)>,
-        blend: impl Fn(usize, Vec3A) -> Vec4,
+        blend: &impl Blend,
     ) -> (f32, u64, Option<(f32, Vec4)>) {
         let mut read = 0;
         loop {
@@ -218,7 +206,7 @@ impl Run<'_> {
                 if mask.has(i, j, kz as usize, self.p.z0) {
                     *last = Some((t, None));
                 } else {
-                    let r = blend(l.c.base(n), l.c.f(n));
+                    let r = blend.blend(l.c.base(n), l.c.f(n));
                     if !self.in_cell(l.at(n), r.x) {
                         // (Counted by the caller, which takes it.)
                         return (kn, read, Some((t, r)));
@@ -252,57 +240,122 @@ struct Stride {
 /// (`t = (k + l) · step`, `q0 + dq · t`, [`Slab::contains`]), in 8-wide instructions where
 /// the build has AVX2.
 #[inline(always)]
-fn steps8(k: f32, r: &Stride) -> ([f32; 8], [[f32; 8]; 3], u32) {
-    #[cfg(all(target_arch = "x86_64", target_feature = "avx2"))]
-    {
-        use std::arch::x86_64::*;
-        let (q0, dq, step) = (r.q0.to_array(), r.dq.to_array(), r.step);
-        let ((lo, hi), (k_end, stop)) = (r.slab.bounds(), (r.k_end, r.stop));
-        let (mut t, mut q) = ([0.0f32; 8], [[0.0f32; 8]; 3]);
-        // SAFETY: the build has AVX2 (`target_feature`); stores are of whole arrays of
-        // eight lanes.
-        unsafe {
-            let kn = _mm256_add_ps(
-                _mm256_set1_ps(k),
-                _mm256_setr_ps(0.0, 1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0),
-            );
-            let tv = _mm256_mul_ps(kn, _mm256_set1_ps(step));
-            _mm256_storeu_ps(t.as_mut_ptr(), tv);
-            // (`q0 + dq · t` with the operands in `Vec3A`'s order.)
-            let at = |a: usize| {
-                _mm256_add_ps(
-                    _mm256_set1_ps(q0[a]),
-                    _mm256_mul_ps(_mm256_set1_ps(dq[a]), tv),
-                )
-            };
-            let z = at(2);
-            _mm256_storeu_ps(q[0].as_mut_ptr(), at(0));
-            _mm256_storeu_ps(q[1].as_mut_ptr(), at(1));
-            _mm256_storeu_ps(q[2].as_mut_ptr(), z);
-            // `!(kn > k_end) && !(t > stop)`: not greater, or unordered (NaN goes on, as
-            // the one-by-one tests let it); then `Slab::contains`.
-            let before = _mm256_and_ps(
-                _mm256_cmp_ps::<_CMP_NGT_UQ>(kn, _mm256_set1_ps(k_end)),
-                _mm256_cmp_ps::<_CMP_NGT_UQ>(tv, _mm256_set1_ps(stop)),
-            );
-            let below = _mm256_or_ps(
-                _mm256_cmp_ps::<_CMP_LT_OQ>(z, _mm256_set1_ps(hi)),
-                _mm256_castsi256_ps(_mm256_set1_epi32(-i32::from(hi == f32::INFINITY))),
-            );
-            let in_slab = _mm256_and_ps(_mm256_cmp_ps::<_CMP_LE_OQ>(_mm256_set1_ps(lo), z), below);
-            let bits = _mm256_movemask_ps(_mm256_and_ps(before, in_slab)) as u32;
-            (t, q, bits)
-        }
+fn steps8<const FAST: bool>(k: f32, r: &Stride) -> ([f32; 8], [[f32; 8]; 3], u32) {
+    #[cfg(target_arch = "x86_64")]
+    if FAST {
+        // SAFETY: the x86-64-v3 copy runs where the processor has AVX2.
+        return unsafe { steps8_avx2(k, r) };
     }
-    #[cfg(not(all(target_arch = "x86_64", target_feature = "avx2")))]
-    {
-        steps8_one_by_one(k, r)
+    steps8_one_by_one(k, r)
+}
+
+/// [`steps8`] in AVX2's 8-wide registers.
+///
+/// # Safety
+/// The processor has AVX2, FMA and F16C (the x86-64-v3 kernels).
+#[cfg(target_arch = "x86_64")]
+#[target_feature(
+    enable = "avx,avx2,bmi1,bmi2,f16c,fma,lzcnt,movbe,popcnt,sse3,ssse3,sse4.1,sse4.2"
+)]
+#[inline]
+unsafe fn steps8_avx2(k: f32, r: &Stride) -> ([f32; 8], [[f32; 8]; 3], u32) {
+    use std::arch::x86_64::*;
+    let (q0, dq, step) = (r.q0.to_array(), r.dq.to_array(), r.step);
+    let ((lo, hi), (k_end, stop)) = (r.slab.bounds(), (r.k_end, r.stop));
+    let (mut t, mut q) = ([0.0f32; 8], [[0.0f32; 8]; 3]);
+    // SAFETY: the processor has AVX2 (the caller's promise); stores are of whole arrays
+    // of eight lanes.
+    unsafe {
+        let kn = _mm256_add_ps(
+            _mm256_set1_ps(k),
+            _mm256_setr_ps(0.0, 1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0),
+        );
+        let tv = _mm256_mul_ps(kn, _mm256_set1_ps(step));
+        _mm256_storeu_ps(t.as_mut_ptr(), tv);
+        // (`q0 + dq · t` with the operands in `Vec3A`'s order.)
+        let at = |a: usize| {
+            _mm256_add_ps(
+                _mm256_set1_ps(q0[a]),
+                _mm256_mul_ps(_mm256_set1_ps(dq[a]), tv),
+            )
+        };
+        let z = at(2);
+        _mm256_storeu_ps(q[0].as_mut_ptr(), at(0));
+        _mm256_storeu_ps(q[1].as_mut_ptr(), at(1));
+        _mm256_storeu_ps(q[2].as_mut_ptr(), z);
+        // `!(kn > k_end) && !(t > stop)`: not greater, or unordered (NaN goes on, as
+        // the one-by-one tests let it); then `Slab::contains`.
+        let before = _mm256_and_ps(
+            _mm256_cmp_ps::<_CMP_NGT_UQ>(kn, _mm256_set1_ps(k_end)),
+            _mm256_cmp_ps::<_CMP_NGT_UQ>(tv, _mm256_set1_ps(stop)),
+        );
+        let below = _mm256_or_ps(
+            _mm256_cmp_ps::<_CMP_LT_OQ>(z, _mm256_set1_ps(hi)),
+            _mm256_castsi256_ps(_mm256_set1_epi32(-i32::from(hi == f32::INFINITY))),
+        );
+        let in_slab = _mm256_and_ps(_mm256_cmp_ps::<_CMP_LE_OQ>(_mm256_set1_ps(lo), z), below);
+        let bits = _mm256_movemask_ps(_mm256_and_ps(before, in_slab)) as u32;
+        (t, q, bits)
+    }
+}
+
+/// As bits (lane `l` in bit `l`), which of the eight values `v` lie in the cell between
+/// edges `lo` and `hi` ([`Run::in_cell`]'s tests: `e <= v` for the lower edge, false for
+/// NaN, and `!(e <= v)` for the upper, true for NaN).
+///
+/// # Safety
+/// The processor has AVX2, FMA and F16C (the x86-64-v3 kernels).
+#[cfg(target_arch = "x86_64")]
+#[target_feature(
+    enable = "avx,avx2,bmi1,bmi2,f16c,fma,lzcnt,movbe,popcnt,sse3,ssse3,sse4.1,sse4.2"
+)]
+#[inline]
+unsafe fn in_edges8_avx2(v: &[f32; LANES], lo: Option<f32>, hi: Option<f32>) -> u32 {
+    use std::arch::x86_64::*;
+    // SAFETY: the processor has AVX2 (the caller's promise); the load is of a whole array
+    // of eight lanes.
+    unsafe {
+        let v = _mm256_loadu_ps(v.as_ptr());
+        let all = _mm256_castsi256_ps(_mm256_set1_epi32(-1));
+        let above_lo = lo.map_or(all, |e| _mm256_cmp_ps::<_CMP_LE_OQ>(_mm256_set1_ps(e), v));
+        let below_hi = hi.map_or(all, |e| _mm256_cmp_ps::<_CMP_NLE_UQ>(_mm256_set1_ps(e), v));
+        _mm256_movemask_ps(_mm256_and_ps(above_lo, below_hi)) as u32
+    }
+}
+
+/// How a run blends a sample's eight voxels at lower corner `base` and fractions `f`:
+/// chosen once per run ([`Run::gather`]), so that each sample's blend does not choose
+/// again. (A trait, not a closure: a closure is compiled without the x86-64-v3 copy's
+/// target features, which would keep its kernels out of line.)
+trait Blend {
+    fn blend(&self, base: usize, f: Vec3A) -> Vec4;
+}
+
+/// Half-precision voxels blended pairwise; exist only in the x86-64-v3 copy
+/// ([`PreparedVolume::half_pairs`] is asked there alone).
+struct PairBlend<'a>(HalfPairs<'a>);
+
+impl Blend for PairBlend<'_> {
+    #[inline(always)]
+    fn blend(&self, base: usize, f: Vec3A) -> Vec4 {
+        // SAFETY: half-precision pairs are taken only in the x86-64-v3 copy
+        // (`march_lean_in::<true>`), on a processor with AVX2, FMA and F16C.
+        unsafe { self.0.blend(base, f) }
+    }
+}
+
+/// A block's voxels as [`PreparedVolume::blend_corner`] reads them.
+struct CornerBlend<'a>(&'a PreparedVolume, &'a Packed);
+
+impl Blend for CornerBlend<'_> {
+    #[inline(always)]
+    fn blend(&self, base: usize, f: Vec3A) -> Vec4 {
+        self.0.blend_corner(self.1, base, f)
     }
 }
 
 /// [`steps8`] one sample at a time (where the build has no AVX2, and the reference its
 /// tests compare with).
-#[cfg_attr(all(target_arch = "x86_64", target_feature = "avx2"), allow(dead_code))]
 fn steps8_one_by_one(k: f32, r: &Stride) -> ([f32; 8], [[f32; 8]; 3], u32) {
     let (mut t, mut q, mut bits) = ([0.0f32; 8], [[0.0f32; 8]; 3], 0);
     for l in 0..8 {
@@ -1428,12 +1481,52 @@ impl Tracer<'_> {
         stop: f32,
         slab: Slab,
     ) -> Option<Option<(f32, Vec4)>> {
+        #[cfg(target_arch = "x86_64")]
+        if crate::isa::fast() {
+            // SAFETY: the x86-64-v3 kernels run only where the processor has AVX2, FMA and
+            // F16C.
+            return unsafe { self.march_lean_v3(a, vol, p, w, stop, slab) };
+        }
+        self.march_lean_in::<false>(a, vol, p, w, stop, slab)
+    }
+
+    /// The lean loop compiled for x86-64-v3 (its kernels inlined with AVX2, FMA and F16C).
+    ///
+    /// # Safety
+    /// The processor has AVX2, FMA and F16C.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(
+        enable = "avx,avx2,bmi1,bmi2,f16c,fma,lzcnt,movbe,popcnt,sse3,ssse3,sse4.1,sse4.2"
+    )]
+    unsafe fn march_lean_v3(
+        &mut self,
+        a: &mut Sample,
+        vol: &PreparedVolume,
+        p: &Packed,
+        w: &Window,
+        stop: f32,
+        slab: Slab,
+    ) -> Option<Option<(f32, Vec4)>> {
+        self.march_lean_in::<true>(a, vol, p, w, stop, slab)
+    }
+
+    /// [`Self::march_lean`]'s body, for the x86-64-v3 copy (`FAST`) or the portable one.
+    #[inline(always)]
+    fn march_lean_in<const FAST: bool>(
+        &mut self,
+        a: &mut Sample,
+        vol: &PreparedVolume,
+        p: &Packed,
+        w: &Window,
+        stop: f32,
+        slab: Slab,
+    ) -> Option<Option<(f32, Vec4)>> {
         let ci = vol.cell(a.cell);
         let cell = a.cell;
         let (step, k_end) = (self.ps.step, self.cur.k_end);
         let (q0, dq) = (self.q0, self.dq);
         let (bsp, dims) = (self.blk.bsp, vol.info.dims);
-        let run = Run {
+        let run = Run::<FAST> {
             vol,
             p,
             w,
@@ -1450,7 +1543,7 @@ impl Tracer<'_> {
             dims,
             cell,
             bounds: vol.class.bounds(cell).filter(|_| w.labels.is_none()),
-            pairs: vol.half_pairs(p),
+            pairs: if FAST { vol.half_pairs(p) } else { None },
         };
         let mut b = Batch::default();
         let mut k = self.cur.k_next;
@@ -2043,7 +2136,9 @@ mod tests {
             let slab = plan.slab(j % plan.len());
             let (q0, dq) = (Vec3A::from_array(q0), Vec3A::from_array(dq));
             let r = Stride { q0, dq, step, k_end, stop, slab };
-            let ((t, q, bits), (t1, q1, bits1)) = (steps8(k, &r), steps8_one_by_one(k, &r));
+            // The x86-64-v3 kernel where the processor has it.
+            let wide = if crate::isa::fast() { steps8::<true>(k, &r) } else { steps8::<false>(k, &r) };
+            let ((t, q, bits), (t1, q1, bits1)) = (wide, steps8_one_by_one(k, &r));
             // (Bits, but any NaN as one: the compiler may swap a product's operands,
             // which changes only which NaN comes out, and every NaN position reads as 0.)
             let bits_of = |x: f32| if x.is_nan() { f32::NAN.to_bits() } else { x.to_bits() };

@@ -186,7 +186,7 @@ fn integer_voxels_are_packed_in_half_precision_with_the_same_bits() {
             },
         );
         assert!(f.stats.blocks_packed > 0);
-        let half = if cfg!(target_feature = "f16c") {
+        let half = if brewster_render::isa::fast() {
             f.stats.blocks_packed
         } else {
             0
