@@ -65,15 +65,26 @@ mod tests {
     /// kernel that asked for one more would run where the processor may lack it.
     #[test]
     fn every_kernel_asks_for_the_checked_features() {
-        let sources = [
-            ("sample.rs", include_str!("sample.rs")),
-            ("trace.rs", include_str!("trace.rs")),
-        ];
+        let mut files = vec![std::path::PathBuf::from(concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/src"
+        ))];
         let mut kernels = 0;
-        for (file, text) in sources {
-            for (at, _) in text.match_indices("#[target_feature(enable = \"") {
-                let rest = &text[at + 27..];
+        while let Some(f) = files.pop() {
+            if f.is_dir() {
+                files.extend(std::fs::read_dir(&f).unwrap().map(|e| e.unwrap().path()));
+                continue;
+            }
+            if f.extension().is_none_or(|e| e != "rs") || f.ends_with("isa.rs") {
+                continue;
+            }
+            let text = std::fs::read_to_string(&f).unwrap();
+            // (rustfmt may break the attribute over lines.)
+            for (at, _) in text.match_indices("#[target_feature(") {
+                let rest = &text[at..];
+                let rest = &rest[rest.find("enable = \"").expect("an enable list") + 10..];
                 let named = &rest[..rest.find('"').expect("a closing quote")];
+                let file = f.display();
                 assert_eq!(
                     named, FEATURES,
                     "{file}: a kernel compiled for other features"

@@ -12,6 +12,7 @@ mod blocks;
 mod bsp;
 mod grid_frame;
 pub mod isa;
+mod lattice;
 mod pipeline;
 mod prepare;
 mod sample;

@@ -1,7 +1,7 @@
 //! Global_Update's products: the scene turned into what the trace reads directly —
 //! float voxels, cell and material tables, lights and objects with their roles.
 
-use crate::sample::trunc4;
+use crate::lattice::trunc4;
 use crate::shade::Vec3x4;
 use crate::shadow::{DeepBins, ExactShadows, ShadowMap};
 use brewster_geometry::Object;
@@ -50,9 +50,9 @@ pub(crate) struct PreparedVolume {
     /// over- or underflow: `inv_spacing` over its largest component.
     pub normal_scale: Vec3,
     /// The grid's axes, for interpolation.
-    pub axes: [crate::sample::Axis; 3],
+    pub axes: [crate::lattice::Axis; 3],
     /// The same axes side by side (the packed voxels' corner lookup).
-    pub lattice: crate::sample::Lattice,
+    pub lattice: crate::lattice::Lattice,
     pub bounds: Aabb,
     pub class: Classification,
     pub interp: Interpolation,
@@ -211,8 +211,8 @@ impl PreparedVolume {
             info,
             inv_spacing,
             normal_scale: inv_spacing / inv_spacing.max_element(),
-            axes: info.dims.map(crate::sample::Axis::new),
-            lattice: crate::sample::Lattice::new(info.dims),
+            axes: info.dims.map(crate::lattice::Axis::new),
+            lattice: crate::lattice::Lattice::new(info.dims),
             bounds: info.bounds(),
             class,
             interp: v.interpolation,
