@@ -1,0 +1,142 @@
+//! What to render: the frames of a scene script, a volume file or the demo, with the
+//! command line's overrides applied.
+
+use super::*;
+
+/// One frame to render: its name, scene, stereo request and output file.
+pub(super) struct Job {
+    pub(super) name: String,
+    pub(super) scene: Scene,
+    pub(super) stereo: Option<StereoDesc>,
+    pub(super) output: PathBuf,
+}
+
+/// Turn the input (nothing, a volume file or a scene script) into frames to render.
+pub(super) fn jobs(args: &RenderArgs) -> Result<Vec<Job>> {
+    let single = |scene: Scene| -> Vec<Job> {
+        let output = args
+            .output
+            .clone()
+            .unwrap_or_else(|| PathBuf::from("brewster.png"));
+        let output = match &args.out_dir {
+            Some(d) if args.output.is_none() => d.join(output),
+            _ => output,
+        };
+        let name = output
+            .file_stem()
+            .map(|s| s.to_string_lossy().into_owned())
+            .unwrap_or_else(|| "frame".into());
+        vec![Job {
+            name,
+            scene,
+            stereo: None,
+            output,
+        }]
+    };
+    let Some(input) = &args.input else {
+        return Ok(single(brewster_scene::demo()));
+    };
+    if input.extension().is_some_and(|e| e == "rhai") {
+        let program = brewster_script::run_file(input, &brewster_script::Limits::default())?;
+        if program.frames.is_empty() {
+            bail!(
+                "{}: the script renders no frame (call render(\"name\"))",
+                input.display()
+            );
+        }
+        let total = program.frames.len();
+        let (first, last) = match &args.frames {
+            Some(r) => parse_frames(r, total)?,
+            None => (0, total - 1),
+        };
+        let dir = args.out_dir.clone().unwrap_or_else(|| PathBuf::from("."));
+        let only_one = first == last;
+        return Ok(program
+            .frames
+            .into_iter()
+            .filter(|f| (first..=last).contains(&f.index))
+            .map(|f| {
+                let output = match (&args.output, only_one) {
+                    (Some(o), true) => o.clone(),
+                    _ => dir.join(format!("{}.png", f.name)),
+                };
+                Job {
+                    name: f.name,
+                    scene: f.scene,
+                    stereo: f.stereo,
+                    output,
+                }
+            })
+            .collect());
+    }
+    let raw = match args.raw_dims {
+        Some(dims) => Some(RawSpec {
+            dims,
+            ty: FileType::parse(&args.raw_type).with_context(|| {
+                format!("--raw-type {:?} is not a known element type", args.raw_type)
+            })?,
+            big_endian: args.raw_big_endian,
+            spacing: args.spacing.unwrap_or(Vec3::ONE),
+            header_bytes: args.raw_header,
+        }),
+        None => None,
+    };
+    let load_opts = LoadOptions {
+        spacing: args.spacing,
+        raw,
+        slice_spacing: args.slice_spacing,
+        origin: None,
+        frame: brewster_volume::Placement::default(),
+    };
+    // With a memory budget the voxels stay in their file and are streamed slice by slice.
+    let source: Arc<dyn SliceSource> = if args.memory_mb.is_some() {
+        load::open(input, &load_opts, &load::cache_dir())?
+    } else {
+        Arc::new(load::load(input, &load_opts)?)
+    };
+    let info = source.info();
+    tracing::info!(file = %input.display(), dims = ?info.dims, spacing = ?info.spacing, "volume opened");
+    Ok(single(brewster_scene::auto_scene(
+        source,
+        args.view,
+        args.preset,
+    )?))
+}
+
+/// Command-line overrides of a job's scene.
+pub(super) fn apply_overrides(args: &RenderArgs, scene: &mut Scene) {
+    if let Some(w) = args.width {
+        scene.settings.width = w;
+    }
+    if let Some(h) = args.height {
+        scene.settings.height = h;
+    }
+    if let Some(s) = args.step {
+        scene.settings.step = s;
+    }
+    if args.linear {
+        scene.settings.encoding = Encoding::Linear;
+    }
+    if let (Some(i), Some(v)) = (args.interpolation, scene.volume.as_mut()) {
+        v.interpolation = i;
+    }
+    if let Some(g) = args.gradient {
+        scene.settings.gradient = g;
+    }
+    if let Some(a) = args.antialias {
+        scene.settings.antialias = a;
+    }
+    match args.shadows {
+        Some(ShadowFlag::Off) => scene.lights.iter_mut().for_each(|l| l.shadows = false),
+        Some(ShadowFlag::Rays) => {
+            scene.settings.shadows.method = brewster_scene::ShadowMethod::Rays
+        }
+        Some(ShadowFlag::Map(res, bins)) => {
+            let sh = &mut scene.settings.shadows;
+            sh.method = brewster_scene::ShadowMethod::Map;
+            sh.resolution = res;
+            sh.depth_bins = bins;
+        }
+        None => {}
+    }
+}

@@ -1,0 +1,318 @@
+//! The render loop: each frame (and stereo field) rendered locally or on the farm, the
+//! start condition of stereo animations, frames handed to the writer thread.
+
+use super::*;
+
+/// Whatever renders the fields of a frame: this process, or the farm.
+pub(crate) trait Fields {
+    /// Render the views `views(scene)` gives, named `names`.
+    fn render(
+        &mut self,
+        scene: &Scene,
+        views: &dyn Fn(&Scene) -> Result<Vec<View>, String>,
+        names: &[String],
+    ) -> Result<Vec<Frame>>;
+
+    /// A line about the farm for the progress display (nothing when stand-alone).
+    fn progress_note(&self) -> Option<String> {
+        None
+    }
+
+    /// Extra `--stats-json` content.
+    fn stats(&self) -> Option<serde_json::Value> {
+        None
+    }
+
+    /// What the preview calls this run.
+    fn mode(&self) -> &'static str {
+        "render"
+    }
+
+    /// Hand the preview to whatever shows regions as they arrive (the farm).
+    fn set_preview(&mut self, _p: Arc<brewster_preview::Preview>) {}
+}
+
+/// Rendering in this process.
+pub(super) struct Local(pub(super) Renderer);
+
+impl Fields for Local {
+    fn render(
+        &mut self,
+        scene: &Scene,
+        views: &dyn Fn(&Scene) -> Result<Vec<View>, String>,
+        names: &[String],
+    ) -> Result<Vec<Frame>> {
+        let views = views(scene).map_err(anyhow::Error::msg)?;
+        views
+            .iter()
+            .zip(names)
+            .map(|(v, n)| Ok(self.0.render_view(scene, v, n)?))
+            .collect()
+    }
+}
+
+/// How a run treats its output directory.
+#[derive(Default)]
+pub(crate) struct RunMode {
+    /// Keep a manifest of finished frames in `--out-dir` and skip them on a restart.
+    pub resume: bool,
+}
+
+/// Which fields a frame has and how they become pictures.
+#[derive(Clone)]
+pub(super) enum Plan {
+    /// One field through the scene's camera.
+    Mono,
+    /// One field, turned into a single-image stereogram from its depth.
+    Auto {
+        system: StereoSystem,
+        pattern: Pattern,
+    },
+    /// Left and right fields, combined as `mode` says.
+    Pair {
+        system: StereoSystem,
+        start: Option<StartCondition>,
+        mode: StereoMode,
+    },
+}
+
+impl Plan {
+    pub(super) fn new(stereo: Option<&StereoDesc>) -> Result<Plan> {
+        let Some(st) = stereo else {
+            return Ok(Plan::Mono);
+        };
+        let system = StereoSystem {
+            eye_distance: st.eye_distance,
+            viewing_distance: st.viewing_distance,
+            screen_width: st.screen_width,
+            object_distance: st.object_distance,
+        };
+        if system.check()? == Limit::BeyondFusion {
+            tracing::warn!(
+                object_distance = system.object_distance,
+                limit = system.viewing_distance / 3.0,
+                "|object distance| exceeds viewing distance / 3 (eq. 10): the fields may not fuse"
+            );
+        }
+        Ok(match st.mode {
+            StereoMode::Autostereogram => Plan::Auto {
+                system,
+                pattern: Pattern::RandomDot,
+            },
+            StereoMode::AutostereogramTexture => Plan::Auto {
+                system,
+                pattern: Pattern::Texture,
+            },
+            mode => Plan::Pair {
+                system,
+                start: st
+                    .start
+                    .map(|(distance, fov_deg, readjust)| StartCondition {
+                        distance,
+                        fov_deg,
+                        readjust,
+                    }),
+                mode,
+            },
+        })
+    }
+
+    /// The field cameras for `scene` (at the scene's image size).
+    pub(super) fn views(&self, scene: &Scene) -> Result<Vec<View>, String> {
+        let s = &scene.settings;
+        let mono = scene
+            .camera
+            .view(s.width, s.height)
+            .map_err(|e| format!("camera: {e}"))?;
+        Ok(match self {
+            Plan::Mono | Plan::Auto { .. } => vec![mono],
+            Plan::Pair { system, start, .. } => [Field::Left, Field::Right]
+                .into_iter()
+                .map(|f| match start {
+                    Some(st) => system.animated_field_view(&mono, scene.camera.fov_deg, st, f),
+                    None => system.field_view(&mono, f),
+                })
+                .collect(),
+        })
+    }
+
+    pub(super) fn names(&self, name: &str) -> Vec<String> {
+        match self {
+            Plan::Mono | Plan::Auto { .. } => vec![name.to_owned()],
+            Plan::Pair { .. } => vec![format!("{name}_left"), format!("{name}_right")],
+        }
+    }
+}
+
+/// What the writer needs to know of a frame.
+pub(super) struct Written {
+    pub(super) name: String,
+    pub(super) output: PathBuf,
+    pub(super) encoding: Encoding,
+    pub(super) plan: Plan,
+    pub(super) frames: Vec<Frame>,
+}
+
+/// Render every job of the run through `fields` and write the outputs; the files are
+/// written on a thread of their own, so the next frame starts while the last is encoded.
+pub(crate) fn run(args: &RenderArgs, fields: &mut dyn Fields, mode: &RunMode) -> Result<()> {
+    if let Some(v) = &args.video {
+        let gif = v.extension().is_some_and(|e| e.eq_ignore_ascii_case("gif"));
+        let ffmpeg = || {
+            std::process::Command::new("ffmpeg")
+                .arg("-version")
+                .output()
+                .is_ok_and(|o| o.status.success())
+        };
+        if !gif && !ffmpeg() {
+            bail!(
+                "{}: ffmpeg is not on PATH: install it, or write an animated .gif instead",
+                v.display()
+            );
+        }
+    }
+    let mut jobs = jobs(args)?;
+    if let Some(d) = &args.out_dir {
+        std::fs::create_dir_all(d)
+            .with_context(|| format!("{}: cannot create the output directory", d.display()))?;
+    }
+    let manifest = match (&args.out_dir, mode.resume) {
+        (Some(d), true) => Some(Manifest::load(d)?),
+        _ => None,
+    };
+    if let Some(m) = &manifest {
+        let before = jobs.len();
+        jobs.retain(|j| !m.is_done(&j.name));
+        if jobs.len() < before {
+            tracing::info!(
+                skipped = before - jobs.len(),
+                manifest = %m.path.display(),
+                "frames already complete are skipped"
+            );
+        }
+    }
+    let depth = if args.png16 {
+        Depth::Sixteen
+    } else {
+        Depth::Eight
+    };
+    let progress = Progress::new(jobs.len() as u64);
+    let preview = match args.preview {
+        Some(addr) => {
+            let p = Arc::new(brewster_preview::Preview::start(addr, fields.mode())?);
+            eprintln!("preview: http://{}/", p.addr());
+            fields.set_preview(p.clone());
+            Some(p)
+        }
+        None => None,
+    };
+    let total = jobs.len() as u64;
+    let mut stats = Vec::new();
+    let (tx, rx) = std::sync::mpsc::sync_channel::<Written>(2);
+    let wargs = args.clone();
+    let writer = std::thread::Builder::new()
+        .name("brewster-write".into())
+        .spawn(move || write_loop(&wargs, rx, depth, manifest))
+        .context("cannot start the writer thread")?;
+    let mut failed = None;
+    for job in &mut jobs {
+        apply_overrides(args, &mut job.scene);
+        let stereo = match (&args.stereo, &job.stereo) {
+            (Some(mode), _) => Some(StereoDesc {
+                eye_distance: args.eye_distance,
+                viewing_distance: args.viewing_distance,
+                screen_width: args.screen_width,
+                object_distance: args.object_distance,
+                mode: *mode,
+                start: None,
+            }),
+            (None, s) => s.clone(),
+        };
+        let plan = Plan::new(stereo.as_ref())?;
+        let names = plan.names(&job.name);
+        if let Some(p) = &preview {
+            let s = &job.scene.settings;
+            p.begin_frame(&job.name, total, s.width, s.height);
+        }
+        let mut frames = fields.render(&job.scene, &|s| plan.views(s), &names)?;
+        if let (Some(p), Some(f)) = (&preview, frames.first()) {
+            let rgb = brewster_output::rgb8(&f.color, job.scene.settings.encoding);
+            p.paste(
+                brewster_preview::Rect {
+                    x0: 0,
+                    y0: 0,
+                    x1: f.width,
+                    y1: f.height,
+                },
+                &rgb,
+            );
+        }
+        for f in &mut frames {
+            f.stats.stage("write_image", StageState::Ran);
+            stats.push(f.stats.clone());
+        }
+        let w = Written {
+            name: job.name.clone(),
+            output: job.output.clone(),
+            encoding: job.scene.settings.encoding,
+            plan,
+            frames,
+        };
+        if tx.send(w).is_err() {
+            failed = Some(());
+            break;
+        }
+        progress.frame_done(&job.output, fields.progress_note());
+        if let Some(p) = &preview {
+            p.frame_done();
+        }
+    }
+    if let Some(p) = &preview {
+        p.finish();
+        if args.preview_linger > 0 {
+            eprintln!(
+                "preview: finished; the page stays up for {} s (Ctrl-C ends it)",
+                args.preview_linger
+            );
+            // Not a synchronisation: the user asked to keep the page up this long.
+            std::thread::sleep(std::time::Duration::from_secs(args.preview_linger));
+        }
+    }
+    drop(tx);
+    let video = writer
+        .join()
+        .map_err(|_| anyhow::anyhow!("the writer thread panicked"))??;
+    if failed.is_some() {
+        bail!("writing stopped early");
+    }
+    progress.finish();
+    if let Some(v) = &args.video {
+        write_video(v, &video, args.fps)?;
+        tracing::info!(file = %v.display(), frames = video.len(), "video written");
+    }
+    if let Some(p) = &args.stats_json {
+        write_stats(p, &stats, fields.stats())?;
+    }
+    Ok(())
+}
+
+/// The writer thread: files of each frame, the manifest after them; returns the video
+/// pictures in order.
+fn write_loop(
+    args: &RenderArgs,
+    rx: std::sync::mpsc::Receiver<Written>,
+    depth: Depth,
+    mut manifest: Option<Manifest>,
+) -> Result<Vec<VideoFrame>> {
+    let mut video = Vec::new();
+    while let Ok(w) = rx.recv() {
+        let (pics, files) = write_frame(args, &w, depth)?;
+        if args.video.is_some() {
+            video.extend(pics.iter().map(|p| video_frame(p, w.encoding)));
+        }
+        if let Some(m) = &mut manifest {
+            m.record(&w.name, &files)?;
+        }
+    }
+    Ok(video)
+}

@@ -1,0 +1,107 @@
+//! The network side: the accept loop, one task per slave connection that turns its
+//! frames into scheduler events and sends what the scheduler queues.
+
+use super::*;
+
+pub(super) fn encode(m: &Message) -> Result<bytes::Bytes, FarmError> {
+    Ok(brewster_protocol::encode(m)?)
+}
+
+pub(super) static NEXT_SLAVE: AtomicU32 = AtomicU32::new(1);
+
+pub(super) async fn accept_loop(
+    listener: tokio::net::TcpListener,
+    acceptor: Option<tls::TlsAcceptor>,
+    token: Arc<[u8]>,
+    events: mpsc::Sender<Event>,
+    heartbeat: Duration,
+) {
+    loop {
+        let (sock, peer) = match listener.accept().await {
+            Ok(x) => x,
+            Err(e) => {
+                tracing::warn!(error = %e, "accept failed");
+                continue;
+            }
+        };
+        let _ = sock.set_nodelay(true);
+        let (acceptor, token, events) = (acceptor.clone(), token.clone(), events.clone());
+        tokio::spawn(async move {
+            if let Err(e) = serve(sock, peer, acceptor, token, events, heartbeat).await {
+                tracing::warn!(%peer, error = %e, "connection refused or closed");
+            }
+        });
+    }
+}
+
+pub(super) async fn serve(
+    sock: tokio::net::TcpStream,
+    peer: SocketAddr,
+    acceptor: Option<tls::TlsAcceptor>,
+    token: Arc<[u8]>,
+    events: mpsc::Sender<Event>,
+    heartbeat: Duration,
+) -> Result<(), brewster_protocol::WireError> {
+    let io: Box<dyn Io> = match acceptor {
+        Some(a) => {
+            let s = tokio::time::timeout(handshake::HANDSHAKE_TIMEOUT, a.accept(sock))
+                .await
+                .map_err(|_| brewster_protocol::WireError::Timeout(handshake::HANDSHAKE_TIMEOUT))?
+                .map_err(|e| brewster_protocol::WireError::Tls(e.to_string()))?;
+            Box::new(s)
+        }
+        None => Box::new(sock),
+    };
+    let mut conn = Conn::new(io);
+    let info = handshake::admit(&mut conn, &token).await?;
+    let id = NEXT_SLAVE.fetch_add(1, Ordering::Relaxed);
+    conn.send(&Message::Welcome { slave: id }).await?;
+    let (mut send, mut recv) = conn.split();
+    let (tx, mut rx) = tmpsc::unbounded_channel::<bytes::Bytes>();
+    if events.send(Event::Joined { id, info, tx, peer }).is_err() {
+        return Ok(());
+    }
+    // Writer: queued messages, and a heartbeat whenever the line has been quiet.
+    let beat = (heartbeat / 4).max(Duration::from_millis(50));
+    let writer = tokio::spawn(async move {
+        let hb = match brewster_protocol::encode(&Message::Heartbeat) {
+            Ok(b) => b,
+            Err(_) => return,
+        };
+        loop {
+            tokio::select! {
+                m = rx.recv() => match m {
+                    Some(b) => if send.send_encoded(b).await.is_err() { return },
+                    None => return,
+                },
+                _ = tokio::time::sleep(beat) => {
+                    if send.send_encoded(hb.clone()).await.is_err() { return }
+                }
+            }
+        }
+    });
+    let reader = async {
+        loop {
+            match recv.recv().await {
+                Ok((msg, _)) => {
+                    if events.send(Event::Msg { id, msg }).is_err() {
+                        break "master stopped".to_string();
+                    }
+                }
+                Err(e) => break e.to_string(),
+            }
+        }
+    };
+    // The writer ends when the scheduler drops the slave (lost, or a protocol
+    // violation): then the reader is dropped too, and the socket closes.
+    let mut writer = writer;
+    let reason = tokio::select! {
+        r = reader => {
+            writer.abort();
+            r
+        }
+        _ = &mut writer => "dropped by the master".to_string(),
+    };
+    let _ = events.send(Event::Lost { id, reason });
+    Ok(())
+}

@@ -1,0 +1,168 @@
+//! The scheduler's state: events from the network, each slave's mirror (what it holds,
+//! its speed, its work), tasks and their attempts, the regions of a field.
+
+use super::*;
+
+pub(super) enum Event {
+    Joined {
+        id: u32,
+        info: SlaveInfo,
+        tx: tmpsc::UnboundedSender<bytes::Bytes>,
+        peer: SocketAddr,
+    },
+    Msg {
+        id: u32,
+        msg: Message,
+    },
+    Lost {
+        id: u32,
+        reason: String,
+    },
+}
+
+pub(super) struct SlaveState {
+    pub(super) info: SlaveInfo,
+    pub(super) tx: tmpsc::UnboundedSender<bytes::Bytes>,
+    pub(super) last_seen: Instant,
+    /// Work units per second, damped.
+    pub(super) speed: Option<f64>,
+    /// Volume id → slice → last use stamp (the mirror of the slave's store).
+    pub(super) held: HashMap<(u64, u32), u64>,
+    pub(super) held_bytes: u64,
+    pub(super) slice_bytes: HashMap<(u64, u32), u64>,
+    pub(super) ever: HashSet<(u64, u32)>,
+    pub(super) volumes: HashSet<u64>,
+    pub(super) shapes: HashSet<u64>,
+    /// The attempt it is working on.
+    pub(super) busy: Option<u64>,
+    pub(super) report: SlaveReport,
+    /// The shadow maps it was told of, and the (light, tile) pairs it holds of them.
+    pub(super) maps: Option<u64>,
+    pub(super) map_tiles: HashSet<(u32, u32)>,
+}
+
+/// A region of a field to be rendered.
+pub(super) struct Task {
+    pub(super) field: usize,
+    pub(super) region: Region,
+    pub(super) needs: RegionNeeds,
+    pub(super) planned: Option<u32>,
+    pub(super) predicted: f64,
+    /// Predicted work units.
+    pub(super) units: f64,
+    pub(super) done: bool,
+    pub(super) failures: HashMap<u32, u32>,
+    pub(super) excluded: HashSet<u32>,
+    pub(super) last_error: String,
+    /// Per shadow-casting light: the map tiles the region looks up.
+    pub(super) tiles: Vec<(u32, Vec<u32>)>,
+}
+
+impl Task {
+    /// A task planned for `slave` (of planned speed `speed`) with `units` of predicted work.
+    pub(super) fn planned(
+        field: usize,
+        region: Region,
+        needs: RegionNeeds,
+        slave: u32,
+        units: f64,
+        speed: f64,
+        tiles: Vec<(u32, Vec<u32>)>,
+    ) -> Task {
+        Task {
+            field,
+            region,
+            needs,
+            planned: Some(slave),
+            predicted: units / speed.max(1e-9),
+            units,
+            done: false,
+            failures: HashMap::new(),
+            excluded: HashSet::new(),
+            last_error: String::new(),
+            tiles,
+        }
+    }
+}
+
+/// `items` (each with its size in bytes) batched into messages of about
+/// [`CHUNK_BYTES`] each by `make`.
+pub(super) fn chunked<T>(
+    items: impl IntoIterator<Item = (T, usize)>,
+    make: impl Fn(Vec<T>) -> Message,
+) -> Vec<Message> {
+    let mut out = Vec::new();
+    let (mut batch, mut bytes) = (Vec::new(), 0);
+    for (item, n) in items {
+        batch.push(item);
+        bytes += n;
+        if bytes >= CHUNK_BYTES {
+            out.push(make(std::mem::take(&mut batch)));
+            bytes = 0;
+        }
+    }
+    if !batch.is_empty() {
+        out.push(make(batch));
+    }
+    out
+}
+
+/// The non-empty regions of a split, with the slave each is planned for.
+pub(super) fn live_regions(ids: &[u32], regions: &[Region]) -> Vec<(u32, Region)> {
+    ids.iter()
+        .zip(regions)
+        .filter(|(_, r)| r.pixels() > 0)
+        .map(|(&i, &r)| (i, r))
+        .collect()
+}
+
+/// One dispatch of a task to a slave.
+pub(super) struct Attempt {
+    pub(super) task: usize,
+    pub(super) slave: u32,
+    pub(super) started: Instant,
+    pub(super) cancelled: bool,
+    pub(super) rows: Vec<bool>,
+    pub(super) color: Vec<Vec3>,
+    pub(super) alpha: Vec<f32>,
+    pub(super) depth: Vec<f32>,
+    pub(super) cost: Vec<u32>,
+    /// A shadow-map job's texels, once they arrived.
+    pub(super) part: Option<ShadowPart>,
+    pub(super) shadow: bool,
+}
+
+/// A field being rendered (or a light's shadow map, when `shadow` is set).
+pub(super) struct FieldWork {
+    pub(super) wire: brewster_protocol::SceneWire,
+    pub(super) view: View,
+    pub(super) name: String,
+    pub(super) frame: Frame,
+    pub(super) shadow: Option<ShadowLayout>,
+    pub(super) parts: Vec<ShadowPart>,
+}
+
+/// The shadow maps the farm built, with what they were built from.
+pub(super) struct ShadowState {
+    pub(super) id: u64,
+    pub(super) inputs: ShadowInputs,
+    pub(super) maps: Vec<(ShadowLayout, Arc<ShadowMap>)>,
+}
+
+/// Cut across the direction in which the volume's slices stack on screen, so each
+/// region sees a few blocks; without a volume, bands of rows.
+pub(super) fn cut_axis(scene: &Scene, view: &View) -> Axis {
+    let Some(v) = &scene.volume else {
+        return Axis::Rows;
+    };
+    let info = v.source.info();
+    let b = info.bounds();
+    let c = b.center();
+    let dz = Vec3::Z * (b.max.z - b.min.z).max(info.spacing.z) * 0.5;
+    match (view.project(c - dz), view.project(c + dz)) {
+        (Some((x0, y0, _)), Some((x1, y1, _))) if (x1 - x0).abs() > (y1 - y0).abs() => {
+            Axis::Columns
+        }
+        _ => Axis::Rows,
+    }
+}
