@@ -1,8 +1,9 @@
 #!/usr/bin/env bash
 # Install the public data sets of DESIGN §7 (Debian packages) and link them into the
 # ignored data/ folder: data/mricron/ (Colin27 T1 head, AAL atlas) and data/itk/ (ITK
-# example volumes); and the headless browser the preview's end-to-end test drives
-# (Debian's chromium); pydicom's DICOM test files into data/pydicom/. Safe to run again;
+# example volumes); the headless browser the preview's end-to-end test drives (Debian's
+# chromium) and ffmpeg, which `--video` runs for formats other than GIF; pydicom's DICOM
+# test files into data/pydicom/. Safe to run again;
 # needs root (or sudo) for apt-get, and python3 with pip for the pydicom wheel.
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -12,6 +13,7 @@ need=()
 [ -f "$MRICRON/ch2.nii.gz" ] || need+=(mricron-data)
 [ -f "$ITK/KmeansTest_T1UCharRaw.nii.gz" ] || need+=(insighttoolkit5-examples)
 [ -x /usr/bin/chromium ] || need+=(chromium)
+command -v ffmpeg >/dev/null || need+=(ffmpeg)
 if [ ${#need[@]} -gt 0 ]; then
   SUDO=""
   [ "$(id -u)" -eq 0 ] || SUDO=sudo

@@ -434,20 +434,129 @@ fn video_collects_the_frames_of_the_run() {
         .into_frames()
         .count();
     assert_eq!(frames, 4);
-    // A format that needs ffmpeg: refused up front when ffmpeg is missing, before any work.
-    let has_ffmpeg = Command::new("ffmpeg")
-        .arg("-version")
+    // A format that needs ffmpeg: refused up front when ffmpeg is missing (a PATH
+    // without it), before any work.
+    let empty = tempfile::tempdir().unwrap();
+    let o = Command::new(env!("CARGO_BIN_EXE_brewster"))
+        .args(["render", &orbit, "--out-dir", "g", "--video", "o.mp4"])
+        .current_dir(dir.path())
+        .env("PATH", empty.path())
         .output()
-        .is_ok_and(|o| o.status.success());
-    if !has_ffmpeg {
-        let o = brewster(
+        .unwrap();
+    assert!(!o.status.success());
+    assert!(String::from_utf8_lossy(&o.stderr).contains("ffmpeg"));
+    assert!(!dir.path().join("g").exists());
+}
+
+/// `--video` through ffmpeg (which `scripts/fetch-sample-data.sh` installs): the video has
+/// the run's frames, at the frames' size (odd sizes padded to even), and decodes to the
+/// pictures written beside it within the chroma subsampling's error.
+#[test]
+fn video_through_ffmpeg_holds_the_frames_of_the_run() {
+    let has = |tool: &str| {
+        Command::new(tool)
+            .arg("-version")
+            .output()
+            .is_ok_and(|o| o.status.success())
+    };
+    assert!(
+        has("ffmpeg") && has("ffprobe"),
+        "ffmpeg missing: run scripts/fetch-sample-data.sh"
+    );
+    let dir = tempfile::tempdir().unwrap();
+    let orbit = scene("orbit.rhai");
+    let render = |size: [&str; 2], video: &str, out: &str| {
+        ok(&brewster(
             dir.path(),
-            &["render", &orbit, "--out-dir", "g", "--video", "o.mp4"],
-        );
-        assert!(!o.status.success());
-        assert!(String::from_utf8_lossy(&o.stderr).contains("ffmpeg"));
-        assert!(!dir.path().join("g").exists());
+            &[
+                "render",
+                &orbit,
+                "--out-dir",
+                out,
+                "--frames",
+                "0..4",
+                "--width",
+                size[0],
+                "--height",
+                size[1],
+                "--video",
+                video,
+            ],
+        ))
+    };
+    let probe = |video: &str| -> (u32, u32, u32) {
+        let o = Command::new("ffprobe")
+            .args(["-v", "error", "-count_frames", "-select_streams", "v:0"])
+            .args([
+                "-show_entries",
+                "stream=width,height,nb_read_frames",
+                "-of",
+                "csv=p=0",
+            ])
+            .arg(dir.path().join(video))
+            .output()
+            .unwrap();
+        let text = String::from_utf8_lossy(&o.stdout);
+        let v: Vec<u32> = text.trim().split(',').map(|x| x.parse().unwrap()).collect();
+        (v[0], v[1], v[2])
+    };
+    render(["32", "24"], "o.mp4", "f");
+    assert_eq!(probe("o.mp4"), (32, 24, 5));
+    render(["25", "23"], "odd.mkv", "g");
+    assert_eq!(probe("odd.mkv"), (26, 24, 5));
+    // Decoded back to RGB, each frame is its PNG within what 4:2:0 loses.
+    let o = Command::new("ffmpeg")
+        .args(["-v", "error", "-i"])
+        .arg(dir.path().join("o.mp4"))
+        .args(["-f", "rawvideo", "-pix_fmt", "rgb24", "-"])
+        .output()
+        .unwrap();
+    assert!(o.status.success());
+    assert_eq!(o.stdout.len(), 5 * 32 * 24 * 3);
+    let mut pngs: Vec<_> = std::fs::read_dir(dir.path().join("f"))
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .filter(|p| p.extension().is_some_and(|e| e == "png"))
+        .collect();
+    pngs.sort();
+    assert_eq!(pngs.len(), 5);
+    for (i, p) in pngs.iter().enumerate() {
+        let png = image::open(p).unwrap().to_rgb8();
+        let frame = &o.stdout[i * 32 * 24 * 3..(i + 1) * 32 * 24 * 3];
+        let err: f64 = png
+            .as_raw()
+            .iter()
+            .zip(frame)
+            .map(|(&a, &b)| (a as f64 - b as f64).abs())
+            .sum::<f64>()
+            / frame.len() as f64;
+        assert!(err < 6.0, "{}: mean error {err:.2} of 255", p.display());
     }
+}
+
+/// The stereo modes that make one picture of the two fields (every mode but the ones that
+/// write files of their own: separate, frame-sequential, mpo).
+fn crate_stereo_modes() -> Vec<&'static str> {
+    let modes = [
+        "anaglyph-gray",
+        "anaglyph-gray-rg",
+        "anaglyph-color",
+        "anaglyph-dubois",
+        "wide-eyed",
+        "cross-eyed",
+        "side-by-side",
+        "top-bottom",
+        "autostereogram",
+        "autostereogram-texture",
+    ];
+    // Every named mode is either here or writes its own files.
+    for name in brewster_scene::StereoMode::NAMES {
+        assert!(
+            modes.contains(name) || ["separate", "frame-sequential", "mpo"].contains(name),
+            "stereo mode {name} is not tested"
+        );
+    }
+    modes.to_vec()
 }
 
 #[test]
@@ -455,27 +564,77 @@ fn every_stereo_mode_writes_its_files() {
     use image::AnimationDecoder;
     let dir = tempfile::tempdir().unwrap();
     let size = ["--width", "48", "--height", "40"];
-    for mode in [
-        "anaglyph-gray",
-        "anaglyph-gray-rg",
-        "anaglyph-color",
-        "anaglyph-dubois",
-        "side-by-side",
-        "top-bottom",
-        "autostereogram",
-        "autostereogram-texture",
-    ] {
+    // The two fields alone, then every picture made of them, checked against them.
+    let mut a = vec!["render", "--stereo", "separate", "-o", "f.png"];
+    a.extend(size);
+    ok(&brewster(dir.path(), &a));
+    let field = |n: &str| image::open(dir.path().join(n)).unwrap().to_rgb8();
+    let (l, r) = (field("f_left.png"), field("f_right.png"));
+    assert_eq!(l.dimensions(), (48, 40));
+    assert!(l != r, "the two fields are the same picture");
+    let gap = 5u32;
+    for mode in crate_stereo_modes() {
         let out = format!("{mode}.png");
-        let mut a = vec!["render", "--stereo", mode, "-o", &out];
+        let g = gap.to_string();
+        let mut a = vec!["render", "--stereo", mode, "-o", &out, "--gap", &g];
         a.extend(size);
         ok(&brewster(dir.path(), &a));
-        let img = image::open(dir.path().join(&out)).unwrap();
+        let img = image::open(dir.path().join(&out)).unwrap().to_rgb8();
+        // Pixel (x, y) of the picture from the fields' pixels, where the mode is defined
+        // by placement or by channels taken whole.
+        let black = image::Rgb([0u8, 0, 0]);
+        let expect = |x: u32, y: u32| -> Option<image::Rgb<u8>> {
+            let beside = |a: &image::RgbImage, b: &image::RgbImage, gap: u32| {
+                if x < 48 {
+                    *a.get_pixel(x, y)
+                } else if x < 48 + gap {
+                    black
+                } else {
+                    *b.get_pixel(x - 48 - gap, y)
+                }
+            };
+            match mode {
+                "side-by-side" => Some(beside(&l, &r, 0)),
+                "wide-eyed" => Some(beside(&l, &r, gap)),
+                "cross-eyed" => Some(beside(&r, &l, gap)),
+                "top-bottom" => Some(if y < 40 {
+                    *l.get_pixel(x, y)
+                } else {
+                    *r.get_pixel(x, y - 40)
+                }),
+                "anaglyph-color" => {
+                    let (a, b) = (l.get_pixel(x, y), r.get_pixel(x, y));
+                    Some(image::Rgb([a[0], b[1], b[2]]))
+                }
+                _ => None,
+            }
+        };
         let (w, h) = match mode {
             "side-by-side" => (96, 40),
+            "wide-eyed" | "cross-eyed" => (96 + gap, 40),
             "top-bottom" => (48, 80),
             _ => (48, 40),
         };
-        assert_eq!((img.width(), img.height()), (w, h), "{mode}");
+        assert_eq!(img.dimensions(), (w, h), "{mode}");
+        let mut checked = false;
+        for (x, y, p) in img.enumerate_pixels() {
+            if let Some(e) = expect(x, y) {
+                assert_eq!(*p, e, "{mode}: pixel ({x}, {y})");
+                checked = true;
+            }
+        }
+        match mode {
+            // Grey anaglyphs: one grey per eye, so red-cyan's green and blue agree and
+            // red-green's blue is dark.
+            "anaglyph-gray" => assert!(img.pixels().all(|p| p[1] == p[2]), "{mode}"),
+            "anaglyph-gray-rg" => assert!(img.pixels().all(|p| p[2] == 0), "{mode}"),
+            // Not one of the fields, nor blank.
+            _ if !checked => {
+                assert!(img != l && img != r, "{mode}");
+                assert!(img.pixels().any(|p| p != &black), "{mode} is black");
+            }
+            _ => {}
+        }
     }
     let mut a = vec![
         "render",

@@ -245,15 +245,21 @@ fn flag_u32(p: Option<&str>, what: &str, lo: u32, hi: u32, default: u32) -> Resu
 
 fn parse_shadows(s: &str) -> Result<ShadowFlag, String> {
     let mut parts = s.split(':');
-    let flag = match parts.next() {
-        Some("off") => ShadowFlag::Off,
-        Some("rays") => ShadowFlag::Rays,
-        Some("map") => {
-            let res = flag_u32(parts.next(), "map resolution", 8, 8192, 256)?;
-            let bins = flag_u32(parts.next(), "map depths", 2, 4096, 1024)?;
-            ShadowFlag::Map(res, bins)
-        }
-        _ => return Err(format!("'{s}': use map[:RESOLUTION[:DEPTHS]], rays or off")),
+    let flag = match parts.next().unwrap_or("") {
+        "off" => ShadowFlag::Off,
+        m => match m.parse::<ShadowMethod>() {
+            Ok(ShadowMethod::Rays) => ShadowFlag::Rays,
+            Ok(ShadowMethod::Map) => {
+                let res = flag_u32(parts.next(), "map resolution", 8, 8192, 256)?;
+                let bins = flag_u32(parts.next(), "map depths", 2, 4096, 1024)?;
+                ShadowFlag::Map(res, bins)
+            }
+            Err(e) => {
+                return Err(format!(
+                    "'{s}': {e}, or off; use map[:RESOLUTION[:DEPTHS]], rays or off"
+                ))
+            }
+        },
     };
     if parts.next().is_some() {
         return Err(format!("'{s}': too many ':' parts"));
@@ -262,19 +268,21 @@ fn parse_shadows(s: &str) -> Result<ShadowFlag, String> {
 }
 
 fn parse_antialias(s: &str) -> Result<brewster_scene::Antialias, String> {
-    use brewster_scene::Antialias;
+    use brewster_scene::{Antialias, AntialiasMethod as M};
     let mut parts = s.split(':');
-    let method = parts.next().unwrap_or("");
+    let method: M = parts.next().unwrap_or("").parse().map_err(|e| {
+        format!("'{s}': {e}; use none, jittered:N, adaptive:THRESHOLD[:LEVELS] or subsample:N")
+    })?;
     let int = flag_u32;
     let a = match method {
-        "none" => Antialias::None,
-        "jittered" => Antialias::Jittered {
+        M::None => Antialias::None,
+        M::Jittered => Antialias::Jittered {
             samples: int(parts.next(), "jittered rays", 1, 1024, 16)?,
         },
-        "subsample" => Antialias::Subsample {
+        M::Subsample => Antialias::Subsample {
             n: int(parts.next(), "subsample n", 1, 32, 3)?,
         },
-        "adaptive" => {
+        M::Adaptive => {
             let threshold = match parts.next() {
                 None => 0.03,
                 Some(x) => match x.parse::<f32>() {
@@ -286,11 +294,6 @@ fn parse_antialias(s: &str) -> Result<brewster_scene::Antialias, String> {
                 threshold,
                 levels: int(parts.next(), "adaptive levels", 1, 4, 2)?,
             }
-        }
-        _ => {
-            return Err(format!(
-                "'{s}': use none, jittered:N, adaptive:THRESHOLD[:LEVELS] or subsample:N"
-            ))
         }
     };
     if parts.next().is_some() {

@@ -31,7 +31,9 @@ use brewster_output::{
     VideoFrame,
 };
 use brewster_render::{Frame, FrameStats, Renderer, ScanOptions, StageState};
-use brewster_scene::{Encoding, Interpolation, Scene, SliceSource, StereoDesc, StereoMode};
+use brewster_scene::{
+    Encoding, Interpolation, Scene, ShadowMethod, SliceSource, StereoDesc, StereoMode,
+};
 use brewster_stereo::autostereo::{self, Pattern};
 use brewster_stereo::display::{self, Glasses, Picture};
 use brewster_stereo::{Field, Limit, StartCondition, StereoSystem};

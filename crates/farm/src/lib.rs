@@ -4,7 +4,7 @@
 //! reassembles the results; slaves that render those regions with the whole pipeline
 //! and send the pixels back (Send_Image).
 //!
-//! - `master.rs`: connections, the scheduler (dispatch, re-issue, exclusion,
+//! - `master/`: connections, the scheduler (dispatch, re-issue, exclusion,
 //!   duplication of stragglers), shipping with a mirror of each slave's cache.
 //! - `slave.rs`: connect, authenticate, hold shipped data, render, reconnect.
 //! - `partition.rs`: the load equaliser as pure functions, and its simulation.

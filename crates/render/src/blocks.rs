@@ -3,81 +3,11 @@
 //! the loading order the camera implies (Loading_Direction, §3.2), the window of
 //! resident slices, and each block's screen footprint (Hybrid_Scanning, §3.4).
 
-use crate::prepare::{PreparedScene, PreparedVolume};
-use crate::RenderError;
+use crate::prepare::{padded, PreparedScene, PreparedVolume};
+use crate::slabs::BlockPlan;
 use brewster_math::{Aabb, Vec2, Vec3, View};
-use brewster_scene::SliceSource;
-
-/// The slab boundaries: slice indices `0 = p_0 < p_1 < … < p_n = nz − 1`. Block `j`
-/// spans slices `p_j ..= p_{j+1}`; in index-space z it owns `[p_j, p_{j+1})` (the first
-/// block everything below, the last everything above).
-#[derive(Clone, Debug, PartialEq)]
-pub(crate) struct BlockPlan {
-    pub planes: Vec<usize>,
-}
 
 impl BlockPlan {
-    /// Blocks of `gaps` slice gaps (`gaps + 1` slices) over `nz` slices.
-    pub fn new(nz: usize, gaps: usize) -> BlockPlan {
-        let gaps = gaps.max(1);
-        let mut planes = vec![0];
-        let last = nz.saturating_sub(1);
-        while *planes.last().expect("non-empty") < last {
-            let next = (planes.last().expect("non-empty") + gaps).min(last);
-            planes.push(next);
-        }
-        if planes.len() == 1 {
-            planes.push(0);
-        }
-        BlockPlan { planes }
-    }
-
-    /// One block holding everything (no volume, or a fully resident volume).
-    pub fn single(nz: usize) -> BlockPlan {
-        BlockPlan::new(nz, nz.max(2))
-    }
-
-    /// Number of blocks.
-    pub fn len(&self) -> usize {
-        self.planes.len() - 1
-    }
-
-    /// The block owning index-space height `qz`.
-    #[inline]
-    pub fn owner(&self, qz: f32) -> usize {
-        let interior = &self.planes[1..self.planes.len() - 1];
-        interior.partition_point(|&p| p as f32 <= qz)
-    }
-
-    /// Block `j`'s slab in index-space z, worked out once for a block's rays:
-    /// [`Slab::owns`] answers `owner(qz) == j` with two comparisons instead of a search.
-    #[inline]
-    pub fn slab(&self, j: usize) -> Slab {
-        let lo = if j == 0 {
-            f32::NEG_INFINITY
-        } else {
-            self.planes[j] as f32
-        };
-        let hi = if j + 1 == self.len() {
-            f32::INFINITY
-        } else {
-            self.planes[j + 1] as f32
-        };
-        Slab {
-            lo,
-            hi,
-            first: j == 0,
-        }
-    }
-
-    /// Slices that must be resident to sample anywhere in block `j` with gradients:
-    /// one slice beyond each end (four slices for a two-slice block).
-    pub fn window(&self, j: usize, nz: usize) -> (usize, usize) {
-        let lo = self.planes[j].saturating_sub(1);
-        let hi = (self.planes[j + 1] + 1).min(nz.saturating_sub(1));
-        (lo, hi)
-    }
-
     /// World-z extent of block `j`'s slab (infinite at the ends).
     pub fn world_slab(&self, j: usize, vol: Option<&PreparedVolume>) -> (f32, f32) {
         let Some(v) = vol else {
@@ -95,47 +25,6 @@ impl BlockPlan {
             z(self.planes[j + 1])
         };
         (lo, hi)
-    }
-}
-
-/// A block's slab in index-space z, `[lo, hi)`; the first block reaches down and the
-/// last up without end.
-#[derive(Clone, Copy, Debug)]
-pub(crate) struct Slab {
-    lo: f32,
-    hi: f32,
-    /// The first block's slab, which also owns NaN heights.
-    first: bool,
-}
-
-impl Slab {
-    /// Whether this slab's block owns height `qz` (`owner(qz)` is the block).
-    #[inline]
-    pub fn owns(self, qz: f32) -> bool {
-        if qz.is_nan() {
-            self.first
-        } else {
-            self.contains(qz)
-        }
-    }
-
-    /// True when height `qz` (not NaN) lies in the slab.
-    #[inline]
-    pub fn contains(self, qz: f32) -> bool {
-        self.lo <= qz && (qz < self.hi || self.hi == f32::INFINITY)
-    }
-
-    /// The slab's lower and upper bound (`∞` for the last block's).
-    #[inline(always)]
-    pub fn bounds(self) -> (f32, f32) {
-        (self.lo, self.hi)
-    }
-
-    /// The ray parameter at which height `qz0 + dqz · t` leaves the slab (∞ if never):
-    /// where a search for the block's last sample along a ray starts.
-    #[inline]
-    pub fn exit(self, qz0: f32, dqz: f32) -> f32 {
-        crate::bsp::exit_1d(self.lo, self.hi, qz0, dqz)
     }
 }
 
@@ -161,107 +50,12 @@ pub(crate) fn loading_order(
     }
 }
 
-/// Resident slices `z0 ..= z1` of the volume (and label volume), as floats.
-#[derive(Clone, Debug, Default)]
-pub(crate) struct Window {
-    pub z0: usize,
-    pub z1: usize,
-    pub data: Vec<f32>,
-    pub labels: Option<Vec<f32>>,
-}
-
-impl Window {
-    /// Number of resident slices.
-    pub fn slices(&self) -> usize {
-        if self.data.is_empty() {
-            0
-        } else {
-            self.z1 - self.z0 + 1
-        }
-    }
-}
-
-/// Keeps the window of resident slices and counts what was loaded.
-#[derive(Debug, Default)]
-pub(crate) struct Resident {
-    pub window: Window,
-    pub slices_read: u64,
-    pub peak_slices: usize,
-}
-
-impl Resident {
-    /// Make slices `z0 ..= z1` resident, keeping those already held.
-    pub fn load(
-        &mut self,
-        source: &dyn SliceSource,
-        labels: Option<&dyn SliceSource>,
-        z0: usize,
-        z1: usize,
-    ) -> Result<(), RenderError> {
-        let w = &self.window;
-        if !w.data.is_empty() && w.z0 == z0 && w.z1 == z1 {
-            return Ok(());
-        }
-        let n = source.info().slice_len();
-        let read = |src: &dyn SliceSource,
-                    old: Option<&Vec<f32>>,
-                    count: &mut u64|
-         -> Result<Vec<f32>, RenderError> {
-            let mut out = Vec::with_capacity(n * (z1 - z0 + 1));
-            for k in z0..=z1 {
-                match old {
-                    Some(o) if !o.is_empty() && k >= w.z0 && k <= w.z1 => {
-                        let at = (k - w.z0) * n;
-                        out.extend_from_slice(&o[at..at + n]);
-                    }
-                    _ => {
-                        src.read_slice(k, &mut out)?;
-                        *count += 1;
-                    }
-                }
-            }
-            Ok(out)
-        };
-        let mut count = 0;
-        let data = read(source, Some(&w.data), &mut count)?;
-        let lab = match labels {
-            Some(l) => Some(read(l, w.labels.as_ref(), &mut count)?),
-            None => None,
-        };
-        // Free the old window before counting the new one as resident.
-        self.window = Window {
-            z0,
-            z1,
-            data,
-            labels: lab,
-        };
-        self.slices_read += count;
-        self.peak_slices = self.peak_slices.max(self.window.slices());
-        Ok(())
-    }
-}
-
 /// The objects (indices into `PreparedScene::surfaces` / `cuts`) whose bounds overlap
 /// each block's slab, nearest to the eye first.
 #[derive(Debug, Default)]
 pub(crate) struct Buckets {
     pub surfaces: Vec<Vec<u32>>,
     pub cuts: Vec<Vec<u32>>,
-}
-
-/// Slack added to object bounds for bucketing and footprints, so rounding between world
-/// and index coordinates never drops an object from the slab it touches.
-fn slack(b: &Aabb) -> f32 {
-    1e-4 * (b.size().abs().max_element().min(1e30) + b.min.abs().max_element().min(1e30)) + 1e-6
-}
-
-/// Expand finite bounds by the bucketing slack.
-pub(crate) fn padded(b: &Aabb) -> Aabb {
-    if b.is_empty() {
-        *b
-    } else {
-        b.expand(slack(b))
-    }
 }
 
 impl Buckets {

@@ -6,8 +6,8 @@
 //! is empty, the maximum depth is reached or the region is too small. Rays skip the
 //! voxel reads of samples in empty regions; their cell is known without reading.
 
-use crate::blocks::Window;
 use crate::prepare::PreparedVolume;
+use crate::window::Window;
 use brewster_math::Vec4;
 use rayon::prelude::*;
 
@@ -78,8 +78,7 @@ pub(crate) struct Bsp {
 /// there does too. In such a cell the lean loop knows a sample's cell without reading
 /// its voxels. Finer than the tree's leaves, which are columns through the whole block:
 /// inside a head, most samples of invisible tissue lie beside visible voxels in some
-/// slice of the block but not around their own corner (Colin27 from the side: 74 % of
-/// the samples the lean loop read in invisible cells).
+/// slice of the block but not around their own corner.
 #[derive(Debug)]
 pub(crate) struct CornerMask {
     /// Words per row (a row of x corners starts at a word).
@@ -553,24 +552,6 @@ impl Bsp {
     }
 }
 
-/// The ray parameter at which `q0 + dq · t` leaves `[lo, hi)` going forwards (∞ when it
-/// never does).
-#[inline]
-pub(crate) fn exit_1d(lo: f32, hi: f32, q0: f32, dq: f32) -> f32 {
-    let bound = if dq > 0.0 {
-        hi
-    } else if dq < 0.0 {
-        lo
-    } else {
-        return f32::INFINITY;
-    };
-    if bound.is_finite() {
-        (bound - q0) / dq
-    } else {
-        f32::INFINITY
-    }
-}
-
 impl Rect {
     /// The ray parameter at which index-space `q0 + dq · t` leaves this rectangle's cells
     /// (∞ if never; the outermost cells reach to infinity, as [`cell_of`] clamps).
@@ -584,7 +565,7 @@ impl Rect {
                 c0 as f32
             };
             let hi = if c1 >= last { f32::INFINITY } else { c1 as f32 };
-            exit_1d(lo, hi, q0, dq)
+            crate::lattice::exit_1d(lo, hi, q0, dq)
         };
         axis(self.x0, self.x1, dims[0], q0[0], dq[0])
             .min(axis(self.y0, self.y1, dims[1], q0[1], dq[1]))

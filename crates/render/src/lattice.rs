@@ -313,3 +313,21 @@ pub(crate) fn trunc4(x: Vec4) -> ([i32; 4], Vec4) {
         (i, Vec4::from_array(i.map(|i| i as f32)))
     }
 }
+
+/// The ray parameter at which `q0 + dq · t` leaves `[lo, hi)` going forwards (∞ when it
+/// never does).
+#[inline]
+pub(crate) fn exit_1d(lo: f32, hi: f32, q0: f32, dq: f32) -> f32 {
+    let bound = if dq > 0.0 {
+        hi
+    } else if dq < 0.0 {
+        lo
+    } else {
+        return f32::INFINITY;
+    };
+    if bound.is_finite() {
+        (bound - q0) / dq
+    } else {
+        f32::INFINITY
+    }
+}

@@ -1,10 +1,10 @@
 //! The hybrid ray-casting pipeline (paper §3, DESIGN §2).
 //!
-//! [`Renderer::render`] runs the stages of figure 8 in `pipeline.rs`; blocks, buckets,
+//! [`Renderer::render`] runs the stages of figure 8 in `pipeline/`; blocks, buckets,
 //! the resident window and footprints are in `blocks.rs`, the blocks' BSP trees in
-//! `bsp.rs`. The per-pixel work is the Trace in `trace.rs` (a resumable `Cursor`: volume
+//! `bsp.rs`. The per-pixel work is the Trace in `trace/` (a resumable `Cursor`: volume
 //! samples, surfaces and cutting boundaries merged in ray order), shading in `shade.rs`,
-//! volume point queries in `sample.rs`, the composited colour of a pixel in `zbuffer.rs`.
+//! volume point queries in `sample/` (on the lattice of `lattice.rs`), the composited colour of a pixel in `zbuffer.rs`.
 //! What Global_Update prepares lives in `prepare.rs`. A new effect goes in its stage; the
 //! trace only composites.
 
@@ -19,8 +19,11 @@ mod sample;
 mod sampling;
 mod shade;
 pub mod shadow;
+mod simd;
+mod slabs;
 pub mod stats;
 mod trace;
+mod window;
 pub mod zbuffer;
 
 pub use pipeline::{

@@ -2,14 +2,16 @@
 //! float voxels, cell and material tables, lights and objects with their roles.
 
 use crate::lattice::trunc4;
-use crate::shade::Vec3x4;
-use crate::shadow::{DeepBins, ExactShadows, ShadowMap};
+use crate::shadow::{DeepBins, ShadowMap};
+use crate::simd::Vec3x4;
+use crate::slabs::BlockPlan;
 use brewster_geometry::Object;
 use brewster_math::{Aabb, Vec3, Vec4};
 use brewster_scene::{
     BoundaryEmphasis, Classification, DepthCue, Gradient, Interpolation, LightKind, MaterialId,
     Role, Scene, Shading, Texture, VolumeInfo,
 };
+use std::sync::atomic::AtomicU64;
 use std::sync::Arc;
 
 /// A material as the trace needs it.
@@ -40,7 +42,7 @@ pub(crate) struct CellInfo {
 }
 
 /// The classified volume's geometry and tables (index space: voxel centres at
-/// integers). The voxels themselves live in a [`crate::blocks::Window`] of resident
+/// integers). The voxels themselves live in a [`crate::window::Window`] of resident
 /// slices.
 #[derive(Debug)]
 pub(crate) struct PreparedVolume {
@@ -445,7 +447,7 @@ impl PreparedScene {
                 .map_or(Aabb::EMPTY, |v| v.source.info().bounds()),
             |b, o| b.union(&o.bounds),
         );
-        let data = crate::blocks::padded(&data);
+        let data = padded(&data);
         for c in &mut cuts {
             c.bounds = c.bounds.intersection(&data);
         }
@@ -506,6 +508,45 @@ impl PreparedScene {
             bits &= bits - 1;
         }
         true
+    }
+}
+
+/// Slack added to object bounds for bucketing and footprints, so rounding between world
+/// and index coordinates never drops an object from the slab it touches.
+fn slack(b: &Aabb) -> f32 {
+    1e-4 * (b.size().abs().max_element().min(1e30) + b.min.abs().max_element().min(1e30)) + 1e-6
+}
+
+/// Expand finite bounds by the bucketing slack.
+pub(crate) fn padded(b: &Aabb) -> Aabb {
+    if b.is_empty() {
+        *b
+    } else {
+        b.expand(slack(b))
+    }
+}
+
+/// What exact shadow rays are traced with: the scene without lights, one block holding
+/// the whole resident volume, every object in its bucket.
+#[derive(Debug)]
+pub(crate) struct ExactShadows {
+    pub ps: PreparedScene,
+    pub plan: BlockPlan,
+    pub surfaces: Vec<u32>,
+    pub cuts: Vec<u32>,
+    /// Shadow rays traced (for the stats).
+    pub rays: AtomicU64,
+}
+
+impl ExactShadows {
+    pub fn new(ps: &PreparedScene, vol: Option<&PreparedVolume>) -> ExactShadows {
+        ExactShadows {
+            ps: ps.probe(None),
+            plan: BlockPlan::single(vol.map_or(1, |v| v.info.dims[2])),
+            surfaces: (0..ps.surfaces.len() as u32).collect(),
+            cuts: (0..ps.cuts.len() as u32).collect(),
+            rays: AtomicU64::new(0),
+        }
     }
 }
 

@@ -8,14 +8,10 @@
 //! transmittance at the depth bins instead of a colour), so a map can be split among
 //! slaves like a frame and its texels are bit-identical however it was split.
 
-use crate::blocks::{BlockPlan, Window};
-use crate::prepare::{LightDir, PreparedLight, PreparedScene, PreparedVolume};
-use crate::stats::Counters;
-use crate::trace::{advance_to, BlockCtx, Cursor, Scratch};
-use brewster_math::{Aabb, CameraDesc, Ray, Vec3, View};
+use brewster_math::{Aabb, CameraDesc, Vec3, View};
 use brewster_scene::LightKind;
 use serde::{Deserialize, Serialize};
-use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
 
 /// How far (in bounding radii of the data) a directional light's map is rendered from:
@@ -452,74 +448,6 @@ impl ShadowMap {
 #[inline]
 pub(crate) fn quantise(t: f32) -> u16 {
     (t.clamp(0.0, 1.0) * 65535.0).round() as u16
-}
-
-/// What exact shadow rays are traced with: the scene without lights, one block holding
-/// the whole resident volume, every object in its bucket.
-#[derive(Debug)]
-pub(crate) struct ExactShadows {
-    ps: PreparedScene,
-    plan: BlockPlan,
-    surfaces: Vec<u32>,
-    cuts: Vec<u32>,
-    /// Shadow rays traced (for the stats).
-    pub rays: AtomicU64,
-}
-
-impl ExactShadows {
-    pub fn new(ps: &PreparedScene, vol: Option<&PreparedVolume>) -> ExactShadows {
-        ExactShadows {
-            ps: ps.probe(None),
-            plan: BlockPlan::single(vol.map_or(1, |v| v.info.dims[2])),
-            surfaces: (0..ps.surfaces.len() as u32).collect(),
-            cuts: (0..ps.cuts.len() as u32).collect(),
-            rays: AtomicU64::new(0),
-        }
-    }
-
-    /// Transmittance from `p` to light `l` along `ldir`, traced through the whole
-    /// volume (`w` must hold every slice) and every object.
-    pub fn transmittance(
-        &self,
-        vol: Option<&PreparedVolume>,
-        w: Option<&Window>,
-        l: &PreparedLight,
-        p: Vec3,
-        ldir: Vec3,
-    ) -> f32 {
-        // Start a hair towards the light so a surface does not hit itself.
-        let eps = self.ps.step * 1e-2;
-        let t_max = match l.dir {
-            LightDir::Point(pos) => (pos - p).length() - eps,
-            LightDir::Fixed(_) => f32::INFINITY,
-            LightDir::Head => return 1.0,
-        };
-        if t_max <= 0.0 {
-            return 1.0;
-        }
-        self.rays.fetch_add(1, Ordering::Relaxed);
-        let ray = Ray::new(p + ldir * eps, ldir);
-        let blk = BlockCtx {
-            ps: &self.ps,
-            vol,
-            j: 0,
-            plan: &self.plan,
-            slab: self.plan.slab(0),
-            window: w,
-            packed: None,
-            bsp: None,
-            lists: None,
-            surfaces: &self.surfaces,
-            cuts: &self.cuts,
-            lean: false,
-            directional: false,
-        };
-        let mut cur = Cursor::default();
-        let mut scratch = Scratch::default();
-        let mut c = Counters::default();
-        advance_to(&blk, &ray, t_max, &mut cur, true, &mut scratch, &mut c);
-        cur.entry.transmittance
-    }
 }
 
 #[cfg(test)]

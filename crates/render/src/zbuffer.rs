@@ -1,6 +1,6 @@
 //! The z-buffer entry (paper §3.1, §3.5): per pixel, the composited part of its ray —
 //! colour, transmittance, depth — reduced to a colour when the pixel ends. The rest of the
-//! resumable state (where the trace stands) is the `Cursor` of `trace.rs`.
+//! resumable state (where the trace stands) is the `Cursor` of `trace/`.
 
 use brewster_math::{Vec3, Vec3A};
 

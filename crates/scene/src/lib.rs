@@ -17,8 +17,8 @@ pub use demo::{auto_scene, classify_by_preset, demo, demo_with};
 pub use material::{Material, MaterialDb, Shading};
 pub use presets::{percentiles, Preset};
 pub use quality::{
-    Antialias, BoundaryEmphasis, DepthCue, Gradient, Interleave, Logo, Picture, ShadowMethod,
-    ShadowSettings, Texture,
+    Antialias, AntialiasMethod, BoundaryEmphasis, DepthCue, Gradient, Interleave, Logo, Picture,
+    ShadowMethod, ShadowSettings, Texture,
 };
 
 pub use brewster_math::CameraDesc;

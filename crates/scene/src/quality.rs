@@ -36,7 +36,38 @@ pub enum Antialias {
     },
 }
 
+/// The anti-aliasing method by name, without its parameters: the word flags and scripts
+/// use (`--antialias jittered:16`, `#{ method: "jittered", samples: 16 }`).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum AntialiasMethod {
+    /// [`Antialias::None`].
+    None,
+    /// [`Antialias::Jittered`].
+    Jittered,
+    /// [`Antialias::Adaptive`].
+    Adaptive,
+    /// [`Antialias::Subsample`].
+    Subsample,
+}
+
+brewster_math::names!(AntialiasMethod, "anti-aliasing method", [
+    AntialiasMethod::None => "none",
+    AntialiasMethod::Jittered => "jittered",
+    AntialiasMethod::Adaptive => "adaptive",
+    AntialiasMethod::Subsample => "subsample",
+]);
+
 impl Antialias {
+    /// The method, without its parameters.
+    pub fn method(&self) -> AntialiasMethod {
+        match self {
+            Antialias::None => AntialiasMethod::None,
+            Antialias::Jittered { .. } => AntialiasMethod::Jittered,
+            Antialias::Adaptive { .. } => AntialiasMethod::Adaptive,
+            Antialias::Subsample { .. } => AntialiasMethod::Subsample,
+        }
+    }
+
     /// The most rays any pixel may get.
     pub fn max_rays(&self) -> u32 {
         match *self {
@@ -60,6 +91,11 @@ pub enum ShadowMethod {
     /// An exact shadow ray per shaded point (the reference; needs the whole volume).
     Rays,
 }
+
+brewster_math::names!(ShadowMethod, "shadow method", [
+    ShadowMethod::Map => "map",
+    ShadowMethod::Rays => "rays",
+]);
 
 /// Shadow settings, used by lights with `shadows: true`.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]

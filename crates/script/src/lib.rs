@@ -1,7 +1,7 @@
 //! The scene language (paper §3: "the hybrid raytracer is controlled by an interpreter").
 //! Scripts are Rhai (`*.rhai`): C-like syntax, variables, loops, functions; sandboxed (no
 //! file or network access beyond the data files a script names; bounded operations,
-//! arrays, strings and call depth). The functions registered in `api.rs` build a scene
+//! arrays, strings and call depth). The functions registered in `api/` build a scene
 //! step by step; each `render(name)` emits a frame: a snapshot of the scene at that
 //! moment. This crate knows nothing of rendering — the binary renders the frames.
 //!

@@ -4,8 +4,8 @@
 
 use crate::opts::{fail, Fail, Opts};
 use brewster_scene::{
-    Antialias, BoundaryEmphasis, DepthCue, Gradient, Interleave, Picture, Settings, ShadowMethod,
-    Texture,
+    Antialias, AntialiasMethod, BoundaryEmphasis, DepthCue, Gradient, Interleave, Picture,
+    Settings, ShadowMethod, Texture,
 };
 use rhai::{Dynamic, Map};
 use std::path::Path;
@@ -53,15 +53,9 @@ pub fn set(s: &mut Settings, name: &str, v: &Dynamic) -> Result<bool, Fail> {
                 "shadows",
             );
             if let Some(m) = o.string("method")? {
-                s.shadows.method = match m.as_str() {
-                    "map" | "maps" => ShadowMethod::Map,
-                    "rays" | "exact" => ShadowMethod::Rays,
-                    o => {
-                        return Err(fail(format!(
-                            "shadows method '{o}': use \"map\" or \"rays\""
-                        )))
-                    }
-                };
+                s.shadows.method = m
+                    .parse::<ShadowMethod>()
+                    .map_err(|e| fail(format!("set shadows: {e}")))?;
             }
             if let Some(r) = o.count("resolution")? {
                 if !(8..=8192).contains(&r) {
@@ -172,16 +166,21 @@ fn antialias(v: &Dynamic) -> Result<Antialias, Fail> {
         fail("set antialias: expected \"none\" or #{ method: \"jittered\" | \"adaptive\" | \"subsample\", … }")
     })?;
     let mut o = Opts::new(m, "antialias");
-    let method = o.string("method")?.unwrap_or_else(|| "jittered".into());
-    let aa = match method.as_str() {
-        "jittered" => {
+    let method = match o.string("method")? {
+        None => AntialiasMethod::Jittered,
+        Some(m) => m
+            .parse::<AntialiasMethod>()
+            .map_err(|e| fail(format!("set antialias: {e}")))?,
+    };
+    let aa = match method {
+        AntialiasMethod::Jittered => {
             let samples = o.count("samples")?.unwrap_or(16);
             if samples > 1024 {
                 return Err(fail(format!("antialias samples {samples}: at most 1024")));
             }
             Antialias::Jittered { samples }
         }
-        "adaptive" => {
+        AntialiasMethod::Adaptive => {
             let threshold = o.num("threshold")?.unwrap_or(0.03);
             let levels = o.count("levels")?.unwrap_or(2);
             if !(threshold >= 0.0 && threshold.is_finite()) {
@@ -194,19 +193,14 @@ fn antialias(v: &Dynamic) -> Result<Antialias, Fail> {
             }
             Antialias::Adaptive { threshold, levels }
         }
-        "subsample" => {
+        AntialiasMethod::Subsample => {
             let n = o.count("n")?.unwrap_or(3);
             if n > 32 {
                 return Err(fail(format!("antialias n {n}: 1 to 32")));
             }
             Antialias::Subsample { n }
         }
-        "none" => Antialias::None,
-        other => {
-            return Err(fail(format!(
-            "antialias method '{other}': use \"jittered\", \"adaptive\", \"subsample\" or \"none\""
-        )))
-        }
+        AntialiasMethod::None => Antialias::None,
     };
     o.finish()?;
     Ok(aa)

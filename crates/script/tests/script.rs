@@ -353,7 +353,7 @@ fn transfer_functions_clip_planes_origins_and_quality_settings() {
     for (src, want) in [
         (
             r#"set("antialias", #{ method: "fancy" });"#,
-            "antialias method",
+            "anti-aliasing method \"fancy\" (known: none, jittered, adaptive, subsample)",
         ),
         (
             r#"set("shadows", #{ resolution: 3 });"#,

@@ -166,3 +166,61 @@ pub(super) fn cut_axis(scene: &Scene, view: &View) -> Axis {
         _ => Axis::Rows,
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Items are batched in order, each batch closed once it reaches `CHUNK_BYTES`,
+    /// the remainder in a last batch; nothing is lost or repeated.
+    #[test]
+    fn chunks_close_at_the_chunk_size_and_keep_every_item_in_order() {
+        let sizes = [CHUNK_BYTES / 2, CHUNK_BYTES / 2, 10, CHUNK_BYTES, 1, 2];
+        let batches = chunked(sizes.iter().enumerate().map(|(i, &n)| (i as u32, n)), |v| {
+            Message::Drop {
+                volume: 0,
+                slices: v,
+            }
+        });
+        let got: Vec<Vec<u32>> = batches
+            .into_iter()
+            .map(|m| match m {
+                Message::Drop { slices, .. } => slices,
+                other => panic!("unexpected message {other:?}"),
+            })
+            .collect();
+        assert_eq!(got, vec![vec![0, 1], vec![2, 3], vec![4, 5]]);
+        assert!(chunked(Vec::<(u32, usize)>::new(), |v| Message::Drop {
+            volume: 0,
+            slices: v
+        })
+        .is_empty());
+    }
+
+    /// A split's empty regions are dropped with their slaves; the others keep theirs.
+    #[test]
+    fn live_regions_drop_the_empty_ones() {
+        let r = |x0, x1| Region {
+            x0,
+            y0: 0,
+            x1,
+            y1: 4,
+        };
+        let live = live_regions(&[7, 8, 9], &[r(0, 5), r(5, 5), r(5, 9)]);
+        assert_eq!(live, vec![(7, r(0, 5)), (9, r(5, 9))]);
+    }
+
+    /// Regions are cut across the way the slices stack on screen: the demo head seen
+    /// upright stacks them vertically (bands of rows), rolled a quarter turn
+    /// horizontally (columns); without a volume, rows.
+    #[test]
+    fn regions_are_cut_across_the_stacking_of_the_slices() {
+        let mut scene = brewster_scene::demo();
+        let view = |s: &Scene| s.camera.view(64, 64).unwrap();
+        assert_eq!(cut_axis(&scene, &view(&scene)), Axis::Rows);
+        scene.camera.roll_deg = 90.0;
+        assert_eq!(cut_axis(&scene, &view(&scene)), Axis::Columns);
+        scene.volume = None;
+        assert_eq!(cut_axis(&scene, &view(&scene)), Axis::Rows);
+    }
+}

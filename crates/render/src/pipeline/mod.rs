@@ -25,16 +25,20 @@ use scan::*;
 use shadows::*;
 pub use shadows::{shadow_layouts, shadow_region_needs, shadow_tiles, ShadowInputs};
 
-use crate::blocks::{loading_order, padded, BlockPlan, Buckets, Footprint, Resident, Window};
+use crate::blocks::{loading_order, Buckets, Footprint};
 use crate::bsp::{Bsp, LeafLists, CUT_ID};
 use crate::grid_frame::{in_grid_frame, view_in_grid_frame, Moved};
+use crate::prepare::padded;
+use crate::prepare::ExactShadows;
 use crate::prepare::LightShadow;
 use crate::prepare::{volume_key, world_step, PreparedScene, PreparedVolume};
 use crate::sample::Packed;
 use crate::sampling::{logo_mask, sample_frame, traced_region, Pattern, Samples, Scan};
+use crate::slabs::BlockPlan;
+use crate::window::{Resident, Window};
 
 use crate::shadow::{
-    compress, ExactShadows, ShadowLayout, ShadowMap, ShadowPart, COMPRESSION_TOLERANCE, SHADOW_TILE,
+    compress, ShadowLayout, ShadowMap, ShadowPart, COMPRESSION_TOLERANCE, SHADOW_TILE,
 };
 use crate::stats::{Counters, FrameStats, StageState};
 use crate::trace::{advance, BlockCtx, Cursor, Scratch};
@@ -67,8 +71,7 @@ pub struct ScanOptions {
 /// Slices per block when the whole volume is resident. Thick: every block a ray visits
 /// costs it a set-up, an object discovery and a fresh start of the sample loop, and since
 /// the corner masks skip invisible voxels sample by sample, thin blocks' finer BSP leaves
-/// save less than that (Colin27 from the side 12 % faster at 64 slices than at 16, from
-/// above 28 %, the reference scene the same). Not the whole volume: its leaves would be
+/// save less than that. Not the whole volume: its leaves would be
 /// columns through all of it, and the demo's shadow rays read twice the samples.
 const IN_CORE_BLOCK_SLICES: usize = 64;
 

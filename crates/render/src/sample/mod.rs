@@ -14,9 +14,9 @@ mod reconstruct;
 #[cfg(test)]
 pub(crate) mod tests;
 
-use crate::blocks::Window;
 use crate::lattice::{BRICK, BRICK_EDGE, BRICK_VOXELS};
 use crate::prepare::PreparedVolume;
+use crate::window::Window;
 use brewster_math::{Vec3, Vec3A, Vec4};
 use brewster_scene::{Gradient, Interpolation};
 use rayon::prelude::*;

@@ -17,10 +17,8 @@ use super::*;
 /// [`Lattice::brick_index`]), so a sample's eight voxels are in one brick and its rows and
 /// slices a few hundred bytes apart: rays that march along x or across slices, and their
 /// neighbours a voxel away, then read memory that is near what they and their neighbours
-/// have just read. In x-fastest rows of the whole block they had left each row after a
-/// few samples, for a row 3 kB and a slice 600 kB away (a view of Colin27 from the side:
-/// 16 % faster bricked; 3 % slower for the reference scene, whose rays march along y).
-/// The apron costs (9/8)³ = 1.42 × the memory.
+/// have just read (in x-fastest rows of the whole block they leave each row after a few
+/// samples). The apron costs (9/8)³ = 1.42 × the memory.
 #[derive(Debug)]
 pub(crate) struct Packed {
     /// First and last slice held (a block's `p_j ..= p_{j+1}`: every corner of the
@@ -29,9 +27,8 @@ pub(crate) struct Packed {
     pub z1: usize,
     voxels: Vec<Vec4>,
     /// The same numbers as half-precision floats, 8 bytes a voxel instead of 16, where
-    /// every one of them is one exactly ([`Packed::halves`]; `voxels` is then empty): a
-    /// side view of Colin27 (integer values) reads 2.6 × fewer cache lines from beyond
-    /// the L2 cache and is 6–10 % faster, the reference scene 2.5 %, the same bits.
+    /// every one of them is one exactly ([`Packed::halves`]; `voxels` is then empty):
+    /// half the cache lines from beyond the L2 cache, the same bits.
     half: Vec<u64>,
     /// Lower corners below this index have all eight voxels in the pack (its length less
     /// the reach from a lower corner to the upper one), worked out once for

@@ -154,7 +154,7 @@ proptest! {
         } else {
             volume([nx, ny, nz], seed)
         };
-        let plan = crate::blocks::BlockPlan::new(nz, gaps);
+        let plan = crate::slabs::BlockPlan::new(nz, gaps);
         let j = block % plan.len();
         let (z0, z1) = (plan.planes[j], plan.planes[j + 1]);
         // The block's own window, as a streamed block holds it.

@@ -159,7 +159,7 @@ pub(super) fn visibility(
         LightShadow::None => 1.0,
         LightShadow::Map(m) => m.transmittance(p, surface),
         LightShadow::Rays => match (&ps.exact, vol.and(window)) {
-            (Some(x), w) => x.transmittance(vol, w, l, p, ldir),
+            (Some(x), w) => exact_transmittance(x, vol, w, l, p, ldir),
             (None, _) => 1.0,
         },
     }

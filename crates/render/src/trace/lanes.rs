@@ -100,7 +100,7 @@ impl<const FAST: bool> Run<'_, FAST> {
         let m = l.ok.min(LANES);
         for n in 0..m {
             // (Every other sample: at steps under a voxel, neighbouring samples' voxels
-            // share most of their cache lines; 2–4 % faster than every sample.)
+            // share most of their cache lines.)
             if n % 2 == 0 {
                 prefetch_next_row(self.vol, self.p, self.stride.slab, self.next_row, l.t[n]);
             }
@@ -381,7 +381,7 @@ impl Batch {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::blocks::BlockPlan;
+    use crate::slabs::BlockPlan;
     use proptest::prelude::*;
 
     /// Numbers in `lo..hi` mostly, and now and then an edge case (zeros, infinities, NaN,

@@ -30,8 +30,8 @@ mod lean;
 mod march;
 mod probe;
 mod roots;
+mod shadow_ray;
 
-use crate::blocks::{BlockPlan, Slab, Window};
 use crate::bsp::{Bsp, CornerMask, LeafLists, CUT_ID};
 use crate::lattice::Corners8;
 use crate::prepare::{LightShadow, PreparedLight};
@@ -39,18 +39,21 @@ use crate::prepare::{PreparedScene, PreparedVolume};
 use crate::sample::{HalfPairs, Packed};
 use crate::shade::{normal_from_gradient, normals_from_gradients, normals_x4};
 use crate::shade::{shade, shade_lanes, shade_x4, Vec3x4};
+use crate::slabs::{BlockPlan, Slab};
 use crate::stats::Counters;
+use crate::window::Window;
 use crate::zbuffer::Entry;
 use brewster_geometry::SurfaceHit;
 use brewster_math::{exp, exp_lanes, Aabb, BVec4A, Ray, Vec2, Vec3, Vec3A, Vec4};
 use brewster_scene::MaterialId;
 use composite::visibility;
 use roots::last_inside_near;
+use shadow_ray::exact_transmittance;
 
 /// Samples the lean loop takes, shades and composites together. The loop is bound by
 /// the latency of its chain (voxel reads, blend, normal, shading, opacity), not by its
 /// instructions: eight samples, two four-wide registers' worth, give the processor more
-/// independent work to overlap than four (8 % faster on one core; 12 and 16 are not).
+/// independent work to overlap than four (measured: docs/performance.md).
 const LANES: usize = 8;
 
 /// The lean loop's lanes in four-wide registers.
@@ -237,9 +240,7 @@ pub(crate) struct Scratch {
 }
 
 /// How far apart (voxels) the next row's ray must be for its voxels to be prefetched:
-/// nearer, most of its cache lines are the traced ray's own. (A side view of Colin27,
-/// rows 0.9–1.1 voxels apart, is 11 % faster with the prefetch; the reference scene, rows
-/// half a voxel apart, was 4 % slower with it.)
+/// nearer, most of its cache lines are the traced ray's own, and the prefetch only costs.
 const NEXT_ROW_APART: f32 = 0.75;
 
 /// Ask for the packed voxels that ray `next_row` (index space: origin, direction) reads
