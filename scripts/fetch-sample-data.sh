@@ -2,8 +2,9 @@
 # Install the public data sets of DESIGN §7 (Debian packages) and link them into the
 # ignored data/ folder: data/mricron/ (Colin27 T1 head, AAL atlas) and data/itk/ (ITK
 # example volumes); the headless browser the preview's end-to-end test drives (Debian's
-# chromium) and ffmpeg, which `--video` runs for formats other than GIF; pydicom's DICOM
-# test files into data/pydicom/. Safe to run again;
+# chromium), ffmpeg, which `--video` runs for formats other than GIF, and qemu-user, in
+# which a test runs the binary on an emulated processor without AVX; pydicom's DICOM test
+# files into data/pydicom/. Safe to run again;
 # needs root (or sudo) for apt-get, and python3 with pip for the pydicom wheel.
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -14,6 +15,7 @@ need=()
 [ -f "$ITK/KmeansTest_T1UCharRaw.nii.gz" ] || need+=(insighttoolkit5-examples)
 [ -x /usr/bin/chromium ] || need+=(chromium)
 command -v ffmpeg >/dev/null || need+=(ffmpeg)
+command -v qemu-x86_64 >/dev/null || need+=(qemu-user)
 if [ ${#need[@]} -gt 0 ]; then
   SUDO=""
   [ "$(id -u)" -eq 0 ] || SUDO=sudo

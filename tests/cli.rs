@@ -117,6 +117,57 @@ fn stats_json_lists_every_stage_and_counters() {
     assert_eq!(f["stages"]["global_relocate"], "skipped");
 }
 
+/// The binary runs on a processor without AVX (qemu's baseline `qemu64` model, which
+/// `scripts/fetch-sample-data.sh` installs as qemu-user): it chooses the portable
+/// kernels there and writes the bytes it writes natively.
+#[test]
+#[cfg(target_arch = "x86_64")]
+fn the_binary_runs_without_avx_and_writes_the_same_bytes() {
+    let dir = tempfile::tempdir().unwrap();
+    let scan = data("itk/KmeansTest_T1UCharRaw.nii.gz");
+    let scan = scan.to_str().unwrap();
+    let args = |out: &str, stats: &str| {
+        [
+            "render",
+            scan,
+            "--width",
+            "40",
+            "--height",
+            "32",
+            "-o",
+            out,
+            "--stats-json",
+            stats,
+        ]
+        .map(String::from)
+    };
+    ok(&brewster(
+        dir.path(),
+        &args("native.png", "native.json")
+            .each_ref()
+            .map(|s| s.as_str()),
+    ));
+    let o = Command::new("qemu-x86_64")
+        .args(["-cpu", "qemu64", env!("CARGO_BIN_EXE_brewster")])
+        .args(args("old.png", "old.json"))
+        .current_dir(dir.path())
+        .env_remove("BREWSTER_ISA")
+        .output()
+        .expect("qemu-x86_64 missing: run scripts/fetch-sample-data.sh");
+    ok(&o);
+    let kernels = |f: &str| -> String {
+        let v: serde_json::Value =
+            serde_json::from_slice(&std::fs::read(dir.path().join(f)).unwrap()).unwrap();
+        v["kernels"].as_str().unwrap().to_string()
+    };
+    assert_eq!(kernels("old.json"), "portable");
+    let read = |f: &str| std::fs::read(dir.path().join(f)).unwrap();
+    assert!(
+        read("native.png") == read("old.png"),
+        "the emulated processor's picture differs"
+    );
+}
+
 /// `--stats-json` names the sample loop's kernels: the processor's choice, or the
 /// portable copy when `BREWSTER_ISA=portable` asks for it (the same image either way).
 #[test]
