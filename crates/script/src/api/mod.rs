@@ -355,6 +355,7 @@ fn register_scene(e: &mut Engine, st: &Shared) {
         .register_type_with_name::<Vol>("volume");
     materials::register_materials(e, st);
     volumes::register_volumes(e, st);
+    volumes::register_classification(e, st);
     geometry::register_geometry(e, st);
     view::register_view(e, st);
     frames::register_frames(e, st);

@@ -3,7 +3,8 @@
 
 use super::*;
 
-/// Registers this domain's functions on `e`; they read and write the script's state `st`.
+/// Registers `phantom_head` and `load_volume` on `e`; they read and write the script's
+/// state `st`.
 #[allow(clippy::too_many_lines)]
 pub(super) fn register_volumes(e: &mut Engine, st: &Shared) {
     // phantom_head([#{ dims, spacing }])
@@ -131,7 +132,11 @@ pub(super) fn register_volumes(e: &mut Engine, st: &Shared) {
     let l2 = load_fn.clone();
     e.register_fn("load_volume", move |path: &str| l2(path, Map::new()));
     e.register_fn("load_volume", load_fn);
+}
 
+/// Registers the classification functions `transfer`, `preset` and `classify` on `e`.
+#[allow(clippy::too_many_lines)]
+pub(super) fn register_classification(e: &mut Engine, st: &Shared) {
     // transfer(volume, #{ opacity: [[v, a], …], color: [[v, [r, g, b]], …], unit_distance, material })
     let s = st.clone();
     e.register_fn("transfer", move |v: Vol, o: Map| -> Result<(), Fail> {
