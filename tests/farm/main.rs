@@ -574,3 +574,47 @@ for i in 0..3 {
         assert_eq!(f["stages"]["shadow_calculation"], "ran");
     }
 }
+
+/// A job every slave fails three times stops the run: a non-zero exit, one line naming
+/// the frame, the region and each slave's failures; the frames written before it are
+/// kept, whole and byte-identical.
+#[test]
+fn a_job_every_slave_fails_stops_the_run_and_keeps_the_frames_written() {
+    let t = tempfile::tempdir().unwrap();
+    let o = orbit();
+    let size = ["--width", "32", "--height", "24", "--frames", "0..7"];
+    let reference = render_reference(t.path(), &o, &size);
+    let out = t.path().join("farm");
+    let od = out.to_string_lossy().into_owned();
+    // Each slave renders its first six jobs, then fails every one.
+    let mut args = vec![
+        "cluster",
+        "--slaves",
+        "2",
+        "--slave-threads",
+        "1",
+        "--slave-fail-after",
+        "6",
+        o.as_str(),
+        "--out-dir",
+        od.as_str(),
+    ];
+    args.extend_from_slice(&size);
+    let started = Instant::now();
+    let r = Command::new(EXE).args(&args).output().expect("run brewster");
+    assert!(started.elapsed() < Duration::from_secs(120), "the run did not stop");
+    assert!(!r.status.success(), "the run succeeded");
+    let err = String::from_utf8_lossy(&r.stderr);
+    assert!(
+        err.contains("failed on every slave") && err.contains("frame orbit-"),
+        "{err}"
+    );
+    assert!(err.contains("slave 1: 3") && err.contains("injected failure"), "{err}");
+    // What was written is whole and right; something was written, not everything.
+    let written: Vec<String> = frames(0, 7)
+        .into_iter()
+        .filter(|n| out.join(n).exists())
+        .collect();
+    assert!(!written.is_empty() && written.len() < 8, "{written:?}");
+    same_files(&reference, &out, &written);
+}

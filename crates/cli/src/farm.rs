@@ -79,6 +79,9 @@ pub(crate) struct SlaveArgs {
     /// compute time.
     #[arg(long, default_value_t = 1.0, hide = true)]
     pub slowdown: f64,
+    /// Test option: fail every job after the first N.
+    #[arg(long, value_name = "N", hide = true)]
+    pub fail_after: Option<u64>,
     /// Give up after this many failed connection attempts in a row (default: never).
     #[arg(long, hide = true)]
     pub max_attempts: Option<u32>,
@@ -102,6 +105,9 @@ pub(crate) struct ClusterArgs {
     /// Test option: per-slave slowdown factors, comma-separated.
     #[arg(long, value_delimiter = ',', hide = true)]
     pub slowdown: Vec<f64>,
+    /// Test option: every slave fails every job after its first N.
+    #[arg(long, value_name = "N", hide = true)]
+    pub slave_fail_after: Option<u64>,
     #[command(flatten)]
     pub farm: FarmArgs,
     #[command(flatten)]
@@ -223,6 +229,7 @@ pub(crate) fn slave(args: SlaveArgs) -> Result<()> {
         tls_ca: args.tls_ca.clone(),
         insecure: args.insecure,
         slowdown: args.slowdown,
+        fail_after: args.fail_after,
         max_attempts: args.max_attempts,
         heartbeat_timeout: secs(args.heartbeat_timeout, "--heartbeat-timeout")?,
     };
@@ -289,6 +296,9 @@ pub(crate) fn cluster(args: ClusterArgs) -> Result<()> {
             .stdin(Stdio::null());
         if let Some(f) = args.slowdown.get(i) {
             cmd.arg("--slowdown").arg(f.to_string());
+        }
+        if let Some(n) = args.slave_fail_after {
+            cmd.arg("--fail-after").arg(n.to_string());
         }
         let child = cmd
             .spawn()

@@ -48,10 +48,12 @@ pub enum FarmError {
     #[error("{0}")]
     Config(String),
     /// Every slave failed a job three times.
-    #[error("{job}: failed on every slave (last error: {last})")]
+    #[error("{job}: failed on every slave ({failures} failures; last error: {last})")]
     JobFailed {
         /// The job's frame and region.
         job: String,
+        /// The failures per slave.
+        failures: String,
         /// The last failure.
         last: String,
     },

@@ -33,6 +33,9 @@ pub struct SlaveConfig {
     pub insecure: bool,
     /// Test option: sleep (F − 1)× each job's compute time, to make a slow slave.
     pub slowdown: f64,
+    /// Test option: fail every job after the first N (None: never), to make a broken
+    /// slave.
+    pub fail_after: Option<u64>,
     /// Give up after this many failed connection attempts in a row (None: never).
     pub max_attempts: Option<u32>,
     /// A master silent this long is gone.
@@ -49,6 +52,7 @@ impl Default for SlaveConfig {
             tls_ca: None,
             insecure: false,
             slowdown: 1.0,
+            fail_after: None,
             max_attempts: None,
             heartbeat_timeout: Duration::from_secs(10),
         }
@@ -101,10 +105,10 @@ pub fn run_slave(cfg: SlaveConfig) -> Result<(), FarmError> {
     });
     let threads = renderer.threads() as u32;
     let (wtx, wrx) = mpsc::channel::<Work>();
-    let slowdown = cfg.slowdown.max(1.0);
+    let (slowdown, fail_after) = (cfg.slowdown.max(1.0), cfg.fail_after);
     let worker = std::thread::Builder::new()
         .name("brewster-slave-render".into())
-        .spawn(move || render_loop(renderer, wrx, slowdown))
+        .spawn(move || render_loop(renderer, wrx, slowdown, fail_after))
         .map_err(|e| FarmError::Internal(e.to_string()))?;
     let info = SlaveInfo {
         host: hostname(),
@@ -307,9 +311,20 @@ fn send_failed(out: &tmpsc::UnboundedSender<bytes::Bytes>, job: u64, message: St
 }
 
 /// The render thread: one job at a time, results straight onto the writer's queue.
-fn render_loop(mut renderer: Renderer, jobs: mpsc::Receiver<Work>, slowdown: f64) {
+fn render_loop(
+    mut renderer: Renderer,
+    jobs: mpsc::Receiver<Work>,
+    slowdown: f64,
+    fail_after: Option<u64>,
+) {
+    let mut taken = 0u64;
     while let Ok(w) = jobs.recv() {
         let id = w.job.id;
+        taken += 1;
+        if fail_after.is_some_and(|n| taken > n) {
+            send_failed(&w.out, id, "injected failure (--fail-after)".into());
+            continue;
+        }
         let is_cancelled = || w.cancelled.lock().map(|c| c.contains(&id)).unwrap_or(false);
         if is_cancelled() {
             send_failed(&w.out, id, "cancelled".into());

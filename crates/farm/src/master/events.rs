@@ -393,14 +393,37 @@ impl Master {
             self.lose(id, &format!("no heartbeat for {limit:?}"));
             self.orphan(id, tasks, attempts);
         }
-        // Every slave excluded from a task that is not done: give up on it.
-        for t in tasks.iter() {
-            if !t.done
-                && !self.slaves.is_empty()
-                && self.slaves.keys().all(|k| t.excluded.contains(k))
-            {
-                tracing::error!(region = ?t.region, "every slave failed the job");
-            }
-        }
+    }
+
+    /// A task every connected slave is excluded from (three failures each) cannot be
+    /// finished: the run stops, naming the frame, the region and the failures.
+    pub(super) fn give_up_on_failed(
+        &self,
+        work: &[FieldWork],
+        tasks: &[Task],
+    ) -> Result<(), FarmError> {
+        let failed = tasks.iter().find(|t| {
+            !t.done && !self.slaves.is_empty() && self.slaves.keys().all(|k| t.excluded.contains(k))
+        });
+        let Some(t) = failed else {
+            return Ok(());
+        };
+        let mut failures: Vec<String> = t
+            .failures
+            .iter()
+            .map(|(slave, n)| format!("slave {slave}: {n}"))
+            .collect();
+        failures.sort();
+        let r = t.region;
+        let job = format!(
+            "frame {} (region x {}..{}, y {}..{})",
+            work[t.field].name, r.x0, r.x1, r.y0, r.y1
+        );
+        tracing::error!(%job, last = %t.last_error, "every slave failed the job; stopping");
+        Err(FarmError::JobFailed {
+            job,
+            failures: failures.join(", "),
+            last: t.last_error.clone(),
+        })
     }
 }

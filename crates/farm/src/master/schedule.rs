@@ -74,6 +74,7 @@ impl Master {
                 }
             }
             self.check_heartbeats(tasks, &mut attempts);
+            self.give_up_on_failed(work, tasks)?;
         }
     }
 
