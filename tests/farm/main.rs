@@ -601,15 +601,24 @@ fn a_job_every_slave_fails_stops_the_run_and_keeps_the_frames_written() {
     ];
     args.extend_from_slice(&size);
     let started = Instant::now();
-    let r = Command::new(EXE).args(&args).output().expect("run brewster");
-    assert!(started.elapsed() < Duration::from_secs(120), "the run did not stop");
+    let r = Command::new(EXE)
+        .args(&args)
+        .output()
+        .expect("run brewster");
+    assert!(
+        started.elapsed() < Duration::from_secs(120),
+        "the run did not stop"
+    );
     assert!(!r.status.success(), "the run succeeded");
     let err = String::from_utf8_lossy(&r.stderr);
     assert!(
         err.contains("failed on every slave") && err.contains("frame orbit-"),
         "{err}"
     );
-    assert!(err.contains("slave 1: 3") && err.contains("injected failure"), "{err}");
+    assert!(
+        err.contains("slave 1: 3") && err.contains("injected failure"),
+        "{err}"
+    );
     // What was written is whole and right; something was written, not everything.
     let written: Vec<String> = frames(0, 7)
         .into_iter()

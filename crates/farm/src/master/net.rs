@@ -16,11 +16,18 @@ pub(super) async fn accept_loop(
     events: mpsc::Sender<Event>,
     heartbeat: Duration,
 ) {
+    let mut backoff = Backoff::default();
     loop {
         let (sock, peer) = match listener.accept().await {
-            Ok(x) => x,
+            Ok(x) => {
+                backoff.succeeded();
+                x
+            }
             Err(e) => {
-                tracing::warn!(error = %e, "accept failed");
+                // (Out of file descriptors, say: accepting again at once would spin.)
+                let wait = backoff.failed();
+                tracing::warn!(error = %e, ?wait, "accept failed; waiting before the next");
+                tokio::time::sleep(wait).await;
                 continue;
             }
         };
@@ -104,4 +111,39 @@ pub(super) async fn serve(
     };
     let _ = events.send(Event::Lost { id, reason });
     Ok(())
+}
+
+/// How long the accept loop waits after a failed accept: 10 ms, doubling with each failure
+/// in a row up to one second, back to 10 ms after a success.
+#[derive(Debug, Default)]
+pub(super) struct Backoff {
+    failures: u32,
+}
+
+impl Backoff {
+    /// A failure: the wait before trying again.
+    pub(super) fn failed(&mut self) -> Duration {
+        self.failures = self.failures.saturating_add(1);
+        Duration::from_millis(10u64 << (self.failures - 1).min(7)).min(Duration::from_secs(1))
+    }
+
+    /// A success: the next failure waits the shortest time again.
+    pub(super) fn succeeded(&mut self) {
+        self.failures = 0;
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::Backoff;
+    use std::time::Duration;
+
+    #[test]
+    fn accept_failures_back_off_doubling_to_a_second_and_reset_on_success() {
+        let mut b = Backoff::default();
+        let ms: Vec<u128> = (0..10).map(|_| b.failed().as_millis()).collect();
+        assert_eq!(ms, [10, 20, 40, 80, 160, 320, 640, 1000, 1000, 1000]);
+        b.succeeded();
+        assert_eq!(b.failed(), Duration::from_millis(10));
+    }
 }
