@@ -122,6 +122,10 @@ pub(crate) struct RenderArgs {
     /// from its file in blocks of slices and the image done in passes as needed.
     #[arg(long, value_name = "MIB")]
     pub(super) memory_mb: Option<u64>,
+    /// MiB the cache of inflated compressed volumes may hold (`$BREWSTER_CACHE`, else
+    /// `~/.cache/brewster`); past it the copies used longest ago are deleted.
+    #[arg(long, value_name = "MIB", default_value_t = 10240)]
+    pub(super) cache_mb: u64,
     /// Slices per block (at least 2), overriding the choice from the memory budget.
     #[arg(long, value_name = "N")]
     pub(super) block_slices: Option<usize>,

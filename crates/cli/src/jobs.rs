@@ -13,6 +13,7 @@ pub(super) struct Job {
 
 /// Turn the input (nothing, a volume file or a scene script) into frames to render.
 pub(super) fn jobs(args: &RenderArgs) -> Result<Vec<Job>> {
+    load::InflateCache::set_default_max_bytes(args.cache_mb.saturating_mul(1 << 20));
     let single = |scene: Scene| -> Vec<Job> {
         let output = args
             .output
@@ -90,7 +91,7 @@ pub(super) fn jobs(args: &RenderArgs) -> Result<Vec<Job>> {
     };
     // With a memory budget the voxels stay in their file and are streamed slice by slice.
     let source: Arc<dyn SliceSource> = if args.memory_mb.is_some() {
-        load::open(input, &load_opts, &load::cache_dir())?
+        load::open(input, &load_opts, &load::InflateCache::default())?
     } else {
         Arc::new(load::load(input, &load_opts)?)
     };

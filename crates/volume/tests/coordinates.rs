@@ -62,7 +62,7 @@ fn every_file_places_its_voxels_where_the_writing_tool_does() {
         // Streaming reads the same placement.
         if case["kind"] != "dicom" {
             let cache = tempfile::tempdir().unwrap();
-            let s = open(&path, &LoadOptions::default(), cache.path()).unwrap();
+            let s = open(&path, &LoadOptions::default(), &unbounded(cache.path())).unwrap();
             assert_eq!(s.info(), info, "{name} streamed");
         }
     }
@@ -99,4 +99,12 @@ fn ras_world_and_index_frame_move_the_voxels_as_stated() {
         index.index_to_world(p),
         Vec3::new(1.0, 2.0, 3.0) + p * lps.spacing
     );
+}
+
+/// An inflate cache in `dir` with no size limit.
+fn unbounded(dir: &std::path::Path) -> brewster_volume::load::InflateCache {
+    brewster_volume::load::InflateCache {
+        dir: dir.to_path_buf(),
+        max_bytes: u64::MAX,
+    }
 }

@@ -294,7 +294,7 @@ fn streamed_sources_read_the_same_voxels_as_whole_loads() {
     ] {
         let p = data(rel);
         let whole = load(&p, &LoadOptions::default()).unwrap();
-        let streamed = open(&p, &LoadOptions::default(), cache.path()).unwrap();
+        let streamed = open(&p, &LoadOptions::default(), &unbounded(cache.path())).unwrap();
         assert!(!streamed.in_memory(), "{rel} is streamed from a file");
         assert_eq!(streamed.info().dims, whole.dims);
         assert_eq!(streamed.info().spacing, whole.spacing);
@@ -307,7 +307,7 @@ fn streamed_sources_read_the_same_voxels_as_whole_loads() {
     let again = open(
         &data("itk/KmeansTest_T1UCharRaw.nii.gz"),
         &LoadOptions::default(),
-        cache.path(),
+        &unbounded(cache.path()),
     )
     .unwrap();
     assert_eq!(again.info().dims, [128, 128, 62]);
@@ -323,7 +323,7 @@ fn uncompressed_nifti_and_raw_stream_in_place_and_truncation_is_caught_at_open()
         b.extend_from_slice(&(v * 3).to_le_bytes());
     }
     let p = write(dir.path(), "s.nii", &b);
-    let s = open(&p, &LoadOptions::default(), dir.path()).unwrap();
+    let s = open(&p, &LoadOptions::default(), &unbounded(dir.path())).unwrap();
     let mut slice = Vec::new();
     s.read_slice(2, &mut slice).unwrap();
     assert_eq!(
@@ -333,7 +333,7 @@ fn uncompressed_nifti_and_raw_stream_in_place_and_truncation_is_caught_at_open()
             .collect::<Vec<_>>()
     );
     let t = write(dir.path(), "t.nii", &b[..b.len() - 5]);
-    let e = open(&t, &LoadOptions::default(), dir.path()).unwrap_err();
+    let e = open(&t, &LoadOptions::default(), &unbounded(dir.path())).unwrap_err();
     assert!(matches!(e, VolumeError::Truncated { .. }), "{e}");
     assert_names_file(&e, &t);
     assert_eq!(
@@ -464,4 +464,85 @@ fn a_sheared_sform_falls_back_to_the_qform_or_is_refused_naming_the_file() {
     let e = load_nifti(&without).unwrap_err();
     assert_names_file(&e, &without);
     assert!(e.to_string().contains("not orthonormal"), "{e}");
+}
+
+/// An inflate cache in `dir` with no size limit.
+fn unbounded(dir: &std::path::Path) -> brewster_volume::load::InflateCache {
+    brewster_volume::load::InflateCache {
+        dir: dir.to_path_buf(),
+        max_bytes: u64::MAX,
+    }
+}
+
+/// The inflate cache stays within its size: past it, the copy used longest ago goes first
+/// (a copy used again counts as new), and a volume read from a removed copy is inflated
+/// again with the same voxels.
+#[test]
+fn the_inflate_cache_keeps_its_size_and_drops_the_copy_used_longest_ago() {
+    use brewster_volume::load::{open, InflateCache};
+    let src = data("itk/KmeansTest_T1UCharRaw.nii.gz");
+    let dir = tempfile::tempdir().unwrap();
+    let cache_dir = dir.path().join("cache");
+    // Four copies of the file under other names: four cache entries of one size.
+    let copies: Vec<_> = (0..4)
+        .map(|i| {
+            let p = dir.path().join(format!("v{i}.nii.gz"));
+            std::fs::copy(&src, &p).unwrap();
+            p
+        })
+        .collect();
+    let unbounded = InflateCache {
+        dir: cache_dir.clone(),
+        max_bytes: u64::MAX,
+    };
+    let first = open(&copies[0], &LoadOptions::default(), &unbounded).unwrap();
+    let entry: u64 = std::fs::read_dir(&cache_dir)
+        .unwrap()
+        .map(|e| e.unwrap().metadata().unwrap().len())
+        .sum();
+    let mut want = Vec::new();
+    first.read_slice(3, &mut want).unwrap();
+    // Room for two copies and a bit.
+    let cache = InflateCache {
+        dir: cache_dir.clone(),
+        max_bytes: 2 * entry + entry / 2,
+    };
+    let entries = || -> Vec<String> {
+        let mut v: Vec<String> = std::fs::read_dir(&cache_dir)
+            .unwrap()
+            .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+            .collect();
+        v.sort();
+        v
+    };
+    let key_of = |i: usize| -> String {
+        let before = entries();
+        open(&copies[i], &LoadOptions::default(), &cache).unwrap();
+        let after = entries();
+        after
+            .iter()
+            .find(|n| !before.contains(n))
+            .cloned()
+            .unwrap_or_else(|| panic!("copy {i} made no new entry: {before:?} → {after:?}"))
+    };
+    let k0 = entries()[0].clone();
+    let k1 = key_of(1);
+    assert_eq!(entries().len(), 2);
+    // Copy 0 used again: now copy 1 is the oldest, and goes when copy 2 comes.
+    open(&copies[0], &LoadOptions::default(), &cache).unwrap();
+    let k2 = key_of(2);
+    let mut expect = vec![k0.clone(), k2.clone()];
+    expect.sort();
+    assert_eq!(entries(), expect, "copy 1 ({k1}) should have gone");
+    let total: u64 = std::fs::read_dir(&cache_dir)
+        .unwrap()
+        .map(|e| e.unwrap().metadata().unwrap().len())
+        .sum();
+    assert!(total <= cache.max_bytes, "{total} > {}", cache.max_bytes);
+    // Copy 1 again: inflated anew, the same voxels.
+    let again = open(&copies[1], &LoadOptions::default(), &cache).unwrap();
+    let mut got = Vec::new();
+    again.read_slice(3, &mut got).unwrap();
+    assert_eq!(got, want);
+    assert_eq!(entries().len(), 2);
 }

@@ -122,7 +122,8 @@ pub(super) fn register_volumes(e: &mut Engine, st: &Shared) {
         };
         st.placed = true;
         let src: Arc<dyn SliceSource> = if stream {
-            load::open(&p, &opts, &load::cache_dir()).map_err(|e| fail(e.to_string()))?
+            load::open(&p, &opts, &load::InflateCache::default())
+                .map_err(|e| fail(e.to_string()))?
         } else {
             Arc::new(load::load(&p, &opts).map_err(|e| fail(e.to_string()))?)
         };

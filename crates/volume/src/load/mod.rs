@@ -14,7 +14,7 @@ pub use self::nifti::{load_nifti, nifti_layout};
 pub use self::nrrd::{load_nrrd, nrrd_layout};
 pub use self::raw::{load_raw, raw_layout, RawSpec};
 pub use self::slices::load_slices;
-pub use self::stream::{cache_dir, open, FileSlices};
+pub use self::stream::{cache_dir, open, FileSlices, InflateCache};
 
 use crate::{Grid, Placement, ScalarData, VolumeError, VolumeInfo};
 use brewster_math::Vec3;

@@ -71,6 +71,72 @@ impl SliceSource for FileSlices {
     }
 }
 
+/// The cache of inflated copies of compressed volumes: where it is and how large it may
+/// grow. Past `max_bytes`, the copies used longest ago are deleted first (each use
+/// touches its copy's modification time); the copy being made is kept even when it alone
+/// is larger.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct InflateCache {
+    /// The folder ([`cache_dir`] by default).
+    pub dir: PathBuf,
+    /// Bytes of inflated copies it may hold ([`InflateCache::set_default_max_bytes`],
+    /// 10 GiB unless set).
+    pub max_bytes: u64,
+}
+
+/// The process's default cache size (`brewster --cache-mb`).
+static DEFAULT_MAX_BYTES: std::sync::atomic::AtomicU64 =
+    std::sync::atomic::AtomicU64::new(10 << 30);
+
+impl Default for InflateCache {
+    fn default() -> Self {
+        InflateCache {
+            dir: cache_dir(),
+            max_bytes: DEFAULT_MAX_BYTES.load(std::sync::atomic::Ordering::Relaxed),
+        }
+    }
+}
+
+impl InflateCache {
+    /// The size every later [`InflateCache::default`] of this process gets.
+    pub fn set_default_max_bytes(bytes: u64) {
+        DEFAULT_MAX_BYTES.store(bytes, std::sync::atomic::Ordering::Relaxed);
+    }
+
+    /// Delete the copies used longest ago until `incoming` more bytes fit, never `keep`.
+    fn make_room(&self, incoming: u64, keep: &Path) -> Result<(), VolumeError> {
+        let Ok(dir) = std::fs::read_dir(&self.dir) else {
+            return Ok(());
+        };
+        let mut copies: Vec<(std::time::SystemTime, u64, PathBuf)> = dir
+            .filter_map(|e| e.ok())
+            .map(|e| e.path())
+            .filter(|p| p.extension().is_some_and(|x| x == "raw") && p != keep)
+            .filter_map(|p| {
+                let m = std::fs::metadata(&p).ok()?;
+                Some((m.modified().ok()?, m.len(), p))
+            })
+            .collect();
+        copies.sort();
+        let mut total: u64 = copies.iter().map(|c| c.1).sum::<u64>() + incoming;
+        for (_, len, p) in copies {
+            if total <= self.max_bytes {
+                break;
+            }
+            match std::fs::remove_file(&p) {
+                Ok(()) => {
+                    total -= len;
+                    tracing::info!(copy = %p.display(), bytes = len, "inflate cache full: removed the copy used longest ago");
+                }
+                // (Another process removed it first.)
+                Err(e) if e.kind() == std::io::ErrorKind::NotFound => total -= len,
+                Err(e) => return Err(VolumeError::io(&p, e)),
+            }
+        }
+        Ok(())
+    }
+}
+
 /// Where inflated copies of compressed volumes are kept: `$BREWSTER_CACHE`, else
 /// `$XDG_CACHE_HOME/brewster`, else `~/.cache/brewster`, else the temporary directory.
 pub fn cache_dir() -> PathBuf {
@@ -92,7 +158,7 @@ pub fn cache_dir() -> PathBuf {
 pub fn open(
     path: &Path,
     opts: &LoadOptions,
-    cache: &Path,
+    cache: &InflateCache,
 ) -> Result<Arc<dyn SliceSource>, VolumeError> {
     let name = path
         .file_name()
@@ -135,7 +201,7 @@ pub fn open(
 
 /// Inflate a compressed layout's voxel bytes into a cache file (once) and return the
 /// plain layout that reads it.
-fn inflate_into_cache(l: &Layout, cache: &Path) -> Result<Layout, VolumeError> {
+fn inflate_into_cache(l: &Layout, cache: &InflateCache) -> Result<Layout, VolumeError> {
     let meta = std::fs::metadata(&l.file).map_err(|e| VolumeError::io(&l.file, e))?;
     let mtime = meta
         .modified()
@@ -150,12 +216,22 @@ fn inflate_into_cache(l: &Layout, cache: &Path) -> Result<Layout, VolumeError> {
         l.offset,
         l.data_bytes() as u64,
     ]);
-    let target = cache.join(format!("{key:016x}.raw"));
+    let dir = &cache.dir;
+    let target = dir.join(format!("{key:016x}.raw"));
     let ok = std::fs::metadata(&target).is_ok_and(|m| m.len() == l.data_bytes() as u64);
-    if !ok {
-        std::fs::create_dir_all(cache).map_err(|e| VolumeError::io(cache, e))?;
-        let mut tmp =
-            tempfile::NamedTempFile::new_in(cache).map_err(|e| VolumeError::io(cache, e))?;
+    if ok {
+        // Used now: the last copy to go when the cache is full.
+        if let Err(e) = File::options()
+            .write(true)
+            .open(&target)
+            .and_then(|f| f.set_modified(std::time::SystemTime::now()))
+        {
+            tracing::warn!(copy = %target.display(), error = %e, "cannot mark the cached copy as used");
+        }
+    } else {
+        std::fs::create_dir_all(dir).map_err(|e| VolumeError::io(dir, e))?;
+        cache.make_room(l.data_bytes() as u64, &target)?;
+        let mut tmp = tempfile::NamedTempFile::new_in(dir).map_err(|e| VolumeError::io(dir, e))?;
         let mut r = l.reader()?;
         let copied = std::io::copy(
             &mut r.by_ref().take(l.data_bytes() as u64),
