@@ -184,6 +184,7 @@ fn cases() -> Vec<Case> {
         scene("effects", "tests/golden/scenes/effects.rhai", &[]),
         scene("transfer", "tests/golden/scenes/transfer.rhai", &[]),
         scene("interleave", "tests/golden/scenes/interleave.rhai", &[]),
+        scene("ortho", "tests/golden/scenes/ortho.rhai", &[]),
         // Real scans with the automatic materials, one of them streamed from its file.
         scan("scan-colin27", "render", "data/mricron/ch2.nii.gz", &[]),
         scan(
@@ -217,6 +218,25 @@ fn cases() -> Vec<Case> {
                 &["--slaves", "2", "--slave-threads", "1"],
             ),
             "scan-kmeans",
+        ),
+        // An orthographic view with a shadow map on the farm: the slaves' map tiles for
+        // parallel rays.
+        same(
+            case(
+                "farm-ortho",
+                &[
+                    "cluster",
+                    "--slaves",
+                    "2",
+                    "--slave-threads",
+                    "1",
+                    "@tests/golden/scenes/ortho.rhai",
+                    "--png16",
+                    "--out-dir",
+                    ".",
+                ],
+            ),
+            "ortho",
         ),
         same(
             case(

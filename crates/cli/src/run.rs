@@ -124,6 +124,14 @@ impl Plan {
             .camera
             .view(s.width, s.height)
             .map_err(|e| format!("camera: {e}"))?;
+        if mono.orthographic && matches!(self, Plan::Pair { .. }) {
+            return Err(
+                "stereo pairs need a perspective camera: an orthographic view's \
+                        parallel rays have no eye to move (camera projection \"orthographic\"; \
+                        autostereograms work)"
+                    .into(),
+            );
+        }
         Ok(match self {
             Plan::Mono | Plan::Auto { .. } => vec![mono],
             Plan::Pair { system, start, .. } => [Field::Left, Field::Right]

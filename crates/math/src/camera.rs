@@ -34,6 +34,24 @@ pub struct CameraDesc {
     pub fov_deg: f32,
     /// Rotation of the image on the screen, degrees, counter-clockwise.
     pub roll_deg: f32,
+    /// Perspective (rays from the eye, `fov_deg`) or orthographic (parallel rays).
+    #[serde(default)]
+    pub projection: Projection,
+}
+
+/// How rays leave the camera.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub enum Projection {
+    /// From the eye through each pixel of the screen plane, `fov_deg` apart top to bottom.
+    #[default]
+    Perspective,
+    /// Parallel to the viewing direction, one from each pixel of the eye's plane: a
+    /// picture `height` world units tall, the same size at every depth (no foreshortening,
+    /// as radiologists measure on).
+    Orthographic {
+        /// World height of the view.
+        height: f32,
+    },
 }
 
 impl Default for CameraDesc {
@@ -45,6 +63,7 @@ impl Default for CameraDesc {
             right: None,
             fov_deg: 30.0,
             roll_deg: 0.0,
+            projection: Projection::Perspective,
         }
     }
 }
@@ -58,6 +77,8 @@ pub enum CameraError {
     BadFov(f32),
     /// Image width or height is zero.
     EmptyImage,
+    /// An orthographic view's height is not a positive finite number.
+    BadHeight(f32),
 }
 
 impl std::fmt::Display for CameraError {
@@ -68,6 +89,9 @@ impl std::fmt::Display for CameraError {
             }
             CameraError::BadFov(v) => write!(f, "field of view {v}° is outside (0°, 180°)"),
             CameraError::EmptyImage => write!(f, "image width and height must be at least 1"),
+            CameraError::BadHeight(h) => {
+                write!(f, "orthographic view height {h} must be a positive number")
+            }
         }
     }
 }
@@ -94,6 +118,10 @@ pub struct View {
     pub width: u32,
     /// Image height in pixels.
     pub height: u32,
+    /// Parallel rays ([`Projection::Orthographic`]): each starts on the eye's plane, a
+    /// focal length before its pixel on the screen plane, and runs along the viewing axis.
+    #[serde(default)]
+    pub orthographic: bool,
 }
 
 fn rot_x(a: f32) -> Mat4 {
@@ -112,8 +140,16 @@ impl CameraDesc {
         if width == 0 || height == 0 {
             return Err(CameraError::EmptyImage);
         }
-        if !(self.fov_deg > 0.0 && self.fov_deg < 180.0) {
-            return Err(CameraError::BadFov(self.fov_deg));
+        let ortho = match self.projection {
+            Projection::Perspective => None,
+            Projection::Orthographic { height } => Some(height),
+        };
+        match ortho {
+            Some(h) if !(h > 0.0 && h.is_finite()) => return Err(CameraError::BadHeight(h)),
+            None if !(self.fov_deg > 0.0 && self.fov_deg < 180.0) => {
+                return Err(CameraError::BadFov(self.fov_deg))
+            }
+            _ => {}
         }
         let delta = self.at - self.from;
         let f = delta.length();
@@ -150,7 +186,10 @@ impl CameraDesc {
         let t2 = Mat4::from_translation(Vec3::new(0.0, 0.0, -f));
         let world_to_screen = t2 * s * rz * ryx * t1;
         let screen_to_world = world_to_screen.inverse();
-        let pixel_size = 2.0 * f * (self.fov_deg.to_radians() * 0.5).tan() / height as f32;
+        let pixel_size = match ortho {
+            Some(h) => h / height as f32,
+            None => 2.0 * f * (self.fov_deg.to_radians() * 0.5).tan() / height as f32,
+        };
         Ok(View {
             world_to_screen,
             screen_to_world,
@@ -160,6 +199,7 @@ impl CameraDesc {
             pixel_size,
             width,
             height,
+            orthographic: ortho.is_some(),
         })
     }
 }
@@ -202,13 +242,38 @@ impl View {
     /// reciprocals (for a guess at a neighbouring ray, which needs no slab tests).
     #[inline]
     pub fn dir(&self, px: f32, py: f32) -> Vec3 {
-        Ray::direction(self.world_point(px, py) - self.eye)
+        Ray::direction(self.world_point(px, py) - self.origin(px, py))
+    }
+
+    /// Where the primary ray through `(px, py)` starts: the eye, or for an orthographic
+    /// view the point of the eye's plane in front of the pixel.
+    #[inline]
+    pub fn origin(&self, px: f32, py: f32) -> Vec3 {
+        if self.orthographic {
+            let s = self.screen_point(px, py);
+            self.screen_to_world
+                .transform_point3(Vec3::new(s.x, s.y, self.eye_screen.z))
+        } else {
+            self.eye
+        }
     }
 
     /// The primary ray through continuous pixel position `(px, py)`.
     #[inline]
     pub fn ray(&self, px: f32, py: f32) -> Ray {
-        Ray::new(self.eye, self.world_point(px, py) - self.eye)
+        let o = self.origin(px, py);
+        Ray::new(o, self.world_point(px, py) - o)
+    }
+
+    /// A point the rays leave from, for ordering blocks and objects nearest first: the
+    /// eye, or for parallel rays a point far back along the viewing axis (so every ray
+    /// meets the blocks in the same order).
+    pub fn order_eye(&self) -> Vec3 {
+        if self.orthographic {
+            self.eye - self.forward() * (1e6 * self.focal.max(1.0))
+        } else {
+            self.eye
+        }
     }
 
     /// A copy of this view with the eye moved to `eye_screen` (screen coordinates), the
@@ -231,9 +296,12 @@ impl View {
         if depth <= 0.0 {
             return None;
         }
-        let s = -e.z / depth;
-        let x = e.x + (ps.x - e.x) * s;
-        let y = e.y + (ps.y - e.y) * s;
+        let (x, y) = if self.orthographic {
+            (ps.x, ps.y)
+        } else {
+            let s = -e.z / depth;
+            (e.x + (ps.x - e.x) * s, e.y + (ps.y - e.y) * s)
+        };
         Some((
             x / self.pixel_size + self.width as f32 * 0.5,
             self.height as f32 * 0.5 - y / self.pixel_size,

@@ -17,7 +17,7 @@ mod isometry;
 mod names;
 mod ray;
 
-pub use camera::{CameraDesc, View};
+pub use camera::{CameraDesc, Projection, View};
 pub use exp::{exp, exp_lanes};
 pub use glam::{BVec4A, Mat3, Mat4, UVec3, Vec2, Vec3, Vec3A, Vec4};
 pub use isometry::Isometry;

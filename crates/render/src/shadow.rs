@@ -257,6 +257,7 @@ impl ShadowMap {
             right: None,
             fov_deg: (2.0 * half).to_degrees().min(179.0),
             roll_deg: 0.0,
+            projection: brewster_math::Projection::Perspective,
         };
         let view = cam.view(resolution, resolution).ok()?;
         let near = (hybrid.min.max(from.min(hybrid.max)) - from).length();

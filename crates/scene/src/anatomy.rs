@@ -50,6 +50,7 @@ impl AnatomicalView {
             right: None,
             fov_deg,
             roll_deg: 0.0,
+            projection: brewster_math::Projection::Perspective,
         }
     }
 }

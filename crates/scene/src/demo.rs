@@ -114,6 +114,7 @@ pub fn demo_with(grid: Arc<Grid>) -> Scene {
         right: None,
         fov_deg: 34.0,
         roll_deg: 0.0,
+        projection: brewster_math::Projection::Perspective,
     };
     s.settings.background = Vec3::new(0.02, 0.025, 0.04);
     s

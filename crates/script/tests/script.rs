@@ -361,6 +361,18 @@ fn transfer_functions_clip_planes_origins_and_quality_settings() {
         ),
         (r#"set("depth_cue", #{ near: 5, far: 1 });"#, "far"),
         (r#"set("gradient", "best");"#, "set gradient"),
+        (
+            r#"camera(#{ projection: "orthographic" });"#,
+            "orthographic camera needs 'height'",
+        ),
+        (
+            r#"camera(#{ projection: "fisheye" });"#,
+            "unknown projection \"fisheye\" (known: perspective, orthographic)",
+        ),
+        (
+            r#"camera(#{ projection: "orthographic", height: -3 });"#,
+            "orthographic view height -3 must be a positive number",
+        ),
         (r#"clip_plane([0, 0, 0], [0, 0, 0]);"#, "clip_plane normal"),
         (
             r#"let v = phantom_head(#{ dims: [8, 8, 8] }); transfer(v, #{ opacity: [[10, 2]], color: [[0, [1, 1, 1]]] });"#,

@@ -47,7 +47,7 @@ pub(super) fn needs_in_grid_frame(
     let vol = vol.as_ref();
     let sp = scan_plan(options, scene, vol, w, h, true)?;
     let plan = &sp.plan;
-    let buckets = Buckets::new(&ps, plan, vol, view.eye);
+    let buckets = Buckets::new(&ps, plan, vol, view.order_eye());
     let footprints: Vec<Regions> = (0..plan.len())
         .map(|j| footprint(&ps, vol, plan, &buckets, j, view))
         .collect();

@@ -85,7 +85,9 @@ pub(crate) fn scan_data(
     let hybrid = hybrid_box(ps, vol, stats);
     let plan = &sp.plan;
     let nz = vol.map_or(1, |v| v.info.dims[2]);
-    let eye_qz = vol.map_or(0.0, |v| (view.eye.z - v.info.origin.z) / v.info.spacing.z);
+    let eye_qz = vol.map_or(0.0, |v| {
+        (view.order_eye().z - v.info.origin.z) / v.info.spacing.z
+    });
     let order = {
         let _s = info_span!("loading_direction").entered();
         let (order, dir) = loading_order(plan, eye_qz, nz);
@@ -95,7 +97,7 @@ pub(crate) fn scan_data(
     };
     let (buckets, footprints) = {
         let _s = info_span!("block_and_bucket_management").entered();
-        let b = Buckets::new(ps, plan, vol, view.eye);
+        let b = Buckets::new(ps, plan, vol, view.order_eye());
         let f: Vec<Regions> = (0..plan.len())
             .map(|j| footprint(ps, vol, plan, &b, j, view))
             .collect();

@@ -321,32 +321,51 @@ pub fn shadow_tiles(scene: &Scene, view: &View, region: Region, layout: &ShadowL
         r.x1 as f32 + 1.0,
         r.y1 as f32 + 1.0,
     );
-    let dirs = [(x0, y0), (x1, y0), (x1, y1), (x0, y1)].map(|(x, y)| view.ray(x, y).dir);
-    let eye = view.eye;
+    let corners = [(x0, y0), (x1, y0), (x1, y1), (x0, y1)];
+    let dirs = corners.map(|(x, y)| view.ray(x, y).dir);
+    // Where the corner rays start: the eye, or four points of the eye's plane.
+    let origins = corners.map(|(x, y)| view.origin(x, y));
     let centre = (dirs[0] + dirs[1] + dirs[2] + dirs[3]).normalize_or_zero();
-    // The frustum's four side planes through the eye, normals pointing inwards.
-    let planes: Vec<brewster_math::Vec3> = (0..4)
+    // The frustum's (or, for parallel rays, the box's) four side planes, each through two
+    // neighbouring corner rays, normals pointing inwards.
+    let planes: Vec<(brewster_math::Vec3, brewster_math::Vec3)> = (0..4)
         .map(|i| {
-            let n = dirs[i].cross(dirs[(i + 1) % 4]);
-            if n.dot(centre) < 0.0 {
-                -n
+            let j = (i + 1) % 4;
+            let n = if view.orthographic {
+                (origins[j] - origins[i]).cross(dirs[i])
             } else {
-                n
-            }
+                dirs[i].cross(dirs[j])
+            };
+            // (Parallel rays: the opposite corner's origin is inside; a frustum: the axis.)
+            let inwards = if view.orthographic {
+                n.dot(origins[(i + 2) % 4] - origins[i])
+            } else {
+                n.dot(centre)
+            };
+            (origins[i], if inwards < 0.0 { -n } else { n })
         })
         .collect();
+    // For parallel rays the eye's plane bounds the box too, as the eye bounds a frustum.
+    let cuts: Vec<(brewster_math::Vec3, brewster_math::Vec3)> = if view.orthographic {
+        planes
+            .iter()
+            .copied()
+            .chain([(origins[0], centre)])
+            .collect()
+    } else {
+        planes.clone()
+    };
     let scale = b.size().length().max(f32::MIN_POSITIVE);
     let inside = |p: brewster_math::Vec3| {
-        let d = p - eye;
-        d.dot(centre) >= -1e-4 * scale
+        (p - origins[0]).dot(centre) >= -1e-4 * scale
             && planes
                 .iter()
-                .all(|n| n.dot(d) >= -1e-4 * scale * n.length())
+                .all(|(o, n)| n.dot(p - *o) >= -1e-4 * scale * n.length())
     };
     let mut pts = Vec::new();
     // Corner rays clipped to the box.
-    for d in dirs {
-        let ray = brewster_math::Ray::new(eye, d);
+    for (o, d) in origins.into_iter().zip(dirs) {
+        let ray = brewster_math::Ray::new(o, d);
         if let Some((t0, t1)) = b.clip(&ray) {
             if t1 >= 0.0 {
                 pts.push(ray.at(t0.max(0.0)));
@@ -374,8 +393,8 @@ pub fn shadow_tiles(scene: &Scene, view: &View, region: Region, layout: &ShadowL
             {
                 continue;
             }
-            for n in &planes {
-                let (a, e) = (n.dot(p - eye), n.dot(q - eye));
+            for (o, n) in &cuts {
+                let (a, e) = (n.dot(p - *o), n.dot(q - *o));
                 if (a < 0.0) != (e < 0.0) && a != e {
                     let x = p + (q - p) * (a / (a - e));
                     if inside(x) {
@@ -385,8 +404,31 @@ pub fn shadow_tiles(scene: &Scene, view: &View, region: Region, layout: &ShadowL
             }
         }
     }
-    if b.min.cmple(eye).all() && b.max.cmpge(eye).all() {
-        pts.push(eye);
+    // Where the rays start, inside the box: the eye, or the eye's plane's corners.
+    let starts: &[brewster_math::Vec3] = if view.orthographic {
+        &origins
+    } else {
+        &origins[..1]
+    };
+    for &o in starts {
+        if b.min.cmple(o).all() && b.max.cmpge(o).all() {
+            pts.push(o);
+        }
+    }
+    // And where the eye's plane's edges cross the box.
+    if view.orthographic {
+        for i in 0..4 {
+            let (o, e) = (origins[i], origins[(i + 1) % 4]);
+            let len = (e - o).length();
+            let edge = brewster_math::Ray::new(o, e - o);
+            if let Some((t0, t1)) = b.clip(&edge) {
+                let (t0, t1) = (t0.max(0.0), t1.min(len));
+                if t0 <= t1 {
+                    pts.push(edge.at(t0));
+                    pts.push(edge.at(t1));
+                }
+            }
+        }
     }
     if pts.is_empty() {
         return Vec::new();

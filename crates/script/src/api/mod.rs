@@ -10,7 +10,7 @@ mod volumes;
 use crate::opts::{fail, finite, num, vec3, Fail, Opts};
 use crate::{FrameDesc, Limits, Program, ScriptError};
 use brewster_geometry::{Csg, CsgOp, Cuboid, Cylinder, Object, Polygon, Sphere, Triangle};
-use brewster_math::{Mat4, Vec3};
+use brewster_math::{Mat4, Projection, Vec3};
 use brewster_scene::{
     Classification, Encoding, Interpolation, Light, LightKind, Material, Role, Scene, SceneObject,
     Shading, SliceSource, StereoDesc, StereoMode, VolumeLayer,

@@ -5,7 +5,7 @@ use super::*;
 /// Registers this domain's functions on `e`; they read and write the script's state `st`.
 #[allow(clippy::too_many_lines)]
 pub(super) fn register_view(e: &mut Engine, st: &Shared) {
-    // camera(#{ from, at, up, fov, roll, right })
+    // camera(#{ from, at, up, fov, roll, right, projection: "perspective" | "orthographic", height })
     let s = st.clone();
     e.register_fn("camera", move |o: Map| -> Result<(), Fail> {
         let mut st = s.borrow_mut();
@@ -29,6 +29,32 @@ pub(super) fn register_view(e: &mut Engine, st: &Shared) {
         }
         if let Some(v) = o.num("roll")? {
             next.roll_deg = v;
+        }
+        let height = o.num("height")?;
+        match (o.string("projection")?.as_deref(), height) {
+            (Some("orthographic"), Some(h)) => next.projection = Projection::Orthographic { height: h },
+            (Some("orthographic"), None) => match next.projection {
+                Projection::Orthographic { .. } => {}
+                Projection::Perspective => {
+                    return Err(fail("camera: an orthographic camera needs 'height', the world height of the view"))
+                }
+            },
+            (Some("perspective"), None) => next.projection = Projection::Perspective,
+            (Some("perspective"), Some(_)) => {
+                return Err(fail("camera: 'height' is for projection \"orthographic\"; a perspective camera has 'fov'"))
+            }
+            (Some(other), _) => {
+                return Err(fail(format!(
+                    "camera: unknown projection {other:?} (known: perspective, orthographic)"
+                )))
+            }
+            (None, Some(h)) => match next.projection {
+                Projection::Orthographic { .. } => next.projection = Projection::Orthographic { height: h },
+                Projection::Perspective => {
+                    return Err(fail("camera: 'height' needs projection: \"orthographic\""))
+                }
+            },
+            (None, None) => {}
         }
         o.finish()?;
         next.view(2, 2).map_err(|e| fail(format!("camera: {e}")))?;
