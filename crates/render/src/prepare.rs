@@ -323,6 +323,8 @@ pub(crate) struct PreparedScene {
     /// What exact shadow rays trace with (set by Shadow_Calculation when a light uses
     /// them).
     pub exact: Option<Arc<ExactShadows>>,
+    /// Jittered sampling's seed, where primary rays are jittered (never in probes).
+    pub jitter: Option<u64>,
 }
 
 impl PreparedScene {
@@ -469,6 +471,7 @@ impl PreparedScene {
             textures: scene.materials.iter().map(|m| m.texture.clone()).collect(),
             probe: None,
             exact: None,
+            jitter: scene.settings.jitter.then_some(scene.settings.seed),
         }
     }
 
@@ -492,6 +495,7 @@ impl PreparedScene {
             textures: vec![None; self.materials.len()],
             probe,
             exact: None,
+            jitter: None,
         }
     }
 

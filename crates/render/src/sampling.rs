@@ -74,6 +74,32 @@ impl Pattern {
         let (ox, oy) = self.offset(x, y, k);
         view.ray(x as f32 + ox, y as f32 + oy)
     }
+
+    /// Ray `k` of pixel `(x, y)` as the trace takes it, and where along it the scene
+    /// begins: with jittered sampling (`jitter`: its seed, `step` apart) the ray starts a
+    /// hashed fraction `o` of a step behind its origin, so that its samples at
+    /// `t = k · step` fall at `(k − o) · step` from the origin, and nothing before
+    /// `t = o · step` is seen; otherwise the ray itself, from 0.
+    #[inline]
+    pub fn primary(
+        &self,
+        view: &View,
+        x: u32,
+        y: u32,
+        k: usize,
+        jitter: Option<u64>,
+        step: f32,
+    ) -> (Ray, f32) {
+        let ray = self.ray(view, x, y, k);
+        match jitter {
+            None => (ray, 0.0),
+            Some(seed) => {
+                // (Stream 2 of the hash: the anti-aliasing positions use 0 and 1.)
+                let back = uniform(seed, x as u64, y as u64, k as u64, 2) * step;
+                (Ray::new(ray.origin - ray.dir * back, ray.dir), back)
+            }
+        }
+    }
 }
 
 /// One pass of Scan_Data over `region`: the pixels `mask` marks (full-image, row-major;

@@ -153,6 +153,10 @@ pub struct Settings {
     /// and the sample index).
     #[serde(default)]
     pub seed: u64,
+    /// Jittered sampling: each primary ray's samples start at a hashed fraction of a step
+    /// (of pixel, ray and `seed`), so the rings of equidistant sampling become fine noise.
+    #[serde(default)]
+    pub jitter: bool,
     /// How shadow-casting lights find their shadows.
     #[serde(default)]
     pub shadows: ShadowSettings,
@@ -184,6 +188,7 @@ impl Default for Settings {
             encoding: Encoding::Srgb,
             antialias: Antialias::None,
             seed: 0,
+            jitter: false,
             shadows: ShadowSettings::default(),
             depth_cue: None,
             interleave: None,

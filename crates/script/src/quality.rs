@@ -12,9 +12,10 @@ use std::path::Path;
 use std::sync::Arc;
 
 /// The settings this module handles.
-pub const NAMES: [&str; 7] = [
+pub const NAMES: [&str; 8] = [
     "antialias",
     "seed",
+    "jitter",
     "shadows",
     "depth_cue",
     "interleave",
@@ -39,6 +40,11 @@ fn map_or_off(v: &Dynamic, what: &str) -> Result<Option<Map>, Fail> {
 pub fn set(s: &mut Settings, name: &str, v: &Dynamic) -> Result<bool, Fail> {
     match name {
         "antialias" => s.antialias = antialias(v)?,
+        "jitter" => {
+            s.jitter = v
+                .as_bool()
+                .map_err(|t| fail(format!("set jitter: expected true or false, got {t}")))?;
+        }
         "seed" => {
             let x = v
                 .as_int()

@@ -195,7 +195,7 @@ pub(crate) fn scan_data(
                 let mut n = 0;
                 for (i, &x) in row.xs.iter().enumerate() {
                     for k in 0..per {
-                        let ray = scan.pattern.ray(view, x, row.y, k);
+                        let ray = scan.pattern.primary(view, x, row.y, k, ps.jitter, ps.step);
                         n += usize::from(!start_ray(&mut row.cur[i * per + k], ray, hybrid));
                     }
                 }
@@ -369,12 +369,13 @@ fn block_ctx<'a>(
 /// Give cursor `c` its ray; false (and the cursor done) when the ray misses all data
 /// (the hybrid box), so it keeps the background.
 #[inline]
-fn start_ray(c: &mut Cursor, ray: brewster_math::Ray, hybrid: Aabb) -> bool {
-    if hybrid.is_empty() || hybrid.clip(&ray).is_none_or(|(_, t1)| t1 < 0.0) {
+fn start_ray(c: &mut Cursor, (ray, t_min): (brewster_math::Ray, f32), hybrid: Aabb) -> bool {
+    if hybrid.is_empty() || hybrid.clip(&ray).is_none_or(|(_, t1)| t1 < t_min) {
         c.entry.done = true;
         false
     } else {
         c.ray = Some(ray);
+        c.t_min = t_min;
         true
     }
 }
@@ -420,7 +421,11 @@ fn scan_pixels(
                     for (k, cu) in cur.iter_mut().enumerate() {
                         cu.reset();
                         if x >= a && x < b {
-                            start_ray(cu, pattern.ray(view, x, y, k), hybrid);
+                            start_ray(
+                                cu,
+                                pattern.primary(view, x, y, k, ps.jitter, ps.step),
+                                hybrid,
+                            );
                         } else {
                             cu.entry.done = true;
                         }
@@ -501,7 +506,8 @@ impl RowResults {
         for c in pixel {
             self.color.push(c.entry.resolve(ps.background));
             self.alpha.push(1.0 - c.entry.transmittance);
-            self.depth.push(c.entry.depth);
+            // (Measured from where the scene begins: the same depth as without jitter.)
+            self.depth.push(c.entry.depth - c.t_min);
             work = work.saturating_add(c.work);
             if let Some(b) = ps.probe {
                 b.finish(&mut c.deep, c.entry.transmittance);
@@ -583,7 +589,14 @@ pub(super) fn scan_pixel(
             (true, false) => c.region_g += 1,
             (false, _) => c.region_v += 1,
         }
-        let ray = *cur.ray.get_or_insert_with(|| pattern.ray(view, x, y, k));
+        let ray = match cur.ray {
+            Some(r) => r,
+            None => {
+                let (r, t_min) = pattern.primary(view, x, y, k, ps.jitter, ps.step);
+                (cur.ray, cur.t_min) = (Some(r), t_min);
+                r
+            }
+        };
         let before = *c;
         advance(blk, &ray, cur, in_geo, scratch, c);
         cur.work = cur.work.saturating_add(work_units(&before, c));

@@ -36,7 +36,7 @@ impl Tracer<'_> {
             |l, ldir| self.visibility(l, p, ldir, uv.is_some()),
         );
         match &self.ps.depth_cue {
-            Some(d) => c * d.factor(t),
+            Some(d) => c * d.factor(t - self.cur.t_min),
             None => c,
         }
     }

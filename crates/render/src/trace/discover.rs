@@ -130,7 +130,8 @@ impl Tracer<'_> {
             }
             self.counters.geometry_tests += 1;
             s.tmp.clear();
-            o.object.intersect(self.ray, 0.0, self.t_max, &mut s.tmp);
+            o.object
+                .intersect(self.ray, self.cur.t_min, self.t_max, &mut s.tmp);
             for (sub, h) in s.tmp.iter().enumerate() {
                 self.cur.hits.push(Hit {
                     t: h.t,

@@ -166,6 +166,10 @@ pub(crate) struct Cursor {
     pub deep: Vec<f32>,
     /// The pixel's ray, made once (every block of every pass reuses it).
     pub ray: Option<Ray>,
+    /// Where along the ray the scene begins: 0, or with jittered sampling the distance
+    /// its origin was moved back ([`crate::sampling::Pattern::primary`]). Nothing before
+    /// it is seen, and depths are measured from it.
+    pub t_min: f32,
 }
 
 impl Cursor {
@@ -306,7 +310,7 @@ pub(crate) fn advance_to(
         if let Some(v) = vol {
             if let Some((ta, tb)) = v.bounds.clip(ray) {
                 let tb = tb.min(t_max);
-                let k0 = (ta.max(0.0) / ps.step).ceil();
+                let k0 = (ta.max(cur.t_min) / ps.step).ceil();
                 let k1 = (tb / ps.step).floor();
                 if tb >= 0.0 && k1 >= k0 {
                     (cur.k_next, cur.k_end) = (k0, k1);
