@@ -185,6 +185,7 @@ fn cases() -> Vec<Case> {
         scene("transfer", "tests/golden/scenes/transfer.rhai", &[]),
         scene("interleave", "tests/golden/scenes/interleave.rhai", &[]),
         scene("ortho", "tests/golden/scenes/ortho.rhai", &[]),
+        scene("jitter", "tests/golden/scenes/jitter.rhai", &[]),
         // Real scans with the automatic materials, one of them streamed from its file.
         scan("scan-colin27", "render", "data/mricron/ch2.nii.gz", &[]),
         scan(
@@ -237,6 +238,23 @@ fn cases() -> Vec<Case> {
                 ],
             ),
             "ortho",
+        ),
+        same(
+            case(
+                "farm-jitter",
+                &[
+                    "cluster",
+                    "--slaves",
+                    "2",
+                    "--slave-threads",
+                    "1",
+                    "@tests/golden/scenes/jitter.rhai",
+                    "--png16",
+                    "--out-dir",
+                    ".",
+                ],
+            ),
+            "jitter",
         ),
         same(
             case(
