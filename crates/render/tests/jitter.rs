@@ -4,7 +4,9 @@
 //! picture's error stays put; the determinism rule holds (threads, blocks, streaming: the
 //! same bits); depths keep their meaning.
 
-use brewster_render::{Frame, Renderer, ScanOptions};
+mod common;
+
+use brewster_render::{Frame, Renderer};
 use brewster_scene::Scene;
 
 fn demo(jitter: bool, seed: u64, step: f32) -> Scene {
@@ -24,35 +26,8 @@ fn render(s: &Scene) -> Frame {
 #[test]
 fn a_jittered_frame_is_the_same_bits_for_threads_blocks_and_streaming_and_keeps_its_depths() {
     let s = demo(true, 3, demo(false, 0, 1.0).settings.step);
-    let reference = render(&s);
-    for (threads, opts) in [
-        (1, ScanOptions::default()),
-        (
-            2,
-            ScanOptions {
-                block_slices: Some(4),
-                ..ScanOptions::default()
-            },
-        ),
-        (
-            2,
-            ScanOptions {
-                memory_budget: Some(1 << 20),
-                ..ScanOptions::default()
-            },
-        ),
-    ] {
-        let f = Renderer::new(threads)
-            .unwrap()
-            .with_options(opts)
-            .render(&s, "j")
-            .unwrap();
-        assert!(
-            f.color == reference.color && f.alpha == reference.alpha && f.depth == reference.depth,
-            "{threads} threads, {opts:?}"
-        );
-    }
-    // Depths are measured from the eye as without jitter: within a step of them.
+    let reference = common::same_bits_for_threads_blocks_and_streaming(&s);
+    // Depths are measured from the eye as without jitter: within two steps of them.
     let mut plain = s.clone();
     plain.settings.jitter = false;
     let p = render(&plain);

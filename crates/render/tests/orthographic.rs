@@ -4,9 +4,11 @@
 
 use brewster_geometry::Sphere;
 use brewster_math::{CameraDesc, Projection, Vec3};
-use brewster_render::{Renderer, ScanOptions};
+use brewster_render::Renderer;
 use brewster_scene::{Material, Role, Scene, SceneObject};
 use std::sync::Arc;
+
+mod common;
 
 /// A scene of one opaque sphere of radius `r` at `c`, seen along +y by an orthographic
 /// camera `height` tall from `distance` before `c`.
@@ -94,33 +96,6 @@ fn an_orthographic_volume_render_is_the_same_for_every_thread_count_and_block_si
     s.camera.projection = Projection::Orthographic { height: 320.0 };
     s.settings.width = 64;
     s.settings.height = 56;
-    let reference = Renderer::new(2).unwrap().render(&s, "o").unwrap();
+    let reference = common::same_bits_for_threads_blocks_and_streaming(&s);
     assert!(reference.alpha.iter().any(|&a| a > 0.5), "nothing rendered");
-    for (threads, opts) in [
-        (1, ScanOptions::default()),
-        (
-            2,
-            ScanOptions {
-                block_slices: Some(4),
-                ..ScanOptions::default()
-            },
-        ),
-        (
-            2,
-            ScanOptions {
-                memory_budget: Some(1 << 20),
-                ..ScanOptions::default()
-            },
-        ),
-    ] {
-        let f = Renderer::new(threads)
-            .unwrap()
-            .with_options(opts)
-            .render(&s, "o")
-            .unwrap();
-        assert!(
-            f.color == reference.color && f.alpha == reference.alpha,
-            "{threads} threads"
-        );
-    }
 }

@@ -30,32 +30,33 @@ pub(super) fn register_view(e: &mut Engine, st: &Shared) {
         if let Some(v) = o.num("roll")? {
             next.roll_deg = v;
         }
-        let height = o.num("height")?;
-        match (o.string("projection")?.as_deref(), height) {
-            (Some("orthographic"), Some(h)) => next.projection = Projection::Orthographic { height: h },
-            (Some("orthographic"), None) => match next.projection {
-                Projection::Orthographic { .. } => {}
-                Projection::Perspective => {
-                    return Err(fail("camera: an orthographic camera needs 'height', the world height of the view"))
-                }
-            },
-            (Some("perspective"), None) => next.projection = Projection::Perspective,
-            (Some("perspective"), Some(_)) => {
-                return Err(fail("camera: 'height' is for projection \"orthographic\"; a perspective camera has 'fov'"))
-            }
-            (Some(other), _) => {
+        // The projection named, else the one in force; its height given, else kept.
+        let ortho = match o.string("projection")?.as_deref() {
+            None => matches!(next.projection, Projection::Orthographic { .. }),
+            Some("orthographic") => true,
+            Some("perspective") => false,
+            Some(other) => {
                 return Err(fail(format!(
                     "camera: unknown projection {other:?} (known: perspective, orthographic)"
                 )))
             }
-            (None, Some(h)) => match next.projection {
-                Projection::Orthographic { .. } => next.projection = Projection::Orthographic { height: h },
-                Projection::Perspective => {
-                    return Err(fail("camera: 'height' needs projection: \"orthographic\""))
-                }
-            },
-            (None, None) => {}
-        }
+        };
+        next.projection = match (ortho, o.num("height")?, next.projection) {
+            (true, Some(height), _) | (true, None, Projection::Orthographic { height }) => {
+                Projection::Orthographic { height }
+            }
+            (true, None, Projection::Perspective) => {
+                return Err(fail(
+                    "camera: an orthographic camera needs 'height', the world height of the view",
+                ))
+            }
+            (false, None, _) => Projection::Perspective,
+            (false, Some(_), _) => {
+                return Err(fail(
+                    "camera: 'height' is for projection \"orthographic\"; a perspective camera has 'fov'",
+                ))
+            }
+        };
         o.finish()?;
         next.view(2, 2).map_err(|e| fail(format!("camera: {e}")))?;
         *c = next;
