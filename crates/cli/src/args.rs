@@ -74,6 +74,15 @@ pub(crate) struct RenderArgs {
     /// Volume sample distance in voxels (overrides the scene).
     #[arg(long, allow_negative_numbers = true)]
     pub(super) step: Option<f32>,
+    /// Sample every primary ray from its first equidistant position, not a hashed
+    /// fraction of a step before it (jittered sampling is on by default: rings become fine
+    /// noise).
+    #[arg(long)]
+    pub(super) no_jitter: bool,
+    /// Read a transfer function at the samples alone instead of integrating each slab
+    /// between two samples over its values (pre-integration is on by default).
+    #[arg(long)]
+    pub(super) no_preintegration: bool,
     /// Reconstruction between voxels: "trilinear" (scalar, then classify), "nearest" or
     /// "cubic" (B-spline).
     #[arg(long)]

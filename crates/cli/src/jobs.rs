@@ -115,6 +115,12 @@ pub(super) fn apply_overrides(args: &RenderArgs, scene: &mut Scene) {
     if let Some(s) = args.step {
         scene.settings.step = s;
     }
+    if args.no_jitter {
+        scene.settings.jitter = false;
+    }
+    if args.no_preintegration {
+        scene.settings.preintegration = false;
+    }
     if args.linear {
         scene.settings.encoding = Encoding::Linear;
     }

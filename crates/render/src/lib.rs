@@ -14,6 +14,7 @@ mod grid_frame;
 pub mod isa;
 mod lattice;
 mod pipeline;
+mod preint;
 mod prepare;
 mod sample;
 mod sampling;

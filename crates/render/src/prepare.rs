@@ -64,6 +64,8 @@ pub(crate) struct PreparedVolume {
     pub key: VolumeKey,
     /// A transfer function's lookup table, when the classification is one.
     pub tf: Option<TfTable>,
+    /// Its pre-integration for the scene's step, when the scene asks for it.
+    pub pre: Option<crate::preint::PreIntegral>,
 }
 
 /// A transfer function sampled into a table (classification by lookup: two reads and a
@@ -84,7 +86,7 @@ pub(crate) struct TfTable {
 const TF_ENTRIES: usize = 4096;
 
 impl TfTable {
-    fn new(tf: &brewster_scene::Transfer) -> TfTable {
+    pub(crate) fn new(tf: &brewster_scene::Transfer) -> TfTable {
         let (lo, hi) = tf.range();
         let span = (hi - lo).max(f32::MIN_POSITIVE * 1e3);
         let scale = (TF_ENTRIES - 1) as f32 / span;
@@ -106,6 +108,12 @@ impl TfTable {
             entries,
             max_sigma,
         }
+    }
+
+    /// The first entry's value, entries per unit of value and the entries (what
+    /// pre-integration integrates).
+    pub fn raw(&self) -> (f32, f32, &[Vec4]) {
+        (self.lo, self.scale, &self.entries[..])
     }
 
     /// Extinction and colour at value `v` (linear between entries, constant beyond).
@@ -159,6 +167,7 @@ pub(crate) struct VolumeKey {
     class: Classification,
     interp: Interpolation,
     step: f32,
+    preintegration: bool,
     materials: Vec<(u32, u32)>,
 }
 
@@ -173,6 +182,7 @@ pub(crate) fn volume_key(scene: &Scene, step: f32) -> Option<VolumeKey> {
         class: v.classification.clone(),
         interp: v.interpolation,
         step,
+        preintegration: scene.settings.preintegration,
         materials: scene
             .materials
             .iter()
@@ -192,6 +202,10 @@ impl PreparedVolume {
         let info = v.source.info();
         let class = v.classification.clone();
         let tf = class.transfer_function().map(TfTable::new);
+        let pre = tf
+            .as_ref()
+            .filter(|_| scene.settings.preintegration)
+            .map(|t| crate::preint::PreIntegral::new(t, step));
         let cells = (0..class.cell_count() as u32)
             .map(|c| {
                 let m = class.cell_material(c);
@@ -222,6 +236,7 @@ impl PreparedVolume {
             has_labels: v.labels.is_some(),
             key,
             tf,
+            pre,
         })
     }
 

@@ -195,6 +195,166 @@ pub(crate) fn shade_x4(
     c
 }
 
+/// What the lights make of an albedo at one point: Phong is affine in the albedo,
+/// `shade(base) = base ⊙ diffuse + specular` (ambient in `diffuse`). A pre-integrated
+/// slab lights the albedo it integrates with the mean of its two samples' lighting, as
+/// plain sampling averages its two samples' shaded colours.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub(crate) struct Lighting {
+    /// What multiplies the albedo: ambient and each light's diffuse part.
+    pub diffuse: Vec3A,
+    /// What is added: each light's highlight.
+    pub specular: Vec3A,
+}
+
+impl Lighting {
+    /// No lighting: the albedo as it is.
+    pub const UNLIT: Lighting = Lighting {
+        diffuse: Vec3A::ONE,
+        specular: Vec3A::ZERO,
+    };
+
+    /// The mean of two points' lighting.
+    #[inline(always)]
+    pub fn mean(self, o: Lighting) -> Lighting {
+        Lighting {
+            diffuse: (self.diffuse + o.diffuse) * 0.5,
+            specular: (self.specular + o.specular) * 0.5,
+        }
+    }
+
+    /// Albedo `base` lit.
+    #[inline(always)]
+    pub fn apply(self, base: Vec3A) -> Vec3A {
+        base * self.diffuse + self.specular
+    }
+
+    /// Everything times `f` (depth cueing).
+    #[inline(always)]
+    pub fn scaled(self, f: f32) -> Lighting {
+        Lighting {
+            diffuse: self.diffuse * f,
+            specular: self.specular * f,
+        }
+    }
+}
+
+/// [`shade_lanes`]'s lighting without an albedo ([`Lighting`]), for `L` volume or
+/// surface points: the same lights, normals, visibility and highlights.
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+pub(crate) fn light_lanes<const L: usize>(
+    m: &MaterialInfo,
+    n: [Vec3A; L],
+    has_n: [bool; L],
+    view_dir: Vec3,
+    p: impl Fn(usize) -> Vec3,
+    lights: &[PreparedLight],
+    two_sided: bool,
+    visibility: impl Fn(usize, &PreparedLight, Vec3) -> f32,
+) -> [Lighting; L] {
+    if !m.phong {
+        return [Lighting::UNLIT; L];
+    }
+    let to_eye = -view_dir;
+    let to_eye_a = Vec3A::from(to_eye);
+    let mut out = [Lighting {
+        diffuse: Vec3A::splat(m.ambient),
+        specular: Vec3A::ZERO,
+    }; L];
+    for l in lights {
+        let color = Vec3A::from(l.color);
+        let ldir: [Vec3A; L] = match l.dir {
+            LightDir::Point(_) => std::array::from_fn(|i| l.towards(p(i), to_eye).into()),
+            _ => [l.towards(Vec3::ZERO, to_eye).into(); L],
+        };
+        let (mut d, mut s) = ([Vec3A::ZERO; L], [Vec3A::ZERO; L]);
+        let (mut on, mut ndh) = ([true; L], [0.0f32; L]);
+        for i in 0..L {
+            if !has_n[i] {
+                d[i] = color * m.diffuse;
+                continue;
+            }
+            let ndl = n[i].dot(ldir[i]);
+            let ndl = if two_sided { ndl.abs() } else { ndl.max(0.0) };
+            if ndl <= 0.0 {
+                on[i] = false;
+                continue;
+            }
+            d[i] = color * (m.diffuse * ndl);
+            ndh[i] = match l.dir {
+                LightDir::Head => ndl,
+                _ => {
+                    let x = n[i].dot((ldir[i] + to_eye_a).normalize_or_zero());
+                    if two_sided {
+                        x.abs()
+                    } else {
+                        x.max(0.0)
+                    }
+                }
+            };
+        }
+        if m.specular > 0.0 {
+            let hl = m.highlight(ndh);
+            for i in 0..L {
+                if on[i] && has_n[i] {
+                    s[i] = color * (m.specular * hl[i]);
+                }
+            }
+        }
+        for i in 0..L {
+            if on[i] {
+                if l.casts_shadows() {
+                    let v = visibility(i, l, ldir[i].into());
+                    (d[i], s[i]) = (d[i] * v, s[i] * v);
+                }
+                out[i].diffuse += d[i];
+                out[i].specular += s[i];
+            }
+        }
+    }
+    out
+}
+
+/// [`light_lanes`] for four two-sided volume samples in [`Vec3x4`]s under
+/// [`directional`] lights: lane by lane the same operations, so the same bits; the
+/// diffuse and the specular factors.
+#[inline(always)]
+pub(crate) fn light_x4(
+    m: &MaterialInfo,
+    n: Vec3x4,
+    has_n: BVec4A,
+    view_dir: Vec3,
+    lights: &[PreparedLight],
+) -> (Vec3x4, Vec3x4) {
+    if !m.phong {
+        return (Vec3x4::splat(Vec3::ONE), Vec3x4::ZERO);
+    }
+    debug_assert!(directional(lights));
+    let to_eye = -view_dir;
+    let (mut d, mut s) = (Vec3x4::splat(Vec3::splat(m.ambient)), Vec3x4::ZERO);
+    for l in lights {
+        let ldir = l.towards(Vec3::ZERO, to_eye);
+        let ndl = n.dot(ldir).abs();
+        let on = !has_n | !ndl.cmple(Vec4::ZERO);
+        let factor = Vec4::select(has_n, m.diffuse * ndl, Vec4::splat(m.diffuse));
+        d = Vec3x4::select(on, d.add(Vec3x4::splat(l.color).scale(factor)), d);
+        if m.specular > 0.0 {
+            let ndh = match l.dir {
+                LightDir::Head => ndl,
+                _ => {
+                    let h = (Vec3A::from(ldir) + Vec3A::from(to_eye)).normalize_or_zero();
+                    n.dot(h.into()).abs()
+                }
+            };
+            let hl = Vec4::from_array(m.highlight(ndh.to_array()));
+            let spec = Vec3x4::splat(l.color).scale(m.specular * hl);
+            s = Vec3x4::select(on & has_n, s.add(spec), s);
+        }
+    }
+    (d, s)
+}
+
 /// [`normals_from_gradients`] for four gradients in a [`Vec3x4`]: the same operations
 /// lane by lane; the normals, and the lanes that have one.
 #[inline(always)]
@@ -487,6 +647,56 @@ mod tests {
                     Vec3::from(want[i]).to_array().map(f32::to_bits),
                     "lane {}", i
                 );
+            }
+        }
+
+        /// The lighting factors light an albedo as the shading does (to rounding), the
+        /// four-wide factors are the lanes' bit for bit, and a shadow scales both parts.
+        #[test]
+        fn lighting_factors_shade_as_phong_and_four_wide_as_the_lanes(
+            base in uniform4(uniform3(0.0f32..1.0)),
+            normals in uniform4(v3()),
+            flat in any::<[bool; 4]>(),
+            view in v3(),
+            light_dir in v3(),
+            which in 0usize..4,
+            (ambient, diffuse, specular) in (0.0f32..1.0, 0.0f32..1.0, 0.0f32..1.0),
+            (shininess, whole, phong) in (1.0f32..200.0, any::<bool>(), any::<bool>()),
+        ) {
+            let m = material(phong, ambient, diffuse, specular, shininess, whole);
+            let all = [
+                light(LightDir::Head, 0.9),
+                light(LightDir::Fixed(unit(light_dir)), 0.6),
+            ];
+            let lights: Vec<PreparedLight> = match which {
+                0 => vec![],
+                1 => vec![all[0].clone()],
+                2 => vec![all[1].clone()],
+                _ => all.to_vec(),
+            };
+            let view = unit(view);
+            let n: [Vec3A; 4] = std::array::from_fn(|i| unit(normals[i]).into());
+            let has_n = flat.map(|f| !f);
+            let base = base.map(Vec3A::from_array);
+            let lit = light_lanes(&m, n, has_n, view, |_| Vec3::ZERO, &lights, true, |_, _, _| 1.0);
+            let shaded = shade_lanes(&m, base, n, has_n, view, |_| Vec3::ZERO, &lights, true, |_, _, _| 1.0);
+            let (d, s) = light_x4(&m, Vec3x4::from_lanes(n), BVec4A::from_array(has_n), view, &lights);
+            let (d, s) = (d.lanes(), s.lanes());
+            for i in 0..4 {
+                let got = lit[i].apply(base[i]);
+                prop_assert!((got - shaded[i]).abs().max_element() <= 1e-5 * (1.0 + shaded[i].max_element()),
+                    "lane {}: {:?} vs {:?}", i, got, shaded[i]);
+                prop_assert_eq!(Vec3::from(d[i]).to_array().map(f32::to_bits), Vec3::from(lit[i].diffuse).to_array().map(f32::to_bits));
+                prop_assert_eq!(Vec3::from(s[i]).to_array().map(f32::to_bits), Vec3::from(lit[i].specular).to_array().map(f32::to_bits));
+            }
+            let mut shadowed = lights.clone();
+            for l in &mut shadowed {
+                l.shadow = LightShadow::Rays;
+            }
+            let half = light_lanes(&m, n, has_n, view, |_| Vec3::ZERO, &shadowed, true, |_, _, _| 0.5);
+            for i in 0..4 {
+                let want = shade_lanes(&m, base, n, has_n, view, |_| Vec3::ZERO, &shadowed, true, |_, _, _| 0.5);
+                prop_assert!((half[i].apply(base[i]) - want[i]).abs().max_element() <= 1e-5 * (1.0 + want[i].max_element()));
             }
         }
 

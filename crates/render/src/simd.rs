@@ -8,7 +8,7 @@ use brewster_math::{BVec4A, Mat4, Vec3, Vec3A, Vec4};
 /// four samples is five operations rather than twenty. Every operation is the one the
 /// one-sample code does, lane by lane in the same order (a dot product is
 /// `(x·x' + y·y') + z·z'`, as glam's), so every lane keeps its bits.
-#[derive(Clone, Copy, Debug)]
+#[derive(Clone, Copy, Debug, Default)]
 pub(crate) struct Vec3x4 {
     pub x: Vec4,
     pub y: Vec4,
@@ -90,6 +90,42 @@ impl Vec3x4 {
             x: self.x + o.x,
             y: self.y + o.y,
             z: self.z + o.z,
+        }
+    }
+
+    #[inline(always)]
+    pub fn sub(self, o: Vec3x4) -> Vec3x4 {
+        Vec3x4 {
+            x: self.x - o.x,
+            y: self.y - o.y,
+            z: self.z - o.z,
+        }
+    }
+
+    /// Component by component with another lane's vectors.
+    #[inline(always)]
+    pub fn times(self, o: Vec3x4) -> Vec3x4 {
+        Vec3x4 {
+            x: self.x * o.x,
+            y: self.y * o.y,
+            z: self.z * o.z,
+        }
+    }
+
+    /// Lane `l`'s vector.
+    #[inline(always)]
+    pub fn lane(self, l: usize) -> Vec3A {
+        Vec3A::new(self.x[l], self.y[l], self.z[l])
+    }
+
+    /// `first` in lane 0, then lanes 0–2 (the lane before each lane).
+    #[inline(always)]
+    pub fn after(self, first: Vec3A) -> Vec3x4 {
+        let shift = |f: f32, v: Vec4| Vec4::new(f, v.x, v.y, v.z);
+        Vec3x4 {
+            x: shift(first.x, self.x),
+            y: shift(first.y, self.y),
+            z: shift(first.z, self.z),
         }
     }
 

@@ -453,7 +453,8 @@ fn bsp_object_lists_find_the_same_objects_with_fewer_checks() {
 /// point light (lane by lane) and a headlight, unshadowed, and the directional and point
 /// lights casting shadows through a deep shadow map and through exact shadow rays (each
 /// lane scaled by its visibility), with ranges and with a transfer function (two cells,
-/// the crossings between them), thread counts aside; where the lean loop runs, it
+/// the crossings between them) read at the samples and pre-integrated, thread counts
+/// aside; where the lean loop runs, it
 /// leaves the samples in invisible tissue unread that lie at corners whose voxels are
 /// all invisible.
 #[test]
@@ -489,8 +490,9 @@ fn the_lean_loop_gives_the_general_loops_bits() {
         (point, Some(ShadowMethod::Rays)),
     ];
     for (l, (kind, shadows)) in lights.into_iter().enumerate() {
-        for with_tf in [false, true] {
+        for (with_tf, pre) in [(false, false), (true, false), (true, true)] {
             let mut s = base.clone();
+            s.settings.preintegration = pre;
             s.lights = vec![Light {
                 kind,
                 shadows: shadows.is_some(),
@@ -527,7 +529,7 @@ fn the_lean_loop_gives_the_general_loops_bits() {
             };
             assert!(
                 read < most,
-                "light {l}, transfer {with_tf}: {read} of {all} read"
+                "light {l}, transfer {with_tf}, pre-integrated {pre}: {read} of {all} read"
             );
             assert_eq!(lean.stats.shadow_rays, general.stats.shadow_rays);
             if shadows == Some(ShadowMethod::Rays) {
@@ -535,7 +537,7 @@ fn the_lean_loop_gives_the_general_loops_bits() {
             }
             assert!(
                 bits(&lean) == bits(&general),
-                "light {l}, transfer {with_tf}: differs"
+                "light {l}, transfer {with_tf}, pre-integrated {pre}: differs"
             );
         }
     }

@@ -157,6 +157,10 @@ pub struct Settings {
     /// (of pixel, ray and `seed`), so the rings of equidistant sampling become fine noise.
     #[serde(default)]
     pub jitter: bool,
+    /// Pre-integrated classification: a transfer function's slab between two samples
+    /// integrated over the values between them, not read at the samples alone.
+    #[serde(default)]
+    pub preintegration: bool,
     /// How shadow-casting lights find their shadows.
     #[serde(default)]
     pub shadows: ShadowSettings,
@@ -189,6 +193,7 @@ impl Default for Settings {
             antialias: Antialias::None,
             seed: 0,
             jitter: false,
+            preintegration: false,
             shadows: ShadowSettings::default(),
             depth_cue: None,
             interleave: None,

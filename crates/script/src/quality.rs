@@ -12,10 +12,11 @@ use std::path::Path;
 use std::sync::Arc;
 
 /// The settings this module handles.
-pub const NAMES: [&str; 8] = [
+pub const NAMES: [&str; 9] = [
     "antialias",
     "seed",
     "jitter",
+    "preintegration",
     "shadows",
     "depth_cue",
     "interleave",
@@ -44,6 +45,13 @@ pub fn set(s: &mut Settings, name: &str, v: &Dynamic) -> Result<bool, Fail> {
             s.jitter = v
                 .as_bool()
                 .map_err(|t| fail(format!("set jitter: expected true or false, got {t}")))?;
+        }
+        "preintegration" => {
+            s.preintegration = v.as_bool().map_err(|t| {
+                fail(format!(
+                    "set preintegration: expected true or false, got {t}"
+                ))
+            })?;
         }
         "seed" => {
             let x = v

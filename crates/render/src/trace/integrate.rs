@@ -11,6 +11,11 @@ impl Tracer<'_> {
         let vol = self.vol.expect("volume");
         let ci = vol.cell(a.cell);
         if ci.sigma > 0.0 && self.ps.allowed(ci.material, self.mask(), 0) {
+            if vol.pre.is_some() {
+                let (c, sigma, alpha) = self.preintegrated(ci, a, b);
+                self.absorb(c, sigma, alpha, a.t, b.t);
+                return;
+            }
             let c = (self.color(a, a.cell) + self.color(b, b.cell)) * 0.5;
             let e = mean(a.emph, b.emph, 0.5);
             let ci = self.tf_cell(ci, a, b, 0.5);
@@ -102,6 +107,26 @@ impl Tracer<'_> {
             return;
         }
         let len = t1 - t0;
+        if let (Some(pre), Some(tab)) = (&vol.pre, &vol.tf) {
+            let (c, sigma, alpha) = if len == b.t - a.t {
+                self.preintegrated(ci, a, b)
+            } else {
+                // The piece's own slab: from the value at its front to the value at its
+                // back, lit at its midpoint as plain sampling lights a piece.
+                let span = b.t - a.t;
+                let (u0, u1) = ((t0 - a.t) / span, (t1 - a.t) / span);
+                let at = |u: f32| a.value + (b.value - a.value) * u;
+                let sl = pre.slab_of(tab, at(u0), at(u1));
+                let mid = 0.5 * (t0 + t1);
+                let u = (mid - a.t) / span;
+                let sigma = mean(a.emph, b.emph, u).map_or(sl.tau, |e| sl.tau * e);
+                let n = lerp_normal(a.normal, b.normal, u);
+                let c = self.shade_at(ci.material, Some(sl.albedo), n, mid, None, true);
+                (c, sigma, 1.0 - exp(-sigma * len))
+            };
+            self.absorb(c, sigma, alpha, t0, t1);
+            return;
+        }
         let (c, (sigma, alpha)) = if len == b.t - a.t {
             let ci = self.tf_cell(ci, a, b, 0.5);
             (
@@ -111,10 +136,7 @@ impl Tracer<'_> {
         } else {
             let mid = 0.5 * (t0 + t1);
             let u = (mid - a.t) / (b.t - a.t);
-            let n = match (a.normal, b.normal) {
-                (Some(na), Some(nb)) => (na + (nb - na) * u).try_normalize().or(Some(nb)),
-                (na, nb) => na.or(nb),
-            };
+            let n = lerp_normal(a.normal, b.normal, u);
             // A transfer function is read at the piece's own value.
             let (ci, albedo) = match &vol.tf {
                 Some(t) => {
@@ -134,6 +156,71 @@ impl Tracer<'_> {
             (c, Self::opacity(ci, mean(a.emph, b.emph, u), len, false))
         };
         self.absorb(c, sigma, alpha, t0, t1);
+    }
+}
+
+impl Tracer<'_> {
+    /// The pre-integrated slab from sample `a` to `b` of transfer-function cell `ci`:
+    /// its colour (the slab's albedo lit with the mean of the two samples' lighting, as
+    /// plain sampling averages their shaded colours), extinction and opacity. The lean
+    /// loop works out the same, lane by lane, in the same operations.
+    #[inline]
+    pub(super) fn preintegrated(
+        &self,
+        ci: crate::prepare::CellInfo,
+        a: &mut Sample,
+        b: &mut Sample,
+    ) -> (Vec3, f32, f32) {
+        let vol = self.vol.expect("volume");
+        let (pre, tab) = (vol.pre.as_ref().expect("pre"), vol.tf.as_ref().expect("tf"));
+        let sl = pre.slab_of(tab, a.value, b.value);
+        let sigma = mean(a.emph, b.emph, 0.5).map_or(sl.tau, |e| sl.tau * e);
+        let light = self
+            .lighting(a, ci.material)
+            .mean(self.lighting(b, ci.material));
+        let c = light.apply(sl.albedo.into()).into();
+        (c, sigma, 1.0 - exp(-sigma * (b.t - a.t)))
+    }
+
+    /// The lights' effect at sample `s` of material `mat` ([`Lighting`]: its normal,
+    /// each light's visibility, depth cueing), worked out once per sample.
+    #[inline]
+    pub(super) fn lighting(&self, s: &mut Sample, mat: MaterialId) -> Lighting {
+        // (Kept for the sample's own cell's material, as `color` keeps its colour.)
+        let own = self.vol.is_some_and(|v| v.cell(s.cell).material == mat);
+        if let (true, Some(l)) = (own, s.light) {
+            return l;
+        }
+        let m = &self.ps.materials[mat as usize];
+        let p = self.ray.at(s.t);
+        let [l] = light_lanes(
+            m,
+            [s.normal.unwrap_or(Vec3::ZERO).into()],
+            [s.normal.is_some()],
+            self.ray.dir,
+            |_| p,
+            &self.ps.lights,
+            true,
+            |_, l, d| self.visibility(l, p, d, false),
+        );
+        let l = match &self.ps.depth_cue {
+            Some(d) => l.scaled(d.factor(s.t - self.cur.t_min)),
+            None => l,
+        };
+        if own {
+            s.light = Some(l);
+        }
+        l
+    }
+}
+
+/// The unit normal a fraction `u` of the way from `a`'s to `b`'s (whichever is known
+/// where one is not; `b`'s where they cancel).
+#[inline]
+pub(super) fn lerp_normal(a: Option<Vec3>, b: Option<Vec3>, u: f32) -> Option<Vec3> {
+    match (a, b) {
+        (Some(na), Some(nb)) => (na + (nb - na) * u).try_normalize().or(Some(nb)),
+        (na, nb) => na.or(nb),
     }
 }
 

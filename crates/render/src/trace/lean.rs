@@ -82,6 +82,11 @@ impl Tracer<'_> {
         if !self.ps.allowed(ci.material, self.mask(), 0) {
             return None;
         }
+        if let (Some(pre), Some(tab)) = (&vol.pre, &vol.tf) {
+            let (k, next) = self.march_lean_pre(a, &run, ci, pre, tab, k);
+            self.cur.k_next = k;
+            return Some(next);
+        }
         let ps = self.ps;
         let m = ps.materials[ci.material as usize];
         let lit = m.phong && !ps.lights.is_empty();
@@ -224,6 +229,7 @@ impl Tracer<'_> {
                     .flatten(),
                 emph: None,
                 tf: tf.map(|t| t.lookup(value)),
+                light: None,
             };
             self.counters.volume_samples += (k - k0) as u64;
         }

@@ -27,6 +27,7 @@ mod discover;
 mod integrate;
 mod lanes;
 mod lean;
+mod lean_pre;
 mod march;
 mod probe;
 mod roots;
@@ -37,6 +38,7 @@ use crate::lattice::Corners8;
 use crate::prepare::{LightShadow, PreparedLight};
 use crate::prepare::{PreparedScene, PreparedVolume};
 use crate::sample::{HalfPairs, Packed};
+use crate::shade::{light_lanes, light_x4, Lighting};
 use crate::shade::{normal_from_gradient, normals_from_gradients, normals_x4};
 use crate::shade::{shade, shade_lanes, shade_x4, Vec3x4};
 use crate::slabs::{BlockPlan, Slab};
@@ -114,6 +116,8 @@ struct Sample {
     /// A transfer function's extinction and colour at this sample (visible samples of a
     /// transfer-function volume).
     tf: Option<(f32, Vec3)>,
+    /// The lights' effect at this sample, once worked out (pre-integrated slabs).
+    light: Option<Lighting>,
 }
 
 impl Sample {
@@ -132,6 +136,7 @@ impl Sample {
             normal: None,
             emph: None,
             tf: None,
+            light: None,
         }
     }
 }

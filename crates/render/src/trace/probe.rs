@@ -153,6 +153,7 @@ impl Tracer<'_> {
             _ => None,
         };
         s.color = None;
+        s.light = None;
         s.normal = normal;
         s.emph = emph;
         s.tf = tf;

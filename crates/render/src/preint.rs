@@ -1,0 +1,540 @@
+//! Pre-integrated classification (Engel, Kraus & Ertl 2001), a Global_Update product:
+//! what the slab between two samples of a transfer-function volume contributes, as a
+//! function of its front and back values, with the value taken to run linearly between
+//! them. Sampling the transfer function only at the samples misses what lies between
+//! them — the "wood grain" of equidistant sampling wherever a steep part of the transfer
+//! function is crossed; the slab's integral does not.
+//!
+//! The (front, back) table is held in two parts, so that neither is quantised in value:
+//! - the **integral functions** `Σ(v) = ∫σ dv` and `K(v) = ∫σ·c dv` over the transfer
+//!   function's own table (its 4096 entries, piecewise linear, integrated exactly): a
+//!   slab's mean extinction is `ΔΣ / Δv`, so its opacity `1 − exp(−len · ΔΣ/Δv)` is the
+//!   exact integral, and `ΔK / ΔΣ` is its extinction-weighted mean colour;
+//! - a **self-attenuation table** over (front, back) for the current step: how much the
+//!   slab's front, which hides its back, shifts that mean colour (zero where the colour
+//!   is constant or the slab thin). It is smooth, so a coarse grid read bilinearly holds it.
+//!
+//! A slab that stays within a plateau of the transfer function (one extinction, one
+//! colour) needs neither: it is that plateau's entry.
+//!
+//! Both are built with the transfer function's table and kept with the prepared volume
+//! while the transfer function and the step stay the same ([`crate::prepare::VolumeKey`]).
+
+use crate::lattice::trunc4;
+use crate::prepare::TfTable;
+use crate::simd::Vec3x4;
+use brewster_math::{Vec3, Vec3A, Vec4};
+use rayon::prelude::*;
+
+/// Nodes a side of the self-attenuation table (over the transfer function's range).
+const GRID: usize = 128;
+
+/// Sub-slabs each of the table's slabs is integrated in (each one exactly for its own
+/// extinction, with its own mean colour).
+const SUBSLABS: usize = 32;
+
+/// A correction below this everywhere (a transfer function of one colour) is left out.
+const NEGLIGIBLE: f32 = 1e-6;
+
+/// Marks a run whose colour varies (one entry of a colour ramp).
+const VARYING: u32 = 1 << 31;
+
+/// No run of one extinction and colour ([`PreIntegral::flat`]).
+const NO_RUN: u32 = u32::MAX;
+
+/// The integral functions at one value — `∫σ dv` and `∫σ·(r, g, b) dv` from the table's
+/// low end — as the table entry the value falls in and the part of that entry below it
+/// (building the attenuation table). The entries' own integrals are held in f64
+/// ([`PreIntegral::cum`]): a thin slab's integral is the difference of two of them, and a
+/// long run of them summed in f32 would keep too few digits; within one entry f32 holds
+/// the part exactly enough.
+#[derive(Clone, Copy, Debug, Default)]
+struct Integrals {
+    entry: u32,
+    part: Vec4,
+}
+
+/// [`Integrals`] at four values, lane by lane, with the run of one colour each lies in
+/// ([`PreIntegral::runs`]).
+#[derive(Clone, Copy, Debug, Default)]
+pub(crate) struct Integrals4 {
+    entry: [u32; 4],
+    run: [u32; 4],
+    /// `∫σ` and `∫σ·(r, g, b)` within each lane's entry.
+    sigma: Vec4,
+    color: Vec3x4,
+}
+
+impl Integrals4 {
+    /// Lane `l` on its own.
+    #[inline(always)]
+    fn lane(&self, l: usize) -> Integrals {
+        Integrals {
+            entry: self.entry[l],
+            part: Vec4::new(
+                self.sigma[l],
+                self.color.x[l],
+                self.color.y[l],
+                self.color.z[l],
+            ),
+        }
+    }
+}
+
+/// A slab as pre-integration sees it.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub(crate) struct Slab {
+    /// Mean extinction per world unit.
+    pub tau: f32,
+    /// The albedo it shows.
+    pub albedo: Vec3,
+}
+
+/// A transfer function's pre-integration for one sample step.
+#[derive(Debug)]
+pub(crate) struct PreIntegral {
+    /// The transfer function table's first value, entries per unit of value and entry
+    /// width.
+    lo: f32,
+    scale: f32,
+    width: f32,
+    /// The table's entries, `(σ, r, g, b)`.
+    entries: Box<[Vec4]>,
+    /// Per entry, the integral functions up to it, `(∫σ, ∫σr, ∫σg, ∫σb)`.
+    cum: Box<[[f64; 4]]>,
+    /// The largest colour of the table: a slab's mean colour lies below it (a guard for
+    /// slabs whose extinction is all but zero).
+    top: Vec3,
+    /// Per entry, the run of entries of one colour it starts (its value up to the next
+    /// entry; the last, its value and beyond): a slab within one run has one colour and
+    /// needs no self-attenuation shift. Entries whose colour changes to the next are
+    /// runs of their own, marked [`VARYING`].
+    runs: Box<[u32]>,
+    /// Per entry, the run of entries of one extinction and one colour it lies in
+    /// ([`NO_RUN`] where either changes to the next entry): a slab within one such
+    /// run integrates to that entry exactly, with nothing to integrate. Transfer
+    /// functions are mostly plateaus, so most slabs take this way.
+    flat: Box<[u32]>,
+    /// The self-attenuation table, `GRID × GRID` (front-major), xyz the colour shift;
+    /// `None` when it is negligible everywhere.
+    shift: Option<Box<[Vec4]>>,
+    /// The table's first value and nodes per unit of value.
+    grid_lo: f32,
+    grid_scale: f32,
+}
+
+impl PreIntegral {
+    /// The pre-integration of table `tf` for slabs of length `step` (world units).
+    pub fn new(tf: &TfTable, step: f32) -> PreIntegral {
+        let (lo, scale, table) = tf.raw();
+        let entries: Box<[Vec4]> = table.into();
+        let width = 1.0 / scale;
+        let mut cum = Vec::with_capacity(entries.len());
+        let mut acc = [0.0f64; 4];
+        cum.push(acc);
+        for w in entries.windows(2) {
+            let wide = |e: Vec4| e.to_array().map(f64::from);
+            let (a, b) = (wide(w[0]), wide(w[1]));
+            let (s0, ds) = (a[0], b[0] - a[0]);
+            // ∫₀¹ σ·c over the entry, σ and c linear in it (c = 1 for the first).
+            for k in 0..4 {
+                let (c0, dc) = if k == 0 {
+                    (1.0, 0.0)
+                } else {
+                    (a[k], b[k] - a[k])
+                };
+                acc[k] += width as f64 * (s0 * c0 + (s0 * dc + ds * c0) * 0.5 + ds * dc / 3.0);
+            }
+            cum.push(acc);
+        }
+        let top = entries
+            .iter()
+            .fold(Vec3::ZERO, |m, e| m.max(Vec3::new(e.y, e.z, e.w)));
+        let rgb = |e: &Vec4| Vec3::new(e.y, e.z, e.w);
+        let mut runs = Vec::with_capacity(entries.len());
+        let mut id = 0u32;
+        for (i, e) in entries.iter().enumerate() {
+            let flat = entries.get(i + 1).is_none_or(|n| rgb(n) == rgb(e));
+            let before_flat = i > 0 && rgb(&entries[i - 1]) == rgb(e);
+            if !(flat && before_flat) {
+                id += 1;
+            }
+            runs.push(if flat { id } else { id | VARYING });
+        }
+        let mut flat = Vec::with_capacity(entries.len());
+        let mut id = 0u32;
+        for (i, e) in entries.iter().enumerate() {
+            let same_next = entries.get(i + 1).is_none_or(|n| n == e);
+            let same_before = i > 0 && entries[i - 1] == *e;
+            if !same_before {
+                id += 1;
+            }
+            flat.push(if same_next { id } else { NO_RUN });
+        }
+        let span = (entries.len() - 1) as f32 / scale;
+        let mut pre = PreIntegral {
+            lo,
+            scale,
+            width,
+            entries,
+            cum: cum.into_boxed_slice(),
+            top,
+            runs: runs.into_boxed_slice(),
+            flat: flat.into_boxed_slice(),
+            shift: None,
+            grid_lo: lo,
+            grid_scale: (GRID - 1) as f32 / span.max(f32::MIN_POSITIVE * 1e3),
+        };
+        let shift = pre.attenuation_table(step as f64);
+        if shift.iter().any(|s| s.abs().max_element() > NEGLIGIBLE) {
+            pre.shift = Some(shift);
+        }
+        pre
+    }
+
+    /// The integral functions at value `v` (the table is constant beyond its ends, so
+    /// they continue linearly there): lane 0 of [`Self::at4`].
+    fn at(&self, v: f32) -> Integrals {
+        self.at4(Vec4::splat(v)).lane(0)
+    }
+
+    /// The integral functions at four values, lane by lane. A value that is not a
+    /// number reads the first entry (its slab is not integrated, [`Self::slab4`]).
+    #[inline(always)]
+    fn at4(&self, v: Vec4) -> Integrals4 {
+        let last = self.entries.len() - 1;
+        let x = (v - Vec4::splat(self.lo)) * self.scale;
+        let below = x.cmplt(Vec4::ZERO);
+        // (NaN fails `x ≥ 0` and reads entry 0.)
+        let xi = Vec4::select(
+            x.cmpge(Vec4::ZERO),
+            x.min(Vec4::splat(last as f32)),
+            Vec4::ZERO,
+        );
+        let (i, whole) = trunc4(xi);
+        let f = x - whole;
+        let mut e0 = [Vec4::ZERO; 4];
+        let mut e1 = [Vec4::ZERO; 4];
+        let mut run = [0u32; 4];
+        for l in 0..4 {
+            let i = (i[l] as usize).min(last);
+            // SAFETY: `i ≤ last`, and `i + 1` is read only below `last`.
+            unsafe {
+                e0[l] = *self.entries.get_unchecked(i);
+                e1[l] = if below.test(l) || i == last {
+                    e0[l]
+                } else {
+                    *self.entries.get_unchecked(i + 1)
+                };
+                run[l] = *self.runs.get_unchecked(i);
+            }
+        }
+        let (s0, c0) = Vec3x4::from_wxyz(e0);
+        let (s1, c1) = Vec3x4::from_wxyz(e1);
+        let ds = s1 - s0;
+        let dc = c1.sub(c0);
+        let (f2, f3) = (f * f * 0.5, f * f * f * (1.0 / 3.0));
+        let w = Vec4::splat(self.width);
+        let sigma = (s0 * f + ds * f2) * w;
+        // ∫ σ·c with both linear in the entry's fraction.
+        let channel =
+            |c0: Vec4, dc: Vec4| (s0 * c0 * f + (s0 * dc + ds * c0) * f2 + ds * dc * f3) * w;
+        Integrals4 {
+            entry: i.map(|i| i as u32),
+            run,
+            sigma,
+            color: Vec3x4 {
+                x: channel(c0.x, dc.x),
+                y: channel(c0.y, dc.y),
+                z: channel(c0.z, dc.z),
+            },
+        }
+    }
+
+    /// `∫σ` and `∫σ·(r, g, b)` from `a` to `b` (building the attenuation table).
+    fn between(&self, a: &Integrals, b: &Integrals) -> Vec4 {
+        self.cum_between(a.entry, b.entry) + (b.part - a.part)
+    }
+
+    /// The integral functions' whole entries from entry `a` to entry `b`, `(σ, r, g, b)`.
+    #[inline(always)]
+    fn cum_between(&self, a: u32, b: u32) -> Vec4 {
+        if a == b {
+            return Vec4::ZERO;
+        }
+        // SAFETY: entries come from `at4`, which keeps them in the table.
+        let (ca, cb) = unsafe {
+            (
+                self.cum.get_unchecked(a as usize),
+                self.cum.get_unchecked(b as usize),
+            )
+        };
+        Vec4::new(
+            (cb[0] - ca[0]) as f32,
+            (cb[1] - ca[1]) as f32,
+            (cb[2] - ca[2]) as f32,
+            (cb[3] - ca[3]) as f32,
+        )
+    }
+
+    /// The slab from value `va` to `vb`: its mean extinction per world unit and the
+    /// albedo it shows, the extinction-weighted mean colour shifted by the
+    /// self-attenuation of a slab one step long. Lane 0 of [`Self::slabs`].
+    #[inline]
+    pub fn slab_of(&self, tf: &TfTable, va: f32, vb: f32) -> Slab {
+        let (tau, albedo) = self.slabs(tf, Vec4::splat(va), Vec4::splat(vb));
+        Slab {
+            tau: tau.x,
+            albedo: albedo.lanes()[0].into(),
+        }
+    }
+
+    /// The entry of each of four values and the run of one extinction and colour it
+    /// lies in ([`NO_RUN`] for none; a value that is not a number is in none).
+    #[inline(always)]
+    fn flat_runs(&self, v: Vec4) -> ([usize; 4], [u32; 4]) {
+        let last = self.entries.len() - 1;
+        let x = (v - Vec4::splat(self.lo)) * self.scale;
+        let xi = Vec4::select(
+            x.cmpge(Vec4::ZERO),
+            x.min(Vec4::splat(last as f32)),
+            Vec4::ZERO,
+        );
+        let (i, _) = trunc4(xi);
+        let i = i.map(|i| (i as usize).min(last));
+        let number = x.cmpeq(x);
+        // SAFETY: `i ≤ last`.
+        let run = std::array::from_fn(|l| {
+            if number.test(l) {
+                unsafe { *self.flat.get_unchecked(i[l]) }
+            } else {
+                NO_RUN
+            }
+        });
+        (i, run)
+    }
+
+    /// Four slabs, lane `l` from value `va[l]` to `vb[l]`: their mean extinctions and
+    /// albedos. A slab within one run of one extinction and colour is that entry's;
+    /// the others are integrated ([`Self::slab4`]).
+    #[inline(always)]
+    pub fn slabs(&self, tf: &TfTable, va: Vec4, vb: Vec4) -> (Vec4, Vec3x4) {
+        let (ia, ra) = self.flat_runs(va);
+        let (_, rb) = self.flat_runs(vb);
+        let flat: [bool; 4] = std::array::from_fn(|l| ra[l] == rb[l] && ra[l] != NO_RUN);
+        // SAFETY: `ia` is in the table.
+        let own = |l: usize| unsafe { *self.entries.get_unchecked(ia[l]) };
+        if flat.iter().all(|&f| f) {
+            let (tau, albedo) = Vec3x4::from_wxyz(std::array::from_fn(own));
+            return (tau, albedo);
+        }
+        let (tau, albedo) = self.slab4(tf, &self.at4(va), &self.at4(vb), va, vb);
+        if !flat.iter().any(|&f| f) {
+            return (tau, albedo);
+        }
+        let (mut t, mut c) = (tau.to_array(), albedo.lanes());
+        for l in 0..4 {
+            if flat[l] {
+                let e = own(l);
+                (t[l], c[l]) = (e.x, Vec3A::new(e.y, e.z, e.w));
+            }
+        }
+        (Vec4::from_array(t), Vec3x4::from_lanes(c))
+    }
+
+    /// Four slabs, lane `l` from value `va[l]` (integral functions `fa`, [`Self::at4`])
+    /// to `vb[l]` (`fb`): their mean extinctions and albedos.
+    #[inline(always)]
+    fn slab4(
+        &self,
+        tf: &TfTable,
+        fa: &Integrals4,
+        fb: &Integrals4,
+        va: Vec4,
+        vb: Vec4,
+    ) -> (Vec4, Vec3x4) {
+        let dv = vb - va;
+        let whole: [Vec4; 4] = std::array::from_fn(|l| self.cum_between(fa.entry[l], fb.entry[l]));
+        let (ws, wc) = Vec3x4::from_wxyz(whole);
+        let ds = ws + (fb.sigma - fa.sigma);
+        let dk = wc.add(fb.color.sub(fa.color));
+        let tau = (ds / dv).max(Vec4::ZERO);
+        let per = Vec4::ONE / ds;
+        let mean = dk.scale(per);
+        let top = Vec3x4::splat(self.top);
+        let mut albedo = Vec3x4 {
+            x: mean.x.max(Vec4::ZERO).min(top.x),
+            y: mean.y.max(Vec4::ZERO).min(top.y),
+            z: mean.z.max(Vec4::ZERO).min(top.z),
+        };
+        let mut tau = tau;
+        // Lanes that need more: one value (or one that is not a number: the table's own
+        // entries, as plain sampling reads them), no extinction (the colour halfway), a
+        // colour that changes within the slab (the self-attenuation shift).
+        let single = dv.cmpeq(Vec4::ZERO) | !dv.abs().cmplt(Vec4::INFINITY);
+        let clear = ds.cmpeq(Vec4::ZERO);
+        let varying: [bool; 4] = std::array::from_fn(|l| {
+            self.shift.is_some() && !(fa.run[l] == fb.run[l] && fa.run[l] & VARYING == 0)
+        });
+        if single.any() || clear.any() || varying.iter().any(|&v| v) {
+            let mut lanes = albedo.lanes();
+            let mut t = tau.to_array();
+            for l in 0..4 {
+                let (a, b) = (va[l], vb[l]);
+                if single.test(l) {
+                    let ((sa, ca), (sb, cb)) = (tf.lookup(a), tf.lookup(b));
+                    t[l] = (sa + sb) * 0.5;
+                    lanes[l] = ((ca + cb) * 0.5).into();
+                    continue;
+                }
+                if clear.test(l) {
+                    lanes[l] = tf.lookup(a + (b - a) * 0.5).1.into();
+                }
+                if let (true, Some(s)) = (varying[l], &self.shift) {
+                    lanes[l] = (lanes[l] + Vec3A::from(self.shift_at(s, a, b))).max(Vec3A::ZERO);
+                }
+            }
+            albedo = Vec3x4::from_lanes(lanes);
+            tau = Vec4::from_array(t);
+        }
+        (tau, albedo)
+    }
+
+    /// The self-attenuation table's colour shift at (front `va`, back `vb`), bilinear.
+    /// The grid spans the transfer function's range; a slab reaching beyond it within
+    /// one step takes the shift at its edge.
+    #[inline(always)]
+    fn shift_at(&self, s: &[Vec4], va: f32, vb: f32) -> Vec3 {
+        let top = (GRID - 1) as f32;
+        let x = ((va - self.grid_lo) * self.grid_scale).clamp(0.0, top);
+        let y = ((vb - self.grid_lo) * self.grid_scale).clamp(0.0, top);
+        let (i, j) = ((x as usize).min(GRID - 2), (y as usize).min(GRID - 2));
+        let (fx, fy) = (x - i as f32, y - j as f32);
+        let at = |a: usize, b: usize| s[a * GRID + b];
+        let near = at(i, j) + (at(i, j + 1) - at(i, j)) * fy;
+        let far = at(i + 1, j) + (at(i + 1, j + 1) - at(i + 1, j)) * fy;
+        let v = near + (far - near) * fx;
+        Vec3::new(v.x, v.y, v.z)
+    }
+
+    /// For each (front, back) node pair, the shift of a slab `step` long: its colour
+    /// composited front to back from `SUBSLABS` sub-slabs (each exact for its own
+    /// extinction and mean colour) less its extinction-weighted mean colour.
+    fn attenuation_table(&self, step: f64) -> Box<[Vec4]> {
+        let node = |i: usize| self.grid_lo + i as f32 / self.grid_scale;
+        let mut out = vec![Vec4::ZERO; GRID * GRID];
+        out.par_chunks_mut(GRID).enumerate().for_each(|(i, row)| {
+            let va = node(i);
+            for (j, cell) in row.iter_mut().enumerate() {
+                if i != j {
+                    *cell = self.shift_of(va, node(j), step);
+                }
+            }
+        });
+        out.into_boxed_slice()
+    }
+
+    /// The colour shift of one slab from `va` to `vb`, `step` long.
+    fn shift_of(&self, va: f32, vb: f32, step: f64) -> Vec4 {
+        let per_value = step / (vb as f64 - va as f64);
+        let f: Vec<Integrals> = (0..=SUBSLABS)
+            .map(|m| self.at(va + (vb - va) * (m as f32 / SUBSLABS as f32)))
+            .collect();
+        let (mut tr, mut col) = (1.0f64, [0.0f64; 3]);
+        for w in f.windows(2) {
+            let d = self.between(&w[0], &w[1]);
+            if d.x == 0.0 {
+                continue;
+            }
+            let alpha = 1.0 - (-(per_value * d.x as f64)).exp();
+            for k in 0..3 {
+                col[k] += tr * alpha * (d[k + 1] / d.x) as f64;
+            }
+            tr *= 1.0 - alpha;
+        }
+        let d = self.between(&f[0], &f[SUBSLABS]);
+        if 1.0 - tr < 1e-9 || d.x == 0.0 {
+            return Vec4::ZERO;
+        }
+        let shift = |k: usize| (col[k] / (1.0 - tr) - (d[k + 1] / d.x) as f64) as f32;
+        Vec4::new(shift(0), shift(1), shift(2), 0.0)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use brewster_scene::Transfer;
+
+    fn table(opacity: Vec<(f32, f32)>, color: Vec<(f32, [f32; 3])>) -> TfTable {
+        TfTable::new(&Transfer::new(opacity, color, 1.0).expect("transfer"))
+    }
+
+    /// A fine midpoint-rule reference of the slab's opacity and colour (composited front
+    /// to back) through the table's own lookups.
+    fn reference(tf: &TfTable, va: f32, vb: f32, len: f64) -> (f64, [f64; 3]) {
+        let n = 20_000;
+        let (mut tr, mut col) = (1.0f64, [0.0f64; 3]);
+        for m in 0..n {
+            let u = (m as f64 + 0.5) / n as f64;
+            let (s, c) = tf.lookup((va as f64 + (vb - va) as f64 * u) as f32);
+            let a = 1.0 - (-(s as f64) * len / n as f64).exp();
+            for (k, ck) in [c.x, c.y, c.z].into_iter().enumerate() {
+                col[k] += tr * a * ck as f64;
+            }
+            tr *= 1.0 - a;
+        }
+        (1.0 - tr, col)
+    }
+
+    #[test]
+    fn a_slab_matches_its_fine_integral_in_opacity_and_colour() {
+        let tf = table(
+            vec![(0.0, 0.0), (40.0, 0.2), (60.0, 0.9), (100.0, 0.4)],
+            vec![
+                (0.0, [1.0, 0.2, 0.1]),
+                (50.0, [0.9, 0.9, 0.8]),
+                (100.0, [0.1, 0.3, 1.0]),
+            ],
+        );
+        let len = 2.0;
+        let pre = PreIntegral::new(&tf, len);
+        assert!(pre.shift.is_some(), "colour varies, so the table is kept");
+        for (va, vb) in [
+            (10.0, 90.0),
+            (90.0, 10.0),
+            (45.0, 55.0),
+            (30.0, 31.0),
+            (0.0, 100.0),
+        ] {
+            let Slab { tau, albedo: c, .. } = pre.slab_of(&tf, va, vb);
+            let alpha = 1.0 - (-(tau as f64) * len as f64).exp();
+            let (ra, rc) = reference(&tf, va, vb, len as f64);
+            assert!(
+                (alpha - ra).abs() < 1e-4,
+                "{va}→{vb}: opacity {alpha} vs {ra}"
+            );
+            for (k, ck) in [c.x, c.y, c.z].into_iter().enumerate() {
+                let got = ck as f64 * alpha;
+                assert!(
+                    (got - rc[k]).abs() < 2e-3,
+                    "{va}→{vb}: colour {k} {got} vs {}",
+                    rc[k]
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn one_colour_needs_no_attenuation_table_and_equal_values_read_the_entry() {
+        let tf = table(vec![(0.0, 0.0), (10.0, 1.0)], vec![(0.0, [0.5, 0.5, 0.5])]);
+        let pre = PreIntegral::new(&tf, 1.0);
+        assert!(pre.shift.is_none());
+        let sl = pre.slab_of(&tf, 3.0, 3.0);
+        assert_eq!((sl.tau, sl.albedo), tf.lookup(3.0));
+        // Not a number: the plain mean of the two lookups, as plain sampling has it.
+        let (sa, _) = tf.lookup(f32::NAN);
+        let tau = pre.slab_of(&tf, f32::NAN, 3.0).tau;
+        assert_eq!(tau.to_bits(), ((sa + tf.lookup(3.0).0) * 0.5).to_bits());
+    }
+}
