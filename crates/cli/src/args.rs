@@ -83,6 +83,10 @@ pub(crate) struct RenderArgs {
     /// between two samples over its values (pre-integration is on by default).
     #[arg(long)]
     pub(super) no_preintegration: bool,
+    /// How samples make the pixel: composite (emission and absorption), mip, minip or
+    /// average (the largest, smallest or mean value along the ray, through its colour).
+    #[arg(long, value_name = "MODE")]
+    pub(super) blend: Option<brewster_scene::Blend>,
     /// Reconstruction between voxels: "trilinear" (scalar, then classify), "nearest" or
     /// "cubic" (B-spline).
     #[arg(long)]

@@ -118,6 +118,9 @@ pub(super) fn apply_overrides(args: &RenderArgs, scene: &mut Scene) {
     if args.no_jitter {
         scene.settings.jitter = false;
     }
+    if let Some(b) = args.blend {
+        scene.settings.blend = b;
+    }
     if args.no_preintegration {
         scene.settings.preintegration = false;
     }

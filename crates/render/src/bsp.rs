@@ -70,6 +70,9 @@ pub(crate) struct Bsp {
     /// Per invisible value cell: which of the block's lower corners have all eight
     /// voxels in it ([`CornerMask`]), for the cells that have such corners.
     invisible: Vec<(u32, CornerMask)>,
+    /// Per 2-D cell, the least and greatest value any sample in it can reconstruct
+    /// (widened by a few ulps), for projections' skipping; empty unless asked for.
+    ranges: Vec<[f32; 2]>,
 }
 
 /// One bit per lower corner `(i, j, k)` of a block's samples (rows of x, `k` from the
@@ -217,34 +220,53 @@ impl Bsp {
     ///
     /// With `corners` (a block whose samples the lean loop takes: trilinear values of
     /// plain value cells), also the [`CornerMask`] of each invisible value cell.
-    pub fn build(vol: &PreparedVolume, w: &Window, z0: usize, z1: usize, corners: bool) -> Bsp {
+    pub fn build(
+        vol: &PreparedVolume,
+        w: &Window,
+        (z0, z1): (usize, usize),
+        corners: bool,
+        ranges: bool,
+    ) -> Bsp {
         let [nx, ny, nz] = vol.info.dims;
         let (cx, cy) = ((nx.max(2) - 1) as u32, (ny.max(2) - 1) as u32);
-        // Per voxel column: min and max over the block's slices (values or labels).
-        let src = w.labels.as_ref().unwrap_or(&w.data);
+        // Per voxel column: min and max over the block's slices (values or labels; the
+        // values too, for projections, where the labels are what classify).
         let n = nx * ny;
-        // Rows of voxel columns in parallel (each row is independent; the result does not
-        // depend on the split).
-        let mut lo = vec![f32::INFINITY; n];
-        let mut hi = vec![f32::NEG_INFINITY; n];
-        lo.par_chunks_mut(nx)
-            .zip(hi.par_chunks_mut(nx))
-            .enumerate()
-            .for_each(|(j, (lo, hi))| {
-                for z in z0..=z1 {
-                    let s = &src[(z - w.z0) * n + j * nx..(z - w.z0) * n + (j + 1) * nx];
-                    for i in 0..nx {
-                        lo[i] = lo[i].min(s[i]);
-                        hi[i] = hi[i].max(s[i]);
+        let columns = |src: &[f32]| {
+            // Rows of voxel columns in parallel (each row is independent; the result does
+            // not depend on the split).
+            let mut lo = vec![f32::INFINITY; n];
+            let mut hi = vec![f32::NEG_INFINITY; n];
+            lo.par_chunks_mut(nx)
+                .zip(hi.par_chunks_mut(nx))
+                .enumerate()
+                .for_each(|(j, (lo, hi))| {
+                    for z in z0..=z1 {
+                        let s = &src[(z - w.z0) * n + j * nx..(z - w.z0) * n + (j + 1) * nx];
+                        for i in 0..nx {
+                            lo[i] = lo[i].min(s[i]);
+                            hi[i] = hi[i].max(s[i]);
+                        }
                     }
-                }
-            });
-        // Per 2-D cell: the single invisible cell all its values fall into, if any.
+                });
+            (lo, hi)
+        };
+        let (lo, hi) = columns(w.labels.as_ref().unwrap_or(&w.data));
+        let values = match (&w.labels, ranges) {
+            (Some(_), true) => Some(columns(&w.data)),
+            _ => None,
+        };
+        let (vlo, vhi) = values.as_ref().map_or((&lo, &hi), |(a, b)| (a, b));
+        // Per 2-D cell: the single invisible cell all its values fall into, if any, and
+        // the range of its values where projections want it.
+        let plain = !vol.class.is_labels() && w.labels.is_none();
         let mut uniform = vec![u32::MAX; (cx * cy) as usize];
+        let mut range = vec![[0.0f32; 2]; uniform.len()];
         uniform
             .par_chunks_mut(cx as usize)
+            .zip(range.par_chunks_mut(cx as usize))
             .enumerate()
-            .for_each(|(j, row)| {
+            .for_each(|(j, (row, range_row))| {
                 for (i, slot) in row.iter_mut().enumerate() {
                     let cols = [
                         (i, j),
@@ -270,6 +292,14 @@ impl Bsp {
                     if same && vol.cell(ca).sigma <= 0.0 {
                         *slot = ca;
                     }
+                    let (mut va, mut vb) = (f32::INFINITY, f32::NEG_INFINITY);
+                    for (x, y) in cols {
+                        va = va.min(vlo[x + nx * y]);
+                        vb = vb.max(vhi[x + nx * y]);
+                    }
+                    // (Relative widening only: a blend of equal values is that value, and
+                    // a blend of zeros zero.)
+                    range_row[i] = [va - va.abs() * 1e-6, vb + vb.abs() * 1e-6];
                 }
             });
         let mut t = Bsp {
@@ -280,6 +310,7 @@ impl Bsp {
             empty_bits: Vec::new(),
             leaf_of: Vec::new(),
             invisible: Vec::new(),
+            ranges: if ranges { range } else { Vec::new() },
         };
         t.split(
             &uniform,
@@ -312,7 +343,6 @@ impl Bsp {
         }
         t.leaf_of = leaf_of;
         t.empty_bits = empty_bits;
-        let plain = !vol.class.is_labels() && w.labels.is_none();
         // (The columns' least and greatest values bound the block's magnitudes.)
         let big = lo.iter().chain(&hi).fold(0.0f32, |m, v| m.max(v.abs()));
         if corners && plain && nx >= 2 && ny >= 2 && nz >= 2 && z1 > z0 {
@@ -353,6 +383,14 @@ impl Bsp {
             .iter()
             .find(|(c, _)| *c == cell)
             .map(|(_, m)| m)
+    }
+
+    /// The least and greatest value a sample around `(qx, qy)` can have, where the tree
+    /// was built with ranges.
+    #[inline]
+    pub fn range_at(&self, qx: f32, qy: f32, dims: [usize; 3]) -> Option<[f32; 2]> {
+        let (x, y) = (cell_of(qx, dims[0]), cell_of(qy, dims[1]));
+        self.ranges.get((x + y * self.cells[0]) as usize).copied()
     }
 
     /// The invisible cell every value around `(qx, qy)` falls into, if its leaf is empty.
@@ -548,6 +586,7 @@ impl Bsp {
         (self.nodes.len() * std::mem::size_of::<Node>()
             + self.uniform.len() * 8
             + self.empty_bits.len() * 8
+            + self.ranges.len() * 8
             + masks) as u64
     }
 }
@@ -616,7 +655,7 @@ mod tests {
             noise in prop::sample::select(vec![0.0f32, 4.0, 30.0]),
         ) {
             let (v, w) = volume([nx, ny, nz], seed, noise);
-            let tree = Bsp::build(&v, &w, 0, nz - 1, false);
+            let tree = Bsp::build(&v, &w, (0, nz - 1), false, false);
             let mut empty = 0;
             // (Lower corners, one per 2-D cell: 0 ..= n − 2 on each axis.)
             for j in 0..ny as u32 - 1 {
@@ -652,7 +691,7 @@ mod tests {
             let (v, w) = volume([nx, ny, nz], seed, noise);
             let z0 = z0.min(nz - 2);
             let z1 = (z0 + thick).min(nz - 1);
-            let tree = Bsp::build(&v, &w, z0, z1, true);
+            let tree = Bsp::build(&v, &w, (z0, z1), true, false);
             let cell = v.class.cell(0.0);
             prop_assert!(v.cell(cell).sigma <= 0.0, "the low cell is invisible");
             let (lo, hi) = v.class.bounds(cell).expect("a value cell");

@@ -66,6 +66,12 @@ pub(crate) struct PreparedVolume {
     pub tf: Option<TfTable>,
     /// Its pre-integration for the scene's step, when the scene asks for it.
     pub pre: Option<crate::preint::PreIntegral>,
+    /// Per cell, the colour and opacity a projection (MIP, MinIP, average) shows for a
+    /// value in it: its material's colour and opacity (a transfer function's come from
+    /// its table, [`Self::projected`]).
+    pub shown: Vec<(Vec3, f32)>,
+    /// A transfer function's unit distance (its opacities are over it).
+    pub unit: f32,
 }
 
 /// A transfer function sampled into a table (classification by lookup: two reads and a
@@ -168,6 +174,7 @@ pub(crate) struct VolumeKey {
     interp: Interpolation,
     step: f32,
     preintegration: bool,
+    projection: bool,
     materials: Vec<(u32, u32)>,
 }
 
@@ -183,6 +190,7 @@ pub(crate) fn volume_key(scene: &Scene, step: f32) -> Option<VolumeKey> {
         interp: v.interpolation,
         step,
         preintegration: scene.settings.preintegration,
+        projection: scene.settings.blend != brewster_scene::Blend::Composite,
         materials: scene
             .materials
             .iter()
@@ -222,6 +230,17 @@ impl PreparedVolume {
                 }
             })
             .collect();
+        let shown = (0..class.cell_count() as u32)
+            .map(|c| match class.cell_material(c) {
+                brewster_scene::EMPTY => (Vec3::ZERO, 0.0),
+                m => scene
+                    .materials
+                    .iter()
+                    .nth(m as usize)
+                    .map_or((Vec3::ZERO, 0.0), |m| (m.color, m.opacity)),
+            })
+            .collect();
+        let unit = class.transfer_function().map_or(1.0, |t| t.unit_distance);
         let inv_spacing = Vec3::ONE / info.spacing;
         Some(PreparedVolume {
             info,
@@ -237,7 +256,31 @@ impl PreparedVolume {
             key,
             tf,
             pre,
+            shown,
+            unit,
         })
+    }
+
+    /// The colour and opacity a projection shows for `value`: a transfer function's at
+    /// that value (its opacity over its unit distance), else its cell's material's.
+    pub fn projected(&self, value: f32) -> (Vec3, f32) {
+        match &self.tf {
+            Some(t) => {
+                let (sigma, c) = t.lookup(value);
+                (c, 1.0 - (-sigma * self.unit).exp())
+            }
+            None => self
+                .shown
+                .get(self.class.cell(value) as usize)
+                .copied()
+                .unwrap_or((Vec3::ZERO, 0.0)),
+        }
+    }
+
+    /// Whether the scene projects its volume (MIP, MinIP, average): its blocks' BSP
+    /// trees then keep value ranges, whichever pass builds them first.
+    pub fn projected_scene(&self) -> bool {
+        self.key.projection
     }
 
     /// The cell info of cell `c` (empty for unknown cells).
@@ -340,6 +383,8 @@ pub(crate) struct PreparedScene {
     pub exact: Option<Arc<ExactShadows>>,
     /// Jittered sampling's seed, where primary rays are jittered (never in probes).
     pub jitter: Option<u64>,
+    /// Compositing or a projection (primary rays only: probes and shadow rays composite).
+    pub blend: brewster_scene::Blend,
 }
 
 impl PreparedScene {
@@ -350,7 +395,8 @@ impl PreparedScene {
     /// samples past a ray's end in its last batch are shaded too: cheap with a map, a
     /// shadow ray each with exact shadows.)
     pub fn lean(&self) -> bool {
-        self.depth_cue.is_none()
+        self.blend == brewster_scene::Blend::Composite
+            && self.depth_cue.is_none()
             && self.boundary.is_none()
             && self.probe.is_none()
             && self
@@ -487,6 +533,7 @@ impl PreparedScene {
             probe: None,
             exact: None,
             jitter: scene.settings.jitter.then_some(scene.settings.seed),
+            blend: scene.settings.blend,
         }
     }
 
@@ -511,6 +558,7 @@ impl PreparedScene {
             probe,
             exact: None,
             jitter: None,
+            blend: brewster_scene::Blend::Composite,
         }
     }
 

@@ -17,8 +17,8 @@ pub use demo::{auto_scene, classify_by_preset, demo, demo_with};
 pub use material::{Material, MaterialDb, Shading};
 pub use presets::{percentiles, Preset};
 pub use quality::{
-    Antialias, AntialiasMethod, BoundaryEmphasis, DepthCue, Gradient, Interleave, Logo, Picture,
-    ShadowMethod, ShadowSettings, Texture,
+    Antialias, AntialiasMethod, Blend, BoundaryEmphasis, DepthCue, Gradient, Interleave, Logo,
+    Picture, ShadowMethod, ShadowSettings, Texture,
 };
 
 pub use brewster_math::CameraDesc;
@@ -161,6 +161,9 @@ pub struct Settings {
     /// integrated over the values between them, not read at the samples alone.
     #[serde(default)]
     pub preintegration: bool,
+    /// Compositing or a projection (MIP, MinIP, average).
+    #[serde(default)]
+    pub blend: Blend,
     /// How shadow-casting lights find their shadows.
     #[serde(default)]
     pub shadows: ShadowSettings,
@@ -194,6 +197,7 @@ impl Default for Settings {
             seed: 0,
             jitter: false,
             preintegration: false,
+            blend: Blend::Composite,
             shadows: ShadowSettings::default(),
             depth_cue: None,
             interleave: None,

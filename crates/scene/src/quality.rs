@@ -6,6 +6,31 @@ use brewster_math::Vec3;
 use serde::{Deserialize, Serialize};
 use std::sync::Arc;
 
+/// How the samples along a ray make the pixel: composited front to back (the default,
+/// emission and absorption), or projected — the largest, smallest or mean value along
+/// the ray, shown through the classification's colour and opacity of that value (MIP,
+/// MinIP and average-intensity projections, as radiology viewers have them). Opaque
+/// geometry in front of the volume still hides it.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub enum Blend {
+    /// Emission and absorption, front to back.
+    #[default]
+    Composite,
+    /// Maximum intensity projection.
+    Maximum,
+    /// Minimum intensity projection.
+    Minimum,
+    /// Mean intensity along the ray (a simulated radiograph).
+    Average,
+}
+
+brewster_math::names!(Blend, "blend mode", [
+    Blend::Composite => "composite",
+    Blend::Maximum => "mip",
+    Blend::Minimum => "minip",
+    Blend::Average => "average",
+]);
+
 /// How many rays a pixel gets and where in the pixel they start (paper §3.4: "jittered
 /// ray-casting, adaptive oversampling and a discrete subsampling method"). Every method
 /// is deterministic: sample positions depend only on pixel, sample index and seed.

@@ -4,7 +4,7 @@
 
 use crate::opts::{fail, Fail, Opts};
 use brewster_scene::{
-    Antialias, AntialiasMethod, BoundaryEmphasis, DepthCue, Gradient, Interleave, Picture,
+    Antialias, AntialiasMethod, Blend, BoundaryEmphasis, DepthCue, Gradient, Interleave, Picture,
     Settings, ShadowMethod, Texture,
 };
 use rhai::{Dynamic, Map};
@@ -12,8 +12,9 @@ use std::path::Path;
 use std::sync::Arc;
 
 /// The settings this module handles.
-pub const NAMES: [&str; 9] = [
+pub const NAMES: [&str; 10] = [
     "antialias",
+    "blend",
     "seed",
     "jitter",
     "preintegration",
@@ -45,6 +46,17 @@ pub fn set(s: &mut Settings, name: &str, v: &Dynamic) -> Result<bool, Fail> {
             s.jitter = v
                 .as_bool()
                 .map_err(|t| fail(format!("set jitter: expected true or false, got {t}")))?;
+        }
+        "blend" => {
+            let name = v.clone().into_string().map_err(|t| {
+                fail(format!(
+                    "set blend: expected one of {}, got {t}",
+                    Blend::NAMES.join(", ")
+                ))
+            })?;
+            s.blend = name
+                .parse::<Blend>()
+                .map_err(|e| fail(format!("set blend: {e}")))?;
         }
         "preintegration" => {
             s.preintegration = v.as_bool().map_err(|t| {

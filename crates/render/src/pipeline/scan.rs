@@ -233,7 +233,7 @@ pub(crate) fn scan_data(
         // appended in row order.
         let per_row: Vec<RowResults> = rows
             .par_iter_mut()
-            .map(|row| RowResults::of(row, ps, per))
+            .map(|row| RowResults::of(row, ps, vol, per))
             .collect();
         for (row, r) in rows.iter().zip(per_row) {
             out.take_row(row, r);
@@ -302,7 +302,9 @@ fn block_parts<'w>(
                     // lattice the masks index); not with `no_lean`, whose general loop
                     // is the reference that reads every sample outside empty space.
                     let corners = sp.pack && sp.lean;
-                    Bsp::build(v, w, plan.planes[j], plan.planes[j + 1], corners)
+                    let ranges = v.projected_scene();
+                    let slab = (plan.planes[j], plan.planes[j + 1]);
+                    Bsp::build(v, w, slab, corners, ranges)
                 },
             );
             stats.bsp_nodes += tree.len() as u64;
@@ -446,7 +448,7 @@ fn scan_pixels(
                             scan_pixel(blk, fp, bucket, view, pattern, x, y, cur, scratch, &mut c);
                         }
                     }
-                    r.push_pixel(cur, ps);
+                    r.push_pixel(cur, ps, blks.first().and_then(|(b, _)| b.vol));
                 }
                 (r, c)
             },
@@ -490,10 +492,15 @@ impl RowResults {
     }
 
     /// Resolve `row`'s cursors (`per` rays per pixel), freeing them.
-    pub(super) fn of(row: &mut ZRow, ps: &PreparedScene, per: usize) -> RowResults {
+    pub(super) fn of(
+        row: &mut ZRow,
+        ps: &PreparedScene,
+        vol: Option<&PreparedVolume>,
+        per: usize,
+    ) -> RowResults {
         let mut r = RowResults::with_capacity(row.xs.len(), per);
         for pixel in row.cur.chunks_mut(per.max(1)) {
-            r.push_pixel(pixel, ps);
+            r.push_pixel(pixel, ps, vol);
         }
         // Emptied (what the cursors hold is freed), kept for the next pass.
         row.cur.clear();
@@ -501,9 +508,15 @@ impl RowResults {
     }
 
     /// Resolve one pixel's cursors (its rays).
-    fn push_pixel(&mut self, pixel: &mut [Cursor], ps: &PreparedScene) {
+    fn push_pixel(
+        &mut self,
+        pixel: &mut [Cursor],
+        ps: &PreparedScene,
+        vol: Option<&PreparedVolume>,
+    ) {
         let mut work = 0u32;
         for c in pixel {
+            c.finish_projection(ps.blend, vol);
             self.color.push(c.entry.resolve(ps.background));
             self.alpha.push(1.0 - c.entry.transmittance);
             // (Measured from where the scene begins: the same depth as without jitter.)

@@ -30,6 +30,7 @@ mod lean;
 mod lean_pre;
 mod march;
 mod probe;
+mod project;
 mod roots;
 mod shadow_ray;
 
@@ -175,6 +176,8 @@ pub(crate) struct Cursor {
     /// its origin was moved back ([`crate::sampling::Pattern::primary`]). Nothing before
     /// it is seen, and depths are measured from it.
     pub t_min: f32,
+    /// A projection's value so far (MIP, MinIP, average; [`Self::finish_projection`]).
+    proj: project::Projection,
 }
 
 impl Cursor {
@@ -423,6 +426,9 @@ impl Tracer<'_> {
 
     fn run(&mut self, crossings: &mut Vec<(f32, u32)>) {
         let step = self.ps.step;
+        if self.ps.blend != brewster_scene::Blend::Composite {
+            self.project();
+        }
         while !self.done() && self.cur.k_next <= self.cur.k_end {
             let t = self.cur.k_next * step;
             let q = self.q0 + self.dq * t;

@@ -92,7 +92,7 @@ impl Tracer<'_> {
     /// The reconstructed value at `q`, with its gradient when the block's packed voxels
     /// give it for free.
     #[inline]
-    fn read_value(&self, q: Vec3) -> (f32, Option<Vec3>) {
+    pub(super) fn read_value(&self, q: Vec3) -> (f32, Option<Vec3>) {
         let vol = self.vol.expect("sampling needs a volume");
         match self.blk.packed {
             Some(p) => {
