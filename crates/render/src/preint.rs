@@ -65,6 +65,34 @@ pub(crate) struct Integrals4 {
     color: Vec3x4,
 }
 
+/// Where four values lie in the transfer function's table: entry, fraction of the way
+/// to the next, below the first entry, and the runs they lie in (of one colour,
+/// [`PreIntegral::runs`]; of one extinction and colour, [`PreIntegral::flat`]).
+#[derive(Clone, Copy, Debug, Default)]
+pub(crate) struct Loc4 {
+    entry: [u32; 4],
+    f: Vec4,
+    below: [bool; 4],
+    run: [u32; 4],
+    flat: [u32; 4],
+}
+
+impl Loc4 {
+    /// Lane 3 of `before`, then lanes 0–2: the fronts of four consecutive slabs whose
+    /// backs are these lanes.
+    #[inline(always)]
+    pub fn after(&self, before: &Loc4) -> Loc4 {
+        let shift_u = |v: [u32; 4], p: [u32; 4]| [p[3], v[0], v[1], v[2]];
+        Loc4 {
+            entry: shift_u(self.entry, before.entry),
+            f: Vec4::new(before.f.w, self.f.x, self.f.y, self.f.z),
+            below: [before.below[3], self.below[0], self.below[1], self.below[2]],
+            run: shift_u(self.run, before.run),
+            flat: shift_u(self.flat, before.flat),
+        }
+    }
+}
+
 impl Integrals4 {
     /// Lane `l` on its own.
     #[inline(always)]
@@ -198,10 +226,10 @@ impl PreIntegral {
         self.at4(Vec4::splat(v)).lane(0)
     }
 
-    /// The integral functions at four values, lane by lane. A value that is not a
-    /// number reads the first entry (its slab is not integrated, [`Self::slab4`]).
+    /// Where four values lie in the table, lane by lane. A value that is not a number
+    /// lies at the first entry, in no run (its slab is not integrated, [`Self::slab4`]).
     #[inline(always)]
-    fn at4(&self, v: Vec4) -> Integrals4 {
+    pub fn locate4(&self, v: Vec4) -> Loc4 {
         let last = self.entries.len() - 1;
         let x = (v - Vec4::splat(self.lo)) * self.scale;
         let below = x.cmplt(Vec4::ZERO);
@@ -212,23 +240,55 @@ impl PreIntegral {
             Vec4::ZERO,
         );
         let (i, whole) = trunc4(xi);
-        let f = x - whole;
+        let number = x.cmpeq(x);
+        let entry = i.map(|i| (i as usize).min(last) as u32);
+        // SAFETY: entries are at most `last`.
+        let (run, flat) = unsafe {
+            (
+                entry.map(|i| *self.runs.get_unchecked(i as usize)),
+                std::array::from_fn(|l| {
+                    if number.test(l) {
+                        *self.flat.get_unchecked(entry[l] as usize)
+                    } else {
+                        NO_RUN
+                    }
+                }),
+            )
+        };
+        Loc4 {
+            entry,
+            f: x - whole,
+            below: std::array::from_fn(|l| below.test(l)),
+            run,
+            flat,
+        }
+    }
+
+    /// The integral functions at four values, lane by lane.
+    #[inline(always)]
+    fn at4(&self, v: Vec4) -> Integrals4 {
+        self.integrals4(&self.locate4(v))
+    }
+
+    /// The integral functions at four located values ([`Self::locate4`]).
+    #[inline(always)]
+    fn integrals4(&self, loc: &Loc4) -> Integrals4 {
+        let last = self.entries.len() - 1;
         let mut e0 = [Vec4::ZERO; 4];
         let mut e1 = [Vec4::ZERO; 4];
-        let mut run = [0u32; 4];
         for l in 0..4 {
-            let i = (i[l] as usize).min(last);
+            let i = loc.entry[l] as usize;
             // SAFETY: `i ≤ last`, and `i + 1` is read only below `last`.
             unsafe {
                 e0[l] = *self.entries.get_unchecked(i);
-                e1[l] = if below.test(l) || i == last {
+                e1[l] = if loc.below[l] || i == last {
                     e0[l]
                 } else {
                     *self.entries.get_unchecked(i + 1)
                 };
-                run[l] = *self.runs.get_unchecked(i);
             }
         }
+        let f = loc.f;
         let (s0, c0) = Vec3x4::from_wxyz(e0);
         let (s1, c1) = Vec3x4::from_wxyz(e1);
         let ds = s1 - s0;
@@ -236,17 +296,29 @@ impl PreIntegral {
         let (f2, f3) = (f * f * 0.5, f * f * f * (1.0 / 3.0));
         let w = Vec4::splat(self.width);
         let sigma = (s0 * f + ds * f2) * w;
-        // ∫ σ·c with both linear in the entry's fraction.
-        let channel =
-            |c0: Vec4, dc: Vec4| (s0 * c0 * f + (s0 * dc + ds * c0) * f2 + ds * dc * f3) * w;
+        // ∫ σ·c with both linear in the entry's fraction (a function, not a closure, so
+        // that the lean loop's x86-64-v3 copy inlines it with its features).
+        #[inline(always)]
+        fn channel(
+            s0: Vec4,
+            ds: Vec4,
+            c0: Vec4,
+            dc: Vec4,
+            f: Vec4,
+            f2: Vec4,
+            f3: Vec4,
+            w: Vec4,
+        ) -> Vec4 {
+            (s0 * c0 * f + (s0 * dc + ds * c0) * f2 + ds * dc * f3) * w
+        }
         Integrals4 {
-            entry: i.map(|i| i as u32),
-            run,
+            entry: loc.entry,
+            run: loc.run,
             sigma,
             color: Vec3x4 {
-                x: channel(c0.x, dc.x),
-                y: channel(c0.y, dc.y),
-                z: channel(c0.z, dc.z),
+                x: channel(s0, ds, c0.x, dc.x, f, f2, f3, w),
+                y: channel(s0, ds, c0.y, dc.y, f, f2, f3, w),
+                z: channel(s0, ds, c0.z, dc.z, f, f2, f3, w),
             },
         }
     }
@@ -282,60 +354,35 @@ impl PreIntegral {
     /// self-attenuation of a slab one step long. Lane 0 of [`Self::slabs`].
     #[inline]
     pub fn slab_of(&self, tf: &TfTable, va: f32, vb: f32) -> Slab {
-        let (tau, albedo) = self.slabs(tf, Vec4::splat(va), Vec4::splat(vb));
+        let (a, b) = (Vec4::splat(va), Vec4::splat(vb));
+        let (tau, albedo) = self.slabs(tf, a, b, &self.locate4(a), &self.locate4(b));
         Slab {
             tau: tau.x,
             albedo: albedo.lanes()[0].into(),
         }
     }
 
-    /// The entry of each of four values and the run of one extinction and colour it
-    /// lies in ([`NO_RUN`] for none; a value that is not a number is in none).
+    /// Four slabs, lane `l` from value `va[l]` (located at `la`, [`Self::locate4`]) to
+    /// `vb[l]` (`lb`): their mean extinctions and albedos. A slab within one run of one
+    /// extinction and colour is that entry's; the others are integrated ([`Self::slab4`]).
     #[inline(always)]
-    fn flat_runs(&self, v: Vec4) -> ([usize; 4], [u32; 4]) {
-        let last = self.entries.len() - 1;
-        let x = (v - Vec4::splat(self.lo)) * self.scale;
-        let xi = Vec4::select(
-            x.cmpge(Vec4::ZERO),
-            x.min(Vec4::splat(last as f32)),
-            Vec4::ZERO,
-        );
-        let (i, _) = trunc4(xi);
-        let i = i.map(|i| (i as usize).min(last));
-        let number = x.cmpeq(x);
-        // SAFETY: `i ≤ last`.
-        let run = std::array::from_fn(|l| {
-            if number.test(l) {
-                unsafe { *self.flat.get_unchecked(i[l]) }
-            } else {
-                NO_RUN
-            }
-        });
-        (i, run)
-    }
-
-    /// Four slabs, lane `l` from value `va[l]` to `vb[l]`: their mean extinctions and
-    /// albedos. A slab within one run of one extinction and colour is that entry's;
-    /// the others are integrated ([`Self::slab4`]).
-    #[inline(always)]
-    pub fn slabs(&self, tf: &TfTable, va: Vec4, vb: Vec4) -> (Vec4, Vec3x4) {
-        let (ia, ra) = self.flat_runs(va);
-        let (_, rb) = self.flat_runs(vb);
-        let flat: [bool; 4] = std::array::from_fn(|l| ra[l] == rb[l] && ra[l] != NO_RUN);
-        // SAFETY: `ia` is in the table.
-        let own = |l: usize| unsafe { *self.entries.get_unchecked(ia[l]) };
+    pub fn slabs(&self, tf: &TfTable, va: Vec4, vb: Vec4, la: &Loc4, lb: &Loc4) -> (Vec4, Vec3x4) {
+        let flat: [bool; 4] =
+            std::array::from_fn(|l| la.flat[l] == lb.flat[l] && la.flat[l] != NO_RUN);
+        // SAFETY: entries are in the table.
+        let own: [Vec4; 4] =
+            std::array::from_fn(|l| unsafe { *self.entries.get_unchecked(la.entry[l] as usize) });
         if flat.iter().all(|&f| f) {
-            let (tau, albedo) = Vec3x4::from_wxyz(std::array::from_fn(own));
-            return (tau, albedo);
+            return Vec3x4::from_wxyz(own);
         }
-        let (tau, albedo) = self.slab4(tf, &self.at4(va), &self.at4(vb), va, vb);
+        let (tau, albedo) = self.slab4(tf, &self.integrals4(la), &self.integrals4(lb), va, vb);
         if !flat.iter().any(|&f| f) {
             return (tau, albedo);
         }
         let (mut t, mut c) = (tau.to_array(), albedo.lanes());
         for l in 0..4 {
             if flat[l] {
-                let e = own(l);
+                let e = own[l];
                 (t[l], c[l]) = (e.x, Vec3A::new(e.y, e.z, e.w));
             }
         }

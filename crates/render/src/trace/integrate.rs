@@ -161,9 +161,10 @@ impl Tracer<'_> {
 
 impl Tracer<'_> {
     /// The pre-integrated slab from sample `a` to `b` of transfer-function cell `ci`:
-    /// its colour (the slab's albedo lit with the mean of the two samples' lighting, as
-    /// plain sampling averages their shaded colours), extinction and opacity. The lean
-    /// loop works out the same, lane by lane, in the same operations.
+    /// its colour (the slab's albedo lit by the trapezoid rule over its two halves: a
+    /// quarter each of the two samples' lighting, half of its middle's,
+    /// [`Self::lighting_between`]), extinction and opacity. The lean loop works out the
+    /// same, lane by lane, in the same operations.
     #[inline]
     pub(super) fn preintegrated(
         &self,
@@ -175,11 +176,29 @@ impl Tracer<'_> {
         let (pre, tab) = (vol.pre.as_ref().expect("pre"), vol.tf.as_ref().expect("tf"));
         let sl = pre.slab_of(tab, a.value, b.value);
         let sigma = mean(a.emph, b.emph, 0.5).map_or(sl.tau, |e| sl.tau * e);
-        let light = self
+        let ends = self
             .lighting(a, ci.material)
             .mean(self.lighting(b, ci.material));
-        let c = light.apply(sl.albedo.into()).into();
+        let middle = self.lighting_between(a, b, ci.material);
+        let c = ends.mean(middle).apply(sl.albedo.into()).into();
         (c, sigma, 1.0 - exp(-sigma * (b.t - a.t)))
+    }
+
+    /// The lights' effect halfway between samples `a` and `b` of material `mat`, with
+    /// the normal of the mean of their gradients (no voxel is read): with the ends', the
+    /// trapezoid rule over the slab's two halves. Lit with the ends alone, a slab's
+    /// lighting misses how the normal turns between them, which the rings of
+    /// equidistant sampling show as much as the transfer function does.
+    #[inline]
+    pub(super) fn lighting_between(&self, a: &Sample, b: &Sample, mat: MaterialId) -> Lighting {
+        let vol = self.vol.expect("volume");
+        let g = match (a.grad, b.grad) {
+            (Some(ga), Some(gb)) => Some((ga + gb) * 0.5),
+            (ga, gb) => ga.or(gb),
+        };
+        let mut mid = Sample::bare(0.5 * (a.t + b.t), a.q, None, b.cell);
+        mid.normal = g.and_then(|g| normal_from_gradient(g, vol.normal_scale));
+        self.lighting(&mut mid, mat)
     }
 
     /// The lights' effect at sample `s` of material `mat` ([`Lighting`]: its normal,

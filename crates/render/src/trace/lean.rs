@@ -230,6 +230,7 @@ impl Tracer<'_> {
                 emph: None,
                 tf: tf.map(|t| t.lookup(value)),
                 light: None,
+                grad: lit.then_some(g),
             };
             self.counters.volume_samples += (k - k0) as u64;
         }

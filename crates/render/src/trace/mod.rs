@@ -119,6 +119,9 @@ struct Sample {
     tf: Option<(f32, Vec3)>,
     /// The lights' effect at this sample, once worked out (pre-integrated slabs).
     light: Option<Lighting>,
+    /// The index-space gradient its normal came from (visible, lit samples): a
+    /// pre-integrated slab lights its middle with the mean of its ends' gradients.
+    grad: Option<Vec3>,
 }
 
 impl Sample {
@@ -138,6 +141,7 @@ impl Sample {
             emph: None,
             tf: None,
             light: None,
+            grad: None,
         }
     }
 }

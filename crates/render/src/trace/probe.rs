@@ -140,9 +140,9 @@ impl Tracer<'_> {
                 vol.gradient(w, q, self.ps.gradient)
             })
         });
-        let normal = match (lit, g) {
-            (true, Some(g)) => normal_from_gradient(g, vol.normal_scale),
-            _ => None,
+        let (normal, grad) = match (lit, g) {
+            (true, Some(g)) => (normal_from_gradient(g, vol.normal_scale), Some(g)),
+            _ => (None, None),
         };
         let emph = match (emphasis, g) {
             (Some(b), Some(g)) => Some(b.factor(g.length())),
@@ -154,6 +154,7 @@ impl Tracer<'_> {
         };
         s.color = None;
         s.light = None;
+        s.grad = grad;
         s.normal = normal;
         s.emph = emph;
         s.tf = tf;
