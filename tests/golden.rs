@@ -132,6 +132,12 @@ fn cases() -> Vec<Case> {
         demo("demo-sobel", &["--gradient", "sobel"]),
         demo("demo-step-1.5", &["--step", "1.5"]),
         demo("demo-linear", &["--linear"]),
+        // Plain equidistant sampling (neither jittered nor pre-integrated), and the
+        // projections through the demo (its cutting sphere, its geometry in front).
+        demo("demo-plain", &["--no-jitter", "--no-preintegration"]),
+        demo("demo-mip", &["--blend", "mip"]),
+        demo("demo-minip", &["--blend", "minip"]),
+        demo("demo-average", &["--blend", "average"]),
         demo("demo-depth-map", &["--depth-maps"]),
         case(
             "demo-8bit",
@@ -188,6 +194,19 @@ fn cases() -> Vec<Case> {
         scene("jitter", "tests/golden/scenes/jitter.rhai", &[]),
         // Real scans with the automatic materials, one of them streamed from its file.
         scan("scan-colin27", "render", "data/mricron/ch2.nii.gz", &[]),
+        // A real scan's transfer function read at the samples alone, and its MIP.
+        scan(
+            "scan-colin27-sampled",
+            "render",
+            "data/mricron/ch2.nii.gz",
+            &["--no-preintegration", "--no-jitter"],
+        ),
+        scan(
+            "scan-colin27-mip",
+            "render",
+            "data/mricron/ch2.nii.gz",
+            &["--blend", "mip"],
+        ),
         scan(
             "scan-colin27-mr-brain-left",
             "render",

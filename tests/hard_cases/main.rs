@@ -316,6 +316,9 @@ fn scene(c: &Case, scale: f32) -> Scene {
     s.settings.width = c.size.0;
     s.settings.height = c.size.1;
     s.settings.background = Vec3::new(0.05, 0.05, 0.08);
+    // (Edges are found from depth jumps of 5 %: with the camera inside the volume a
+    // jittered start, up to a step, is that much of every depth.)
+    s.settings.jitter = false;
     s
 }
 

@@ -1,4 +1,7 @@
-//! Pre-integrated classification (Engel, Kraus & Ertl 2001), a Global_Update product:
+//! Transfer functions as the trace reads them, Global_Update products: the table of
+//! extinction and colour ([`TfTable`]) and its pre-integration.
+//!
+//! Pre-integrated classification (Engel, Kraus & Ertl 2001):
 //! what the slab between two samples of a transfer-function volume contributes, as a
 //! function of its front and back values, with the value taken to run linearly between
 //! them. Sampling the transfer function only at the samples misses what lies between
@@ -21,7 +24,6 @@
 //! while the transfer function and the step stay the same ([`crate::prepare::VolumeKey`]).
 
 use crate::lattice::trunc4;
-use crate::prepare::TfTable;
 use crate::simd::Vec3x4;
 use brewster_math::{Vec3, Vec3A, Vec4};
 use rayon::prelude::*;
@@ -35,6 +37,97 @@ const SUBSLABS: usize = 32;
 
 /// A correction below this everywhere (a transfer function of one colour) is left out.
 const NEGLIGIBLE: f32 = 1e-6;
+
+/// A transfer function sampled into a table (classification by lookup: two reads and a
+/// blend per sample instead of a search through the points).
+#[derive(Debug)]
+pub(crate) struct TfTable {
+    lo: f32,
+    /// Entries per unit of value.
+    scale: f32,
+    /// Per entry, extinction per world unit and linear colour as `(σ, r, g, b)`: one
+    /// 4-wide blend between two entries gives all four.
+    entries: Box<[Vec4; TF_ENTRIES]>,
+    /// The largest extinction (what the TF cell's `CellInfo` holds).
+    pub max_sigma: f32,
+}
+
+/// Entries of a transfer function's table.
+const TF_ENTRIES: usize = 4096;
+
+impl TfTable {
+    pub(crate) fn new(tf: &brewster_scene::Transfer) -> TfTable {
+        let (lo, hi) = tf.range();
+        let span = (hi - lo).max(f32::MIN_POSITIVE * 1e3);
+        let scale = (TF_ENTRIES - 1) as f32 / span;
+        let entries: Vec<Vec4> = (0..TF_ENTRIES)
+            .map(|i| {
+                let v = lo + i as f32 / scale;
+                let [r, g, b] = tf.color_at(v);
+                Vec4::new(tf.sigma_at(v), r, g, b)
+            })
+            .collect();
+        let max_sigma = entries.iter().map(|e| e.x).fold(0.0, f32::max);
+        let entries: Box<[Vec4; TF_ENTRIES]> = entries
+            .into_boxed_slice()
+            .try_into()
+            .expect("TF_ENTRIES entries");
+        TfTable {
+            lo,
+            scale,
+            entries,
+            max_sigma,
+        }
+    }
+
+    /// The first entry's value, entries per unit of value and the entries (what
+    /// pre-integration integrates).
+    pub fn raw(&self) -> (f32, f32, &[Vec4]) {
+        (self.lo, self.scale, &self.entries[..])
+    }
+
+    /// Extinction and colour at value `v` (linear between entries, constant beyond).
+    #[inline]
+    pub fn lookup(&self, v: f32) -> (f32, Vec3) {
+        let x = ((v - self.lo) * self.scale).clamp(0.0, (TF_ENTRIES - 1) as f32);
+        // (NaN converts to 0.)
+        let i = (x as i32).clamp(0, TF_ENTRIES as i32 - 2);
+        let e = self.blend(i as usize, x - i as f32);
+        (e.x, Vec3::new(e.y, e.z, e.w))
+    }
+
+    /// [`Self::lookup`] at four values: the same operations lane by lane (so the same
+    /// bits), the index arithmetic four lanes at a time; the four extinctions and
+    /// colours in registers.
+    #[inline(always)]
+    pub fn lookup_x4(&self, v: Vec4) -> (Vec4, Vec3x4) {
+        let x = (v - Vec4::splat(self.lo)) * self.scale;
+        // `f32::clamp`'s comparisons: NaN stays NaN.
+        let top = Vec4::splat((TF_ENTRIES - 1) as f32);
+        let x = Vec4::select(x.cmplt(Vec4::ZERO), Vec4::ZERO, x);
+        let x = Vec4::select(x.cmpgt(top), top, x);
+        // `as i32` then the clamp to the last pair: NaN as 0, then at most the last
+        // pair's index (`x` is in [0, TF_ENTRIES − 1] otherwise, so this is exact).
+        let (i, whole) = trunc4(Vec4::select(x.cmpeq(x), x, Vec4::ZERO).min(top - Vec4::ONE));
+        let f = x - whole;
+        let e = std::array::from_fn(|l| self.blend(i[l] as usize, f[l]));
+        Vec3x4::from_wxyz(e)
+    }
+
+    /// The blend of entries `i` and `i + 1` at fraction `f`.
+    #[inline(always)]
+    fn blend(&self, i: usize, f: f32) -> Vec4 {
+        debug_assert!(i + 1 < TF_ENTRIES);
+        // SAFETY: both callers clamp `i` to at most `TF_ENTRIES − 2`.
+        let (a, b) = unsafe {
+            (
+                *self.entries.get_unchecked(i),
+                *self.entries.get_unchecked(i + 1),
+            )
+        };
+        a + (b - a) * f
+    }
+}
 
 /// Marks a run whose colour varies (one entry of a colour ramp).
 const VARYING: u32 = 1 << 31;
@@ -299,6 +392,7 @@ impl PreIntegral {
         // ∫ σ·c with both linear in the entry's fraction (a function, not a closure, so
         // that the lean loop's x86-64-v3 copy inlines it with its features).
         #[inline(always)]
+        #[allow(clippy::too_many_arguments)]
         fn channel(
             s0: Vec4,
             ds: Vec4,
@@ -583,5 +677,85 @@ mod tests {
         let (sa, _) = tf.lookup(f32::NAN);
         let tau = pre.slab_of(&tf, f32::NAN, 3.0).tau;
         assert_eq!(tau.to_bits(), ((sa + tf.lookup(3.0).0) * 0.5).to_bits());
+    }
+}
+
+#[cfg(test)]
+mod table_tests {
+    use super::*;
+    use proptest::prelude::*;
+
+    /// The reference scene's transfer function (a ramp from 40 to 255).
+    fn table() -> TfTable {
+        let tf = brewster_scene::Transfer::new(
+            vec![
+                (40.0, 0.0),
+                (45.0, 0.05),
+                (80.0, 0.05),
+                (90.0, 0.3),
+                (255.0, 0.3),
+            ],
+            vec![(0.0, [0.9, 0.75, 0.6]), (90.0, [1.0, 0.88, 0.86])],
+            1.0,
+        )
+        .expect("valid");
+        TfTable::new(&tf)
+    }
+
+    /// Values of every kind a blend can give: inside the table, beyond both ends, ±0,
+    /// ±∞ and NaN.
+    fn value() -> impl Strategy<Value = f32> {
+        prop_oneof![
+            8 => -20.0f32..300.0,
+            1 => Just(0.0f32),
+            1 => Just(-0.0f32),
+            1 => Just(f32::INFINITY),
+            1 => Just(f32::NEG_INFINITY),
+            1 => Just(f32::NAN),
+        ]
+    }
+
+    proptest! {
+        /// Four values looked up at once give, lane by lane, the bits of the one-value
+        /// lookup: inside the table, beyond its ends, ±0, ±∞ and NaN.
+        #[test]
+        fn four_lookups_in_registers_are_the_one_value_lookups(
+            v in proptest::array::uniform4(value()),
+        ) {
+            let t = table();
+            let (sigma, color) = t.lookup_x4(Vec4::from_array(v));
+            let colors = color.lanes();
+            for i in 0..4 {
+                let (s, c) = t.lookup(v[i]);
+                prop_assert_eq!(sigma[i].to_bits(), s.to_bits(), "lane {} at {}", i, v[i]);
+                let c4 = Vec3::from(colors[i]);
+                prop_assert_eq!(c4.to_array().map(f32::to_bits), c.to_array().map(f32::to_bits));
+            }
+        }
+
+        /// Four slabs at once give, lane by lane, the bits of the one-slab
+        /// pre-integration (the lean loop's and the general path's), whatever the values.
+        #[test]
+        fn four_slabs_in_registers_are_the_one_slab_results(
+            a in proptest::array::uniform4(value()),
+            b in proptest::array::uniform4(value()),
+            near in any::<[bool; 4]>(),
+        ) {
+            let t = table();
+            let pre = PreIntegral::new(&t, 0.5);
+            // (Some backs a hair from their fronts: thin slabs, one entry, one value.)
+            let b: [f32; 4] = std::array::from_fn(|i| if near[i] { a[i] + (b[i] - a[i]) * 1e-3 } else { b[i] });
+            let (va, vb) = (Vec4::from_array(a), Vec4::from_array(b));
+            let (tau, albedo) = pre.slabs(&t, va, vb, &pre.locate4(va), &pre.locate4(vb));
+            let albedo = albedo.lanes();
+            for i in 0..4 {
+                let one = pre.slab_of(&t, a[i], b[i]);
+                prop_assert_eq!(tau[i].to_bits(), one.tau.to_bits(), "lane {} {} → {}", i, a[i], b[i]);
+                prop_assert_eq!(
+                    Vec3::from(albedo[i]).to_array().map(f32::to_bits),
+                    one.albedo.to_array().map(f32::to_bits)
+                );
+            }
+        }
     }
 }

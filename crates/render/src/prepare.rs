@@ -1,12 +1,11 @@
 //! Global_Update's products: the scene turned into what the trace reads directly —
 //! float voxels, cell and material tables, lights and objects with their roles.
 
-use crate::lattice::trunc4;
+use crate::preint::TfTable;
 use crate::shadow::{DeepBins, ShadowMap};
-use crate::simd::Vec3x4;
 use crate::slabs::BlockPlan;
 use brewster_geometry::Object;
-use brewster_math::{Aabb, Vec3, Vec4};
+use brewster_math::{Aabb, Vec3};
 use brewster_scene::{
     BoundaryEmphasis, Classification, DepthCue, Gradient, Interpolation, LightKind, MaterialId,
     Role, Scene, Shading, Texture, VolumeInfo,
@@ -72,97 +71,6 @@ pub(crate) struct PreparedVolume {
     pub shown: Vec<(Vec3, f32)>,
     /// A transfer function's unit distance (its opacities are over it).
     pub unit: f32,
-}
-
-/// A transfer function sampled into a table (classification by lookup: two reads and a
-/// blend per sample instead of a search through the points).
-#[derive(Debug)]
-pub(crate) struct TfTable {
-    lo: f32,
-    /// Entries per unit of value.
-    scale: f32,
-    /// Per entry, extinction per world unit and linear colour as `(σ, r, g, b)`: one
-    /// 4-wide blend between two entries gives all four.
-    entries: Box<[Vec4; TF_ENTRIES]>,
-    /// The largest extinction (what the TF cell's `CellInfo` holds).
-    pub max_sigma: f32,
-}
-
-/// Entries of a transfer function's table.
-const TF_ENTRIES: usize = 4096;
-
-impl TfTable {
-    pub(crate) fn new(tf: &brewster_scene::Transfer) -> TfTable {
-        let (lo, hi) = tf.range();
-        let span = (hi - lo).max(f32::MIN_POSITIVE * 1e3);
-        let scale = (TF_ENTRIES - 1) as f32 / span;
-        let entries: Vec<Vec4> = (0..TF_ENTRIES)
-            .map(|i| {
-                let v = lo + i as f32 / scale;
-                let [r, g, b] = tf.color_at(v);
-                Vec4::new(tf.sigma_at(v), r, g, b)
-            })
-            .collect();
-        let max_sigma = entries.iter().map(|e| e.x).fold(0.0, f32::max);
-        let entries: Box<[Vec4; TF_ENTRIES]> = entries
-            .into_boxed_slice()
-            .try_into()
-            .expect("TF_ENTRIES entries");
-        TfTable {
-            lo,
-            scale,
-            entries,
-            max_sigma,
-        }
-    }
-
-    /// The first entry's value, entries per unit of value and the entries (what
-    /// pre-integration integrates).
-    pub fn raw(&self) -> (f32, f32, &[Vec4]) {
-        (self.lo, self.scale, &self.entries[..])
-    }
-
-    /// Extinction and colour at value `v` (linear between entries, constant beyond).
-    #[inline]
-    pub fn lookup(&self, v: f32) -> (f32, Vec3) {
-        let x = ((v - self.lo) * self.scale).clamp(0.0, (TF_ENTRIES - 1) as f32);
-        // (NaN converts to 0.)
-        let i = (x as i32).clamp(0, TF_ENTRIES as i32 - 2);
-        let e = self.blend(i as usize, x - i as f32);
-        (e.x, Vec3::new(e.y, e.z, e.w))
-    }
-
-    /// [`Self::lookup`] at four values: the same operations lane by lane (so the same
-    /// bits), the index arithmetic four lanes at a time; the four extinctions and
-    /// colours in registers.
-    #[inline(always)]
-    pub fn lookup_x4(&self, v: Vec4) -> (Vec4, Vec3x4) {
-        let x = (v - Vec4::splat(self.lo)) * self.scale;
-        // `f32::clamp`'s comparisons: NaN stays NaN.
-        let top = Vec4::splat((TF_ENTRIES - 1) as f32);
-        let x = Vec4::select(x.cmplt(Vec4::ZERO), Vec4::ZERO, x);
-        let x = Vec4::select(x.cmpgt(top), top, x);
-        // `as i32` then the clamp to the last pair: NaN as 0, then at most the last
-        // pair's index (`x` is in [0, TF_ENTRIES − 1] otherwise, so this is exact).
-        let (i, whole) = trunc4(Vec4::select(x.cmpeq(x), x, Vec4::ZERO).min(top - Vec4::ONE));
-        let f = x - whole;
-        let e = std::array::from_fn(|l| self.blend(i[l] as usize, f[l]));
-        Vec3x4::from_wxyz(e)
-    }
-
-    /// The blend of entries `i` and `i + 1` at fraction `f`.
-    #[inline(always)]
-    fn blend(&self, i: usize, f: f32) -> Vec4 {
-        debug_assert!(i + 1 < TF_ENTRIES);
-        // SAFETY: both callers clamp `i` to at most `TF_ENTRIES − 2`.
-        let (a, b) = unsafe {
-            (
-                *self.entries.get_unchecked(i),
-                *self.entries.get_unchecked(i + 1),
-            )
-        };
-        a + (b - a) * f
-    }
 }
 
 /// Identity of a volume layer's inputs: same sources (by pointer), same classification.
@@ -613,61 +521,6 @@ impl ExactShadows {
             surfaces: (0..ps.surfaces.len() as u32).collect(),
             cuts: (0..ps.cuts.len() as u32).collect(),
             rays: AtomicU64::new(0),
-        }
-    }
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-    use proptest::prelude::*;
-
-    /// The reference scene's transfer function (a ramp from 40 to 255).
-    fn table() -> TfTable {
-        let tf = brewster_scene::Transfer::new(
-            vec![
-                (40.0, 0.0),
-                (45.0, 0.05),
-                (80.0, 0.05),
-                (90.0, 0.3),
-                (255.0, 0.3),
-            ],
-            vec![(0.0, [0.9, 0.75, 0.6]), (90.0, [1.0, 0.88, 0.86])],
-            1.0,
-        )
-        .expect("valid");
-        TfTable::new(&tf)
-    }
-
-    /// Values of every kind a blend can give: inside the table, beyond both ends, ±0,
-    /// ±∞ and NaN.
-    fn value() -> impl Strategy<Value = f32> {
-        prop_oneof![
-            8 => -20.0f32..300.0,
-            1 => Just(0.0f32),
-            1 => Just(-0.0f32),
-            1 => Just(f32::INFINITY),
-            1 => Just(f32::NEG_INFINITY),
-            1 => Just(f32::NAN),
-        ]
-    }
-
-    proptest! {
-        /// Four values looked up at once give, lane by lane, the bits of the one-value
-        /// lookup: inside the table, beyond its ends, ±0, ±∞ and NaN.
-        #[test]
-        fn four_lookups_in_registers_are_the_one_value_lookups(
-            v in proptest::array::uniform4(value()),
-        ) {
-            let t = table();
-            let (sigma, color) = t.lookup_x4(Vec4::from_array(v));
-            let colors = color.lanes();
-            for i in 0..4 {
-                let (s, c) = t.lookup(v[i]);
-                prop_assert_eq!(sigma[i].to_bits(), s.to_bits(), "lane {} at {}", i, v[i]);
-                let c4 = Vec3::from(colors[i]);
-                prop_assert_eq!(c4.to_array().map(f32::to_bits), c.to_array().map(f32::to_bits));
-            }
         }
     }
 }

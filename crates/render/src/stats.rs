@@ -96,9 +96,33 @@ pub struct FrameStats {
     pub shadow_samples: u64,
     /// Exact shadow rays traced.
     pub shadow_rays: u64,
+    /// How the volume's samples were classified: `"pre-integrated"` (a transfer
+    /// function's slabs), `"sampled"` (read at the samples), `"cells"` (a range or label
+    /// classification, whose cells' boundaries are placed exactly), `""` without a volume.
+    pub classification: String,
+    /// How samples made the pixel: `"composite"`, `"mip"`, `"minip"` or `"average"`.
+    pub blend: String,
+    /// Whether the primary rays' samples were jittered.
+    pub jittered: bool,
 }
 
 impl FrameStats {
+    /// Record how `scene` classifies, blends and samples (`classification`, `blend`,
+    /// `jittered`).
+    pub fn describe(&mut self, scene: &brewster_scene::Scene) {
+        self.classification = match &scene.volume {
+            Some(v) => match v.classification.transfer_function() {
+                Some(_) if scene.settings.preintegration => "pre-integrated",
+                Some(_) => "sampled",
+                None => "cells",
+            },
+            None => "",
+        }
+        .into();
+        self.blend = scene.settings.blend.name().into();
+        self.jittered = scene.settings.jitter;
+    }
+
     /// Fresh stats with every stage `skipped`.
     pub fn new(name: &str, width: u32, height: u32) -> FrameStats {
         FrameStats {
@@ -128,6 +152,9 @@ impl FrameStats {
             pixels_interpolated: 0,
             logo_pixels: 0,
             shadow_maps_built: 0,
+            classification: String::new(),
+            blend: String::new(),
+            jittered: false,
             shadow_texel_rays: 0,
             shadow_samples: 0,
             shadow_rays: 0,

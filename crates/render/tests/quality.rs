@@ -133,6 +133,9 @@ fn ball(step: f32, sigma: f32) -> Scene {
     s.settings.height = 40;
     s.settings.step = step;
     s.settings.min_transmittance = 0.0;
+    // (These tests measure equidistant sampling itself: samples from the eye, not
+    // jittered.)
+    s.settings.jitter = false;
     s
 }
 

@@ -153,13 +153,15 @@ pub struct Settings {
     /// and the sample index).
     #[serde(default)]
     pub seed: u64,
-    /// Jittered sampling: each primary ray's samples start at a hashed fraction of a step
-    /// (of pixel, ray and `seed`), so the rings of equidistant sampling become fine noise.
-    #[serde(default)]
+    /// Jittered sampling (on by default): each primary ray's samples start at a hashed
+    /// fraction of a step (of pixel, ray and `seed`), so the rings of equidistant sampling
+    /// become fine noise.
+    #[serde(default = "on")]
     pub jitter: bool,
-    /// Pre-integrated classification: a transfer function's slab between two samples
-    /// integrated over the values between them, not read at the samples alone.
-    #[serde(default)]
+    /// Pre-integrated classification (on by default): a transfer function's slab between
+    /// two samples integrated over the values between them, not read at the samples
+    /// alone, and lit at its middle as well as its ends.
+    #[serde(default = "on")]
     pub preintegration: bool,
     /// Compositing or a projection (MIP, MinIP, average).
     #[serde(default)]
@@ -184,6 +186,11 @@ pub struct Settings {
     pub boundary: Option<BoundaryEmphasis>,
 }
 
+/// `true`, for settings that are on unless turned off.
+fn on() -> bool {
+    true
+}
+
 impl Default for Settings {
     fn default() -> Self {
         Settings {
@@ -195,8 +202,8 @@ impl Default for Settings {
             encoding: Encoding::Srgb,
             antialias: Antialias::None,
             seed: 0,
-            jitter: false,
-            preintegration: false,
+            jitter: true,
+            preintegration: true,
             blend: Blend::Composite,
             shadows: ShadowSettings::default(),
             depth_cue: None,

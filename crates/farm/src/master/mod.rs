@@ -412,7 +412,11 @@ impl Master {
                 wire: wire.clone(),
                 view: *v,
                 name: n.clone(),
-                frame: empty_frame(n, w, h),
+                frame: {
+                    let mut f = empty_frame(n, w, h);
+                    f.stats.describe(scene);
+                    f
+                },
                 shadow: None,
                 parts: Vec::new(),
             })

@@ -76,9 +76,12 @@ fn base(mut s: Scene, size: u32) -> Scene {
 }
 
 /// The converged reference: fine step, cubic reconstruction and gradient, 4 × 4 rays
-/// per pixel, exact shadow rays.
+/// per pixel, exact shadow rays; plain equidistant sampling (what the fine step makes
+/// converge, neither pre-integration nor jitter needed).
 fn reference(s: &mut Scene) {
     s.settings.step = 0.125;
+    s.settings.preintegration = false;
+    s.settings.jitter = false;
     if let Some(v) = &mut s.volume {
         v.interpolation = Interpolation::Cubic;
     }
@@ -90,9 +93,26 @@ fn reference(s: &mut Scene) {
 fn settings() -> Vec<Setting> {
     let mut v = vec![set(
         "base",
-        "defaults (step 0.5, trilinear, central, 1 ray, map 256²)",
+        "defaults (step 0.5, pre-integrated, jittered, trilinear, central, 1 ray, map 256²)",
         |_| {},
     )];
+    // Pre-integration and jittered sampling, on and off, at three steps.
+    for step in [1.0f32, 0.5, 0.25] {
+        for (pre, jitter, what) in [
+            (false, false, "plain"),
+            (true, false, "pre-integrated"),
+            (false, true, "jittered"),
+            (true, true, "both"),
+        ] {
+            if step == 0.5 && pre && jitter {
+                continue;
+            }
+            v.push(set("sampling", format!("step {step}, {what}"), move |s| {
+                s.settings.step = step;
+                (s.settings.preintegration, s.settings.jitter) = (pre, jitter);
+            }));
+        }
+    }
     for step in [2.0f32, 1.0, 0.25, 0.125] {
         v.push(set("step", format!("step {step}"), move |s| {
             s.settings.step = step
@@ -184,7 +204,8 @@ fn load_scene(name: &str, root: &Path) -> Result<Scene> {
         "demo" => Ok(brewster_scene::demo()),
         "head" => script("head.rhai"),
         "hybrid" => script("hybrid.rhai"),
-        other => anyhow::bail!("unknown scene '{other}' (demo, head, hybrid)"),
+        "bench-head" => script("bench-head.rhai"),
+        other => anyhow::bail!("unknown scene '{other}' (demo, head, hybrid, bench-head)"),
     }
 }
 

@@ -370,6 +370,7 @@ impl Renderer {
             StageState::Ran
         };
         stats.stage("global_update", state);
+        stats.describe(scene);
         (ps, self.volume.clone())
     }
 

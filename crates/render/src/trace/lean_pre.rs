@@ -8,7 +8,8 @@
 use super::lanes::{Batch, Run};
 use super::*;
 use crate::preint::PreIntegral;
-use crate::prepare::{CellInfo, TfTable};
+use crate::preint::TfTable;
+use crate::prepare::CellInfo;
 
 impl Tracer<'_> {
     /// [`Self::march_lean_in`]'s visible-cell loop where the volume is pre-integrated:
