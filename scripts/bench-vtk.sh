@@ -62,7 +62,11 @@ for r in $(seq 1 "$RUNS"); do
     "$B" render "$SCENE" -o "$T/brewster.png" 2>/dev/null
     e=$(now); echo "$s $e" > "$T/brewster-$r.process"
     "$B" render "$REPEAT" --out-dir "$T/rep" --stats-json "$T/rep-$r.json" 2>/dev/null
+    # Like for like: equidistant samples read at the samples, as VTK's caster takes them.
+    "$B" render "$REPEAT" --no-preintegration --no-jitter --out-dir "$T/rep-plain" \
+        --stats-json "$T/plain-$r.json" 2>/dev/null
 done
+"$B" render "$SCENE" --no-preintegration --no-jitter -o "$T/brewster-plain.png" 2>/dev/null
 # Brewster's converged reference: fine step, cubic reconstruction and gradient, 4×4 rays,
 # rays followed until almost nothing is left of them.
 sed 's/^set("min_transmittance", .*/set("min_transmittance", 1e-5);/' "$SCENE" > "$REFERENCE"
@@ -70,6 +74,8 @@ sed 's/^set("min_transmittance", .*/set("min_transmittance", 1e-5);/' "$SCENE" >
     --gradient cubic --antialias subsample:4 2>/dev/null
 C=target/release/compare
 "$C" "$T/brewster.png" "$T/vtk.png" > "$T/ssim.json"
+"$C" "$T/brewster-plain.png" "$T/vtk.png" > "$T/ssim-plain.json"
+"$C" "$T/brewster-plain.png" "$T/reference.png" > "$T/p-ref.json"
 "$C" "$T/brewster.png" "$T/reference.png" > "$T/b-ref.json"
 "$C" "$T/vtk.png" "$T/reference.png" > "$T/v-ref.json"
 
@@ -88,6 +94,11 @@ reps = [json.load(open(f))["frames"] for f in sorted(glob.glob(f"{t}/rep-*.json"
 v_first, v_further = med(x["first_s"] for x in vtk), med(x["further_s"] for x in vtk)
 b_first = med(r[0]["wall_s"] for r in reps)
 b_further = med(med(f["wall_s"] for f in r[1:]) for r in reps)
+plain = [json.load(open(f))["frames"] for f in sorted(glob.glob(f"{t}/plain-*.json"))]
+p_first = med(r[0]["wall_s"] for r in plain)
+p_further = med(med(f["wall_s"] for f in r[1:]) for r in plain)
+ssim_plain = json.load(open(f"{t}/ssim-plain.json"))
+pref = json.load(open(f"{t}/p-ref.json"))
 v_proc, b_proc = proc("vtk"), proc("brewster")
 ssim = json.load(open(f"{t}/ssim.json"))
 bref = json.load(open(f"{t}/b-ref.json"))
@@ -100,11 +111,17 @@ print("|---|---:|---:|---:|---|")
 print(f"| first frame (s) | {v_first:.3f} | {b_first:.3f} | {b_first / v_first:.2f} | ≤ 1.0 |")
 print(f"| further frames (s) | {v_further:.3f} | {b_further:.3f} | {b_further / v_further:.2f} | ≤ 1.0, then ≤ 0.5 |")
 print(f"| whole process (s) | {v_proc:.3f} | {b_proc:.3f} | {b_proc / v_proc:.2f} | ≤ 0.5 |")
+print(f"| first frame, plain sampling (s) | {v_first:.3f} | {p_first:.3f} | {p_first / v_first:.2f} | |")
+print(f"| further frames, plain sampling (s) | {v_further:.3f} | {p_further:.3f} | {p_further / v_further:.2f} | |")
 print()
+print("Brewster's defaults pre-integrate the transfer function and jitter the samples; "
+      "*plain sampling* (`--no-preintegration --no-jitter`) takes the samples as VTK's "
+      "fixed-point caster does, the like-for-like comparison of speed.\n")
 print(f"Same picture: SSIM(Brewster, VTK) = **{ssim['ssim']:.4f}** (PSNR {ssim['psnr']:.2f} dB), "
       f"both in linear output. Against Brewster's converged reference (step 0.125, cubic, "
       f"4×4 rays): Brewster RMSE {bref['rmse']:.4f} (SSIM {bref['ssim']:.4f}), "
-      f"VTK RMSE {vref['rmse']:.4f} (SSIM {vref['ssim']:.4f}).\n")
+      f"VTK RMSE {vref['rmse']:.4f} (SSIM {vref['ssim']:.4f}). Plain sampling: SSIM(Brewster, VTK) "
+      f"{ssim_plain['ssim']:.4f}, RMSE against the reference {pref['rmse']:.4f}.\n")
 print("![Brewster](bench/bench-head-brewster.png) ![VTK](bench/bench-head-vtk.png)\n")
 print("*Left Brewster, right VTK: the reference scene.*")
 PY

@@ -23,8 +23,9 @@ use brewster_math::View;
 use brewster_render::Region;
 use serde::{Deserialize, Serialize};
 
-/// Protocol version; peers of another version are refused at the handshake.
-pub const VERSION: u32 = 2;
+/// Protocol version; peers of another version are refused at the handshake. (3: scenes
+/// carry the camera's projection and the jitter, pre-integration and blend settings.)
+pub const VERSION: u32 = 3;
 
 /// Largest frame either side sends or accepts (bytes). Bigger payloads (slices, result
 /// rows) are split into several messages.
