@@ -11,10 +11,14 @@ OUT=target/accuracy/crops
 mkdir -p "$OUT"
 cargo build --release --locked -p brewster-cli
 B=./target/release/brewster
-SCENE=scenes/bench-head.rhai
-$B render "$SCENE" --png16 --no-jitter --no-preintegration --out-dir "$OUT/plain" >/dev/null
-$B render "$SCENE" --png16 --out-dir "$OUT/defaults" >/dev/null
-$B render "$SCENE" --png16 --no-jitter --no-preintegration --step 0.03125 --out-dir "$OUT/reference" >/dev/null
+# The scene as it is but written in sRGB, to be looked at (it writes linear values for the
+# comparison with VTK).
+SCENE=scenes/.accuracy-crops.rhai
+trap 'rm -f "$SCENE"' EXIT
+grep -v '^set("encoding", "linear");' scenes/bench-head.rhai > "$SCENE"
+$B render "$SCENE" --no-jitter --no-preintegration --out-dir "$OUT/plain" >/dev/null
+$B render "$SCENE" --out-dir "$OUT/defaults" >/dev/null
+$B render "$SCENE" --no-jitter --no-preintegration --step 0.03125 --out-dir "$OUT/reference" >/dev/null
 python3 - "$OUT" <<'PY'
 import sys
 import numpy as np
@@ -24,13 +28,12 @@ out = sys.argv[1]
 X, Y, S, ZOOM = 176, 236, 96, 4
 tiles = []
 for name, label in [("plain", "plain sampling"), ("defaults", "defaults"), ("reference", "reference")]:
-    a = np.asarray(Image.open(f"{out}/{name}/bench-head.png")).astype(np.float64) / 65535.0
-    a = a[..., :3] if a.ndim == 3 else np.repeat(a[..., None], 3, axis=2)
-    # The scene writes linear values (as VTK does): shown here in sRGB.
-    s = np.where(a <= 0.0031308, 12.92 * a, 1.055 * np.power(a, 1 / 2.4) - 0.055)
-    crop = (np.clip(s[Y:Y + S, X:X + S], 0, 1) * 255 + 0.5).astype(np.uint8)
+    a = np.asarray(Image.open(f"{out}/{name}/bench-head.png").convert("RGB"))
+    crop = a[Y:Y + S, X:X + S]
     tile = Image.fromarray(crop).resize((S * ZOOM, S * ZOOM), Image.NEAREST)
-    ImageDraw.Draw(tile).text((8, 8), label, fill=(255, 255, 0))
+    d = ImageDraw.Draw(tile)
+    d.rectangle((4, 4, 8 + 7 * len(label), 20), fill=(0, 0, 0))
+    d.text((8, 7), label, fill=(255, 255, 255))
     tiles.append(tile)
 strip = Image.new("RGB", (sum(t.width for t in tiles) + 8 * (len(tiles) - 1), tiles[0].height))
 x = 0

@@ -56,6 +56,14 @@ towards (or away from) the converged one.
 
 *Root mean square error versus time, one point per setting, per scene; the line joins the
 Pareto-optimal settings (none faster and closer).*
+
+The knob *sampling* turns pre-integration and jittered sampling (both on by default) on
+and off at three steps. Pre-integration changes transfer-function volumes only; jitter
+turns the rings of equidistant sampling into fine noise. The wood grain they remove is
+plainest at a 4× crop of the reference scene at 512² (\`scripts/accuracy-crops.sh\`):
+plain sampling, the defaults, the converged reference (plain sampling at 1/16 of the step):
+
+![4× crops: plain sampling, the defaults, the reference](accuracy-crops.png)
 HEAD
     cat "$OUT/accuracy.md"
 } > docs/accuracy.md.tmp

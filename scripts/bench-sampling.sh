@@ -1,15 +1,16 @@
 #!/usr/bin/env bash
 # What pre-integration and jittered sampling cost and bring on the reference scene
 # (scenes/bench-head.rhai, 512², all cores): each of the four combinations rendered
-# 1 + FURTHER times in one process, ROUNDS alternating rounds, the median further frame;
+# 1 + FURTHER times in one process, ROUNDS alternating rounds, the fastest round's median
+# further frame (this VM's neighbours only ever add time);
 # and the RMSE of its 16-bit linear picture against plain sampling at 1/16 of the step.
 # Writes the Markdown table into docs/performance.md (between its bench-sampling markers)
 # and prints it.
 #
-#   scripts/bench-sampling.sh            # ROUNDS=5 FURTHER=5, about two minutes
+#   scripts/bench-sampling.sh            # ROUNDS=9 FURTHER=5, about a minute
 set -euo pipefail
 cd "$(dirname "$0")/.."
-ROUNDS=${ROUNDS:-5}
+ROUNDS=${ROUNDS:-9}
 FURTHER=${FURTHER:-5}
 [ -e data/mricron/ch2.nii.gz ] || { echo "data missing: run scripts/fetch-sample-data.sh" >&2; exit 1; }
 cargo build --release --locked -q -p brewster-cli -p brewster-metrics
@@ -47,11 +48,11 @@ flag = {"plain": "`--no-preintegration --no-jitter`", "jittered": "`--no-preinte
 rows = {}
 for n in names:
     runs = [json.load(open(f))["frames"] for f in sorted(glob.glob(f"{t}/{n}-[0-9]*.json"))]
-    rows[n] = (med(med(f["wall_s"] for f in r[1:]) for r in runs),
+    rows[n] = (min(med(f["wall_s"] for f in r[1:]) for r in runs),
                json.load(open(f"{t}/{n}-error.json"))["rmse"])
 cpu = next((l.split(":", 1)[1].strip() for l in open("/proc/cpuinfo") if l.startswith("model name")), "?")
 print(f"Measured by `scripts/bench-sampling.sh` ({rounds} alternating rounds, {further} further "
-      f"frames each) on {os.cpu_count()} cores ({cpu}).\n")
+      f"frames each, the fastest round's median) on {os.cpu_count()} cores ({cpu}).\n")
 print("| sampling | flags | further frame (s) | ÷ plain | RMSE | ÷ plain |")
 print("|---|---|---:|---:|---:|---:|")
 p_time, p_err = rows["plain"]

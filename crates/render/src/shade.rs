@@ -197,8 +197,8 @@ pub(crate) fn shade_x4(
 
 /// What the lights make of an albedo at one point: Phong is affine in the albedo,
 /// `shade(base) = base ⊙ diffuse + specular` (ambient in `diffuse`). A pre-integrated
-/// slab lights the albedo it integrates with the mean of its two samples' lighting, as
-/// plain sampling averages its two samples' shaded colours.
+/// slab lights the albedo it integrates with a weighted mean of the lighting at its ends
+/// and its middle, which needs the lighting apart from the albedo.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub(crate) struct Lighting {
     /// What multiplies the albedo: ambient and each light's diffuse part.

@@ -1,14 +1,12 @@
 //! The lean loop for a pre-integrated transfer function ([`crate::preint`]): eight
 //! samples at a time as in `lean`, but each slab between two samples composited from
-//! its pre-integrated extinction and albedo, lit with the mean of its two samples'
-//! lighting — lane by lane the
-//! operations of [`Tracer::preintegrated`], so the pixel does not depend on which loop
-//! took a slab.
+//! its pre-integrated extinction and albedo, lit by the trapezoid rule over its halves
+//! (its ends' lighting and its middle's) — lane by lane the operations of
+//! [`Tracer::preintegrated`], so the pixel does not depend on which loop took a slab.
 
 use super::lanes::{Batch, Run};
 use super::*;
-use crate::preint::PreIntegral;
-use crate::preint::TfTable;
+use crate::preint::{PreIntegral, TfTable};
 use crate::prepare::CellInfo;
 
 impl Tracer<'_> {
@@ -35,8 +33,8 @@ impl Tracer<'_> {
         let soa = self.blk.directional;
         let min_t = ps.min_transmittance;
         let (ray, window) = (self.ray, self.blk.window);
-        // The previous sample: its time, value, integral functions and lighting; the
-        // packed blend and normal of the last sample taken, once one is.
+        // The previous sample: its time, value, lighting and gradient; the packed blend
+        // and normal of the last sample taken, once one is.
         let (mut ta, mut va) = (a.t, a.value);
         let mut la = self.lighting(a, ci.material);
         // (A previous sample without a gradient: the first slab's middle takes its back's,
