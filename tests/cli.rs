@@ -736,3 +736,58 @@ fn every_stereo_mode_writes_its_files() {
         4
     );
 }
+
+/// A volume that would not fit in half the available memory (here said to be 4 MiB by
+/// `BREWSTER_MEMORY_AVAILABLE_MB`) is streamed from its file with a one-line notice, in
+/// passes within that budget, and gives the in-core picture's bytes; `--memory-mb` still
+/// sets the budget (no notice), and where memory is plenty the volume is loaded.
+#[test]
+fn a_volume_too_big_for_memory_is_streamed_with_a_notice_and_the_same_picture() {
+    let dir = tempfile::tempdir().unwrap();
+    let scan = data("mricron/ch2.nii.gz");
+    let run = |available: &str, extra: &[&str], out: &str| {
+        let mut c = Command::new(env!("CARGO_BIN_EXE_brewster"));
+        c.args(["render", scan.to_str().unwrap(), "-o", out])
+            .args([
+                "--width",
+                "64",
+                "--height",
+                "64",
+                "--stats-json",
+                &format!("{out}.json"),
+            ])
+            .args(extra)
+            .current_dir(dir.path())
+            .env("BREWSTER_MEMORY_AVAILABLE_MB", available);
+        let o = c.output().expect("run brewster");
+        ok(&o);
+        let v: serde_json::Value =
+            serde_json::from_slice(&std::fs::read(dir.path().join(format!("{out}.json"))).unwrap())
+                .unwrap();
+        (
+            String::from_utf8_lossy(&o.stderr).into_owned(),
+            std::fs::read(dir.path().join(out)).unwrap(),
+            v["frames"][0]["peak_resident_slices"].as_u64().unwrap(),
+        )
+    };
+    let (quiet, in_core, all) = run("100000", &[], "a.png");
+    assert!(!quiet.contains("streamed"), "{quiet}");
+    let (notice, streamed, resident) = run("4", &[], "b.png");
+    let lines: Vec<&str> = notice
+        .lines()
+        .filter(|l| l.contains("streamed from the file"))
+        .collect();
+    assert_eq!(lines.len(), 1, "one notice: {notice}");
+    assert!(
+        lines[0].contains("ch2.nii.gz") && lines[0].contains("181×217×181"),
+        "{}",
+        lines[0]
+    );
+    assert!(
+        resident < all,
+        "{resident} of {all} slices resident at once"
+    );
+    assert!(streamed == in_core, "the streamed picture differs");
+    let (none, _, _) = run("4", &["--memory-mb", "64"], "c.png");
+    assert!(!none.contains("streamed"), "{none}");
+}

@@ -89,11 +89,25 @@ pub(super) fn jobs(args: &RenderArgs) -> Result<Vec<Job>> {
         origin: None,
         frame: brewster_volume::Placement::default(),
     };
-    // With a memory budget the voxels stay in their file and are streamed slice by slice.
-    let source: Arc<dyn SliceSource> = if args.memory_mb.is_some() {
-        load::open(input, &load_opts, &load::InflateCache::default())?
-    } else {
-        Arc::new(load::load(input, &load_opts)?)
+    // With a memory budget the voxels stay in their file and are streamed slice by slice;
+    // so they do without one where they would not fit in half the available memory.
+    let cache = load::InflateCache::default();
+    let budget = match args.memory_mb {
+        Some(_) => None,
+        None => load::peek(input, &load_opts)?.and_then(|info| {
+            Some((
+                info,
+                load::streaming_budget(&info, load::memory_available())?,
+            ))
+        }),
+    };
+    let source: Arc<dyn SliceSource> = match (args.memory_mb, budget) {
+        (Some(_), _) => load::open(input, &load_opts, &cache)?,
+        (None, Some((info, budget))) => {
+            notice_streaming(input, &info, budget);
+            load::open(input, &load_opts, &cache)?
+        }
+        (None, None) => Arc::new(load::load(input, &load_opts)?),
     };
     let info = source.info();
     tracing::info!(file = %input.display(), dims = ?info.dims, spacing = ?info.spacing, "volume opened");
@@ -102,6 +116,20 @@ pub(super) fn jobs(args: &RenderArgs) -> Result<Vec<Job>> {
         args.view,
         args.preset,
     )?))
+}
+
+/// The one-line notice of a volume streamed because it would not fit in memory.
+pub(super) fn notice_streaming(file: &Path, info: &brewster_scene::VolumeInfo, budget: u64) {
+    let gib = |b: u64| b as f64 / (1u64 << 30) as f64;
+    eprintln!(
+        "brewster: {}: {}×{}×{} voxels would take {:.1} GiB in memory, more than half of what is available: streamed from the file within {:.1} GiB (--memory-mb sets the budget)",
+        file.display(),
+        info.dims[0],
+        info.dims[1],
+        info.dims[2],
+        gib(load::resident_bytes(info)),
+        gib(budget)
+    );
 }
 
 /// Command-line overrides of a job's scene.

@@ -18,6 +18,10 @@ pub(crate) trait Fields {
         None
     }
 
+    /// Render within `bytes` of resident voxels and z-buffer from now on (a volume is
+    /// streamed that would not fit in memory; a farm's slaves have their own budgets).
+    fn stream_within(&mut self, _bytes: u64) {}
+
     /// Extra `--stats-json` content.
     fn stats(&self) -> Option<serde_json::Value> {
         None
@@ -36,6 +40,14 @@ pub(crate) trait Fields {
 pub(super) struct Local(pub(super) Renderer);
 
 impl Fields for Local {
+    fn stream_within(&mut self, bytes: u64) {
+        let o = self.0.options();
+        self.0.set_options(brewster_render::ScanOptions {
+            memory_budget: Some(bytes),
+            ..o
+        });
+    }
+
     fn render(
         &mut self,
         scene: &Scene,
@@ -180,6 +192,21 @@ pub(crate) fn run(args: &RenderArgs, fields: &mut dyn Fields, mode: &RunMode) ->
         }
     }
     let mut jobs = jobs(args)?;
+    // A volume left in its file (a script's `stream: true`, or one too big for memory)
+    // is streamed within half the available memory unless `--memory-mb` says otherwise.
+    let streamed = jobs.iter().any(|j| {
+        j.scene
+            .volume
+            .as_ref()
+            .is_some_and(|v| !v.source.in_memory())
+    });
+    if let (None, true, Some(available)) = (
+        args.memory_mb,
+        streamed,
+        brewster_volume::load::memory_available(),
+    ) {
+        fields.stream_within(available / 2);
+    }
     if let Some(d) = &args.out_dir {
         std::fs::create_dir_all(d)
             .with_context(|| format!("{}: cannot create the output directory", d.display()))?;

@@ -156,6 +156,11 @@ impl Renderer {
         self.options = options;
     }
 
+    /// The options later frames are rendered with.
+    pub fn options(&self) -> ScanOptions {
+        self.options
+    }
+
     /// Worker threads in use.
     pub fn threads(&self) -> usize {
         self.pool.current_num_threads()

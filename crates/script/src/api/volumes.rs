@@ -121,7 +121,28 @@ pub(super) fn register_volumes(e: &mut Engine, st: &Shared) {
             },
         };
         st.placed = true;
-        let src: Arc<dyn SliceSource> = if stream {
+        // A volume that would not fit in half the available memory stays in its file
+        // too (the command line then streams it within that budget).
+        let too_big = match stream {
+            true => None,
+            false => load::peek(&p, &opts)
+                .map_err(|e| fail(e.to_string()))?
+                .and_then(|info| {
+                    load::streaming_budget(&info, load::memory_available()).map(|b| (info, b))
+                }),
+        };
+        if let Some((info, budget)) = too_big {
+            tracing::warn!(
+                "{}: {}×{}×{} voxels would take {:.1} GiB in memory, more than half of what is available: streamed from the file within {:.1} GiB (--memory-mb sets the budget)",
+                p.display(),
+                info.dims[0],
+                info.dims[1],
+                info.dims[2],
+                load::resident_bytes(&info) as f64 / (1u64 << 30) as f64,
+                budget as f64 / (1u64 << 30) as f64
+            );
+        }
+        let src: Arc<dyn SliceSource> = if stream || too_big.is_some() {
             load::open(&p, &opts, &load::InflateCache::default())
                 .map_err(|e| fail(e.to_string()))?
         } else {

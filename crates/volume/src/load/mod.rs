@@ -1,5 +1,6 @@
 //! Volume loaders, one module per format, and [`load`], which picks one by the path.
 
+mod budget;
 mod dicom;
 mod metaimage;
 mod nifti;
@@ -8,13 +9,16 @@ mod raw;
 mod slices;
 mod stream;
 
+pub use self::budget::{
+    memory_available, resident_bytes, streaming_budget, RESIDENT_BYTES_PER_VOXEL,
+};
 pub use self::dicom::load_dicom_series;
 pub use self::metaimage::{load_metaimage, metaimage_layout};
 pub use self::nifti::{load_nifti, nifti_layout};
 pub use self::nrrd::{load_nrrd, nrrd_layout};
 pub use self::raw::{load_raw, raw_layout, RawSpec};
 pub use self::slices::load_slices;
-pub use self::stream::{cache_dir, open, FileSlices, InflateCache};
+pub use self::stream::{cache_dir, open, peek, FileSlices, InflateCache};
 
 use crate::{Grid, Placement, ScalarData, VolumeError, VolumeInfo};
 use brewster_math::Vec3;

@@ -152,6 +152,34 @@ pub fn cache_dir() -> PathBuf {
     std::env::temp_dir().join("brewster-cache")
 }
 
+/// The layout of a single-file volume from its header alone (`None`: a directory of
+/// slices, or a format only `load` reads).
+fn file_layout(path: &Path, opts: &LoadOptions) -> Result<Option<Layout>, VolumeError> {
+    let name = path
+        .file_name()
+        .map(|n| n.to_string_lossy().to_ascii_lowercase())
+        .unwrap_or_default();
+    Ok(Some(if let Some(spec) = &opts.raw {
+        raw_layout(path, spec)?
+    } else if path.is_dir() {
+        return Ok(None);
+    } else if name.ends_with(".nii") || name.ends_with(".nii.gz") {
+        nifti_layout(path)?
+    } else if name.ends_with(".mha") || name.ends_with(".mhd") {
+        metaimage_layout(path)?
+    } else if name.ends_with(".nrrd") || name.ends_with(".nhdr") {
+        super::nrrd_layout(path)?
+    } else {
+        return Ok(None);
+    }))
+}
+
+/// A single-file volume's size and placement from its header, without reading its
+/// voxels (`None` where only loading it tells: a directory of slices, another format).
+pub fn peek(path: &Path, opts: &LoadOptions) -> Result<Option<VolumeInfo>, VolumeError> {
+    Ok(file_layout(path, opts)?.map(|l| super::place(l.info, opts)))
+}
+
 /// Open a volume for streaming: plain files are read in place; compressed ones are
 /// inflated once into `cache` (keyed by path, size and modification time) and read from
 /// there. Directories of slice images are loaded into memory.
@@ -160,22 +188,8 @@ pub fn open(
     opts: &LoadOptions,
     cache: &InflateCache,
 ) -> Result<Arc<dyn SliceSource>, VolumeError> {
-    let name = path
-        .file_name()
-        .map(|n| n.to_string_lossy().to_ascii_lowercase())
-        .unwrap_or_default();
-    let layout = if let Some(spec) = &opts.raw {
-        raw_layout(path, spec)?
-    } else if path.is_dir() {
-        return Ok(Arc::new(super::load(path, opts)?) as Arc<dyn SliceSource>);
-    } else if name.ends_with(".nii") || name.ends_with(".nii.gz") {
-        nifti_layout(path)?
-    } else if name.ends_with(".mha") || name.ends_with(".mhd") {
-        metaimage_layout(path)?
-    } else if name.ends_with(".nrrd") || name.ends_with(".nhdr") {
-        super::nrrd_layout(path)?
-    } else {
-        // Let `load` produce the unsupported-format error.
+    let Some(layout) = file_layout(path, opts)? else {
+        // Directories of slices, and formats `load` names the error of.
         return Ok(Arc::new(super::load(path, opts)?) as Arc<dyn SliceSource>);
     };
     let mut layout = layout;
