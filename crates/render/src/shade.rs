@@ -544,6 +544,21 @@ mod tests {
         }
     }
 
+    /// A headlight and a fixed light towards `light_dir`: none of them (`which` 0),
+    /// either (1, 2), or both.
+    fn directional_lights(which: usize, light_dir: [f32; 3]) -> Vec<PreparedLight> {
+        let all = [
+            light(LightDir::Head, 0.9),
+            light(LightDir::Fixed(unit(light_dir)), 0.6),
+        ];
+        match which {
+            0 => vec![],
+            1 => vec![all[0].clone()],
+            2 => vec![all[1].clone()],
+            _ => all.to_vec(),
+        }
+    }
+
     fn unit(v: [f32; 3]) -> Vec3 {
         Vec3::from_array(v).try_normalize().unwrap_or(Vec3::Z)
     }
@@ -613,17 +628,7 @@ mod tests {
             (shininess, whole, phong) in (1.0f32..200.0, any::<bool>(), any::<bool>()),
         ) {
             let m = material(phong, ambient, diffuse, specular, shininess, whole);
-            let all = [
-                light(LightDir::Head, 0.9),
-                light(LightDir::Fixed(unit(light_dir)), 0.6),
-            ];
-            // None, either light, or both.
-            let lights: Vec<PreparedLight> = match which {
-                0 => vec![],
-                1 => vec![all[0].clone()],
-                2 => vec![all[1].clone()],
-                _ => all.to_vec(),
-            };
+            let lights = directional_lights(which, light_dir);
             prop_assert!(directional(&lights));
             let view = unit(view);
             let n: [Vec3A; 4] = std::array::from_fn(|i| unit(normals[i]).into());
@@ -664,16 +669,7 @@ mod tests {
             (shininess, whole, phong) in (1.0f32..200.0, any::<bool>(), any::<bool>()),
         ) {
             let m = material(phong, ambient, diffuse, specular, shininess, whole);
-            let all = [
-                light(LightDir::Head, 0.9),
-                light(LightDir::Fixed(unit(light_dir)), 0.6),
-            ];
-            let lights: Vec<PreparedLight> = match which {
-                0 => vec![],
-                1 => vec![all[0].clone()],
-                2 => vec![all[1].clone()],
-                _ => all.to_vec(),
-            };
+            let lights = directional_lights(which, light_dir);
             let view = unit(view);
             let n: [Vec3A; 4] = std::array::from_fn(|i| unit(normals[i]).into());
             let has_n = flat.map(|f| !f);

@@ -2,6 +2,8 @@
 //! loading order the camera implies and any number of z-buffer passes give the same
 //! image, bit for bit, as one pass over a resident volume.
 
+mod common;
+
 use brewster_math::{CameraDesc, Vec3};
 use brewster_render::{Frame, Renderer, ScanOptions};
 use brewster_scene::Scene;
@@ -459,21 +461,8 @@ fn bsp_object_lists_find_the_same_objects_with_fewer_checks() {
 /// all invisible.
 #[test]
 fn the_lean_loop_gives_the_general_loops_bits() {
-    use brewster_scene::{Classification, Light, LightKind, ShadowMethod, Transfer};
+    use brewster_scene::{Light, LightKind, ShadowMethod};
     let base = scene(Vec3::new(-230.0, -500.0, 300.0));
-    let mat = base.materials.id("skin").expect("the demo's skin");
-    let tf = Transfer::new(
-        vec![
-            (30.0, 0.0),
-            (45.0, 0.08),
-            (120.0, 0.1),
-            (130.0, 0.6),
-            (256.0, 0.6),
-        ],
-        vec![(0.0, [0.9, 0.7, 0.6]), (130.0, [1.0, 0.9, 0.85])],
-        1.0,
-    )
-    .expect("a valid transfer function");
     let directional = LightKind::Directional {
         dir: Vec3::new(0.5, 0.8, -0.6).normalize(),
     };
@@ -502,8 +491,7 @@ fn the_lean_loop_gives_the_general_loops_bits() {
                 s.settings.shadows.method = method;
             }
             if with_tf {
-                let layer = s.volume.as_mut().expect("a volume");
-                layer.classification = Classification::transfer(tf.clone(), mat);
+                common::demo_transfer(&mut s);
             }
             let general = render(
                 &s,

@@ -45,33 +45,12 @@ fn a_jittered_frame_is_the_same_bits_for_threads_blocks_and_streaming_and_keeps_
     );
 }
 
-fn rmse(a: &[brewster_math::Vec3], b: &[brewster_math::Vec3]) -> f64 {
-    let sum: f64 = a
-        .iter()
-        .zip(b)
-        .map(|(x, y)| (*x - *y).length_squared() as f64 / 3.0)
-        .sum();
-    (sum / a.len() as f64).sqrt()
-}
-
 /// The reference scene (Colin27 through a transfer function, whose equidistant samples
 /// show rings) at 160²: one jittered frame is as far from the fine-step reference as the
 /// plain one, but eight seeds average to half its error or better.
 #[test]
 fn jittered_frames_of_a_real_scan_average_away_the_rings() {
-    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
-    assert!(
-        root.join("data/mricron/ch2.nii.gz").exists(),
-        "data missing: run scripts/fetch-sample-data.sh"
-    );
-    let program = brewster_script::run_file(
-        &root.join("scenes/bench-head.rhai"),
-        &brewster_script::Limits::default(),
-    )
-    .unwrap();
-    let mut base = program.frames[0].scene.clone();
-    base.settings.width = 160;
-    base.settings.height = 160;
+    let base = common::bench_head(160);
     let with = |jitter: bool, seed: u64, step: f32| {
         let mut s = base.clone();
         s.settings.jitter = jitter;
@@ -93,9 +72,9 @@ fn jittered_frames_of_a_real_scan_average_away_the_rings() {
         })
         .collect();
     let (e_plain, e_one, e_mean) = (
-        rmse(&plain.color, &reference.color),
-        rmse(&seeds[0].color, &reference.color),
-        rmse(&mean, &reference.color),
+        common::rmse(&plain.color, &reference.color),
+        common::rmse(&seeds[0].color, &reference.color),
+        common::rmse(&mean, &reference.color),
     );
     assert!(
         e_one < 1.2 * e_plain,

@@ -127,40 +127,11 @@ fn a_linear_ramp_through_a_linear_opacity_ramp_is_the_closed_form_integral() {
     );
 }
 
-/// The reference scene (Colin27 through a transfer function) at 128², its defaults as
-/// shipped; the pre-integrated and jittered frame against a step-1/16 render.
-fn bench_head() -> Scene {
-    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
-    assert!(
-        root.join("data/mricron/ch2.nii.gz").exists(),
-        "data missing: run scripts/fetch-sample-data.sh"
-    );
-    let program = brewster_script::run_file(
-        &root.join("scenes/bench-head.rhai"),
-        &brewster_script::Limits::default(),
-    )
-    .unwrap();
-    let mut s = program.frames[0].scene.clone();
-    s.settings.width = 128;
-    s.settings.height = 128;
-    s
-}
-
-fn rmse(a: &Frame, b: &Frame) -> f64 {
-    let sum: f64 = a
-        .color
-        .iter()
-        .zip(&b.color)
-        .map(|(x, y)| (*x - *y).length_squared() as f64 / 3.0)
-        .sum();
-    (sum / a.color.len() as f64).sqrt()
-}
-
 /// Unlit, the error of equidistant sampling on the scan is the transfer function's
 /// ("wood grain"); pre-integration removes most of it.
 #[test]
 fn pre_integration_moves_a_real_scan_towards_the_fine_step_reference() {
-    let mut base = bench_head();
+    let mut base = common::bench_head(128);
     let tissue = base.materials.id("tissue").unwrap();
     let mut m = base.materials.get(tissue).clone();
     m.shading = Shading::None;
@@ -173,10 +144,8 @@ fn pre_integration_moves_a_real_scan_towards_the_fine_step_reference() {
     };
     let step = base.settings.step;
     let reference = with(false, step / 16.0);
-    let (plain, pre) = (
-        rmse(&with(false, step), &reference),
-        rmse(&with(true, step), &reference),
-    );
+    let rmse = |f: &Frame| common::rmse(&f.color, &reference.color);
+    let (plain, pre) = (rmse(&with(false, step)), rmse(&with(true, step)));
     assert!(
         pre < 0.7 * plain,
         "pre-integrated {pre:.5} against plain {plain:.5}"
@@ -188,20 +157,7 @@ fn pre_integration_moves_a_real_scan_towards_the_fine_step_reference() {
 #[test]
 fn pre_integration_is_the_same_bits_for_threads_blocks_streaming_and_tiles() {
     let mut s = brewster_scene::demo();
-    let skin = s.materials.id("skin").unwrap();
-    let tf = Transfer::new(
-        vec![
-            (30.0, 0.0),
-            (45.0, 0.08),
-            (120.0, 0.1),
-            (130.0, 0.6),
-            (256.0, 0.6),
-        ],
-        vec![(0.0, [0.9, 0.7, 0.6]), (130.0, [1.0, 0.9, 0.85])],
-        1.0,
-    )
-    .unwrap();
-    s.volume.as_mut().unwrap().classification = Classification::transfer(tf, skin);
+    common::demo_transfer(&mut s);
     (s.settings.preintegration, s.settings.jitter) = (true, true);
     s.settings.width = 72;
     s.settings.height = 60;

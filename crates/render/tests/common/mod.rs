@@ -6,6 +6,7 @@ use brewster_scene::Scene;
 /// Render `scene` with two threads, then with one thread, with 4-slice blocks and with a
 /// 1 MiB memory budget (streaming, several passes), and assert that every one gives the
 /// same colour, coverage and depth bits (the determinism rule). Returns the first frame.
+#[allow(dead_code)]
 pub fn same_bits_for_threads_blocks_and_streaming(scene: &Scene) -> Frame {
     let reference = Renderer::new(2).unwrap().render(scene, "same").unwrap();
     for (threads, opts) in [
@@ -75,4 +76,56 @@ pub fn same_bits_in_tiles(scene: &Scene, cols: u32, rows: u32) {
             }
         }
     }
+}
+
+/// The reference scene of the VTK comparison (`scenes/bench-head.rhai`: Colin27 through
+/// a transfer function, whose equidistant samples show rings) at `size`², as shipped.
+#[allow(dead_code)]
+pub fn bench_head(size: u32) -> Scene {
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
+    assert!(
+        root.join("data/mricron/ch2.nii.gz").exists(),
+        "data missing: run scripts/fetch-sample-data.sh"
+    );
+    let program = brewster_script::run_file(
+        &root.join("scenes/bench-head.rhai"),
+        &brewster_script::Limits::default(),
+    )
+    .unwrap();
+    let mut s = program.frames[0].scene.clone();
+    s.settings.width = size;
+    s.settings.height = size;
+    s
+}
+
+/// Root mean square difference of two pictures' linear colours (over channels).
+#[allow(dead_code)]
+pub fn rmse(a: &[brewster_math::Vec3], b: &[brewster_math::Vec3]) -> f64 {
+    let sum: f64 = a
+        .iter()
+        .zip(b)
+        .map(|(x, y)| (*x - *y).length_squared() as f64 / 3.0)
+        .sum();
+    (sum / a.len() as f64).sqrt()
+}
+
+/// A transfer function for the demo's phantom (two visible stretches, a ramp between):
+/// its volume classified by it, as the skin (`the demo's material`).
+#[allow(dead_code)]
+pub fn demo_transfer(s: &mut Scene) {
+    let skin = s.materials.id("skin").expect("the demo's skin");
+    let tf = brewster_scene::Transfer::new(
+        vec![
+            (30.0, 0.0),
+            (45.0, 0.08),
+            (120.0, 0.1),
+            (130.0, 0.6),
+            (256.0, 0.6),
+        ],
+        vec![(0.0, [0.9, 0.7, 0.6]), (130.0, [1.0, 0.9, 0.85])],
+        1.0,
+    )
+    .expect("a valid transfer function");
+    s.volume.as_mut().expect("a volume").classification =
+        brewster_scene::Classification::transfer(tf, skin);
 }
