@@ -161,7 +161,7 @@ impl Tracer<'_> {
                 color: None,
                 normal: n_a,
                 emph: None,
-                tf: Some(tab.lookup(r.x)),
+                tf: None,
                 light: Some(la),
                 grad: ga.filter(|_| lit).map(Vec3::from),
             };

@@ -115,7 +115,7 @@ struct Sample {
     /// Boundary-emphasis opacity factor (only for visible materials, when asked for).
     emph: Option<f32>,
     /// A transfer function's extinction and colour at this sample (visible samples of a
-    /// transfer-function volume).
+    /// transfer-function volume read at the samples, not pre-integrated).
     tf: Option<(f32, Vec3)>,
     /// The lights' effect at this sample, once worked out (pre-integrated slabs).
     light: Option<Lighting>,

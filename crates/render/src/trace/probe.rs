@@ -149,7 +149,8 @@ impl Tracer<'_> {
             _ => None,
         };
         let tf = match &vol.tf {
-            Some(t) if visible => Some(t.lookup(value)),
+            // (A pre-integrated slab reads the table between the samples, not at them.)
+            Some(t) if visible && vol.pre.is_none() => Some(t.lookup(value)),
             _ => None,
         };
         s.color = None;
