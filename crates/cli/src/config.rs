@@ -51,33 +51,43 @@ fn options(path: &Path) -> Result<Vec<String>> {
     })?;
     let mut out = Vec::new();
     for (key, value) in table {
-        let flag = format!("--{}", key.replace('_', "-"));
-        let scalar = |v: &toml::Value| -> Result<String> {
-            Ok(match v {
-                toml::Value::String(s) => s.clone(),
-                toml::Value::Integer(i) => i.to_string(),
-                toml::Value::Float(f) => f.to_string(),
-                other => bail!(
-                    "{}: {key} = {other}: expected a string, number, boolean or array",
-                    path.display()
-                ),
-            })
-        };
-        match &value {
-            toml::Value::Boolean(true) => out.push(flag),
-            toml::Value::Boolean(false) => {}
-            toml::Value::Array(items) => {
-                for v in items {
-                    out.push(flag.clone());
-                    out.push(scalar(v)?);
-                }
-            }
-            // The scene (or volume) is the one positional argument.
-            v if key == "input" || key == "scene" => out.push(scalar(v)?),
-            v => {
-                out.push(flag);
+        out.extend(flags(&key, &value, &path.display())?);
+    }
+    Ok(out)
+}
+
+/// The flags one option stands for: `--key value` (underscores as hyphens), `true` a
+/// bare flag, `false` nothing, an array the flag repeated, `input`/`scene` the positional
+/// argument. `place` names where the option came from in errors.
+pub(crate) fn flags(
+    key: &str,
+    value: &toml::Value,
+    place: &dyn std::fmt::Display,
+) -> Result<Vec<String>> {
+    let flag = format!("--{}", key.replace('_', "-"));
+    let scalar = |v: &toml::Value| -> Result<String> {
+        Ok(match v {
+            toml::Value::String(s) => s.clone(),
+            toml::Value::Integer(i) => i.to_string(),
+            toml::Value::Float(f) => f.to_string(),
+            other => bail!("{place}: {key} = {other}: expected a string, number, boolean or array"),
+        })
+    };
+    let mut out = Vec::new();
+    match value {
+        toml::Value::Boolean(true) => out.push(flag),
+        toml::Value::Boolean(false) => {}
+        toml::Value::Array(items) => {
+            for v in items {
+                out.push(flag.clone());
                 out.push(scalar(v)?);
             }
+        }
+        // The scene (or volume) is the one positional argument.
+        v if key == "input" || key == "scene" => out.push(scalar(v)?),
+        v => {
+            out.push(flag);
+            out.push(scalar(v)?);
         }
     }
     Ok(out)

@@ -215,7 +215,14 @@ pub(crate) fn master(args: MasterArgs) -> Result<()> {
     // The bound address on stderr, for scripts that listen on port 0.
     eprintln!("brewster: master listening on {}", master.local_addr());
     let mut farm = Farm(master);
-    let result = run(&args.render, &mut farm, &RunMode { resume: true });
+    let result = run(
+        &args.render,
+        &mut farm,
+        RunMode {
+            resume: true,
+            ..RunMode::default()
+        },
+    );
     farm.0.shutdown();
     result
 }
@@ -307,7 +314,14 @@ pub(crate) fn cluster(args: ClusterArgs) -> Result<()> {
     }
     tracing::info!(slaves = args.slaves, %addr, "cluster started");
     let mut farm = Farm(master);
-    let result = run(&args.render, &mut farm, &RunMode { resume: true });
+    let result = run(
+        &args.render,
+        &mut farm,
+        RunMode {
+            resume: true,
+            ..RunMode::default()
+        },
+    );
     farm.0.shutdown();
     drop(children);
     result

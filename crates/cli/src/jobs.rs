@@ -11,8 +11,17 @@ pub(super) struct Job {
     pub(super) output: PathBuf,
 }
 
-/// Turn the input (nothing, a volume file or a scene script) into frames to render.
-pub(super) fn jobs(args: &RenderArgs) -> Result<Vec<Job>> {
+/// What an embedding program hands over instead of an input file.
+pub(crate) enum Held {
+    /// Voxels, rendered as a volume file of the same data would be.
+    Volume(Arc<dyn SliceSource>),
+    /// Frames of a scene it built (`brewster_script::Session`), rendered as a script's.
+    Frames(Vec<brewster_script::FrameDesc>),
+}
+
+/// Turn the input (nothing, a volume file or a scene script, or what the embedding
+/// program holds) into frames to render.
+pub(super) fn jobs(args: &RenderArgs, held: Option<Held>) -> Result<Vec<Job>> {
     load::InflateCache::set_default_max_bytes(args.cache_mb.saturating_mul(1 << 20));
     let single = |scene: Scene| -> Vec<Job> {
         let output = args
@@ -34,8 +43,17 @@ pub(super) fn jobs(args: &RenderArgs) -> Result<Vec<Job>> {
             output,
         }]
     };
-    let Some(input) = &args.input else {
-        return Ok(single(brewster_scene::demo()));
+    let input = match (&args.input, held) {
+        (_, Some(Held::Volume(source))) => {
+            return Ok(single(brewster_scene::auto_scene(
+                source,
+                args.view,
+                args.preset,
+            )?))
+        }
+        (_, Some(Held::Frames(frames))) => return script_jobs(args, frames),
+        (None, None) => return Ok(single(brewster_scene::demo())),
+        (Some(input), None) => input,
     };
     if input.extension().is_some_and(|e| e == "rhai") {
         let program = brewster_script::run_file(input, &brewster_script::Limits::default())?;
@@ -45,30 +63,7 @@ pub(super) fn jobs(args: &RenderArgs) -> Result<Vec<Job>> {
                 input.display()
             );
         }
-        let total = program.frames.len();
-        let (first, last) = match &args.frames {
-            Some(r) => parse_frames(r, total)?,
-            None => (0, total - 1),
-        };
-        let dir = args.out_dir.clone().unwrap_or_else(|| PathBuf::from("."));
-        let only_one = first == last;
-        return Ok(program
-            .frames
-            .into_iter()
-            .filter(|f| (first..=last).contains(&f.index))
-            .map(|f| {
-                let output = match (&args.output, only_one) {
-                    (Some(o), true) => o.clone(),
-                    _ => dir.join(format!("{}.png", f.name)),
-                };
-                Job {
-                    name: f.name,
-                    scene: f.scene,
-                    stereo: f.stereo,
-                    output,
-                }
-            })
-            .collect());
+        return script_jobs(args, program.frames);
     }
     let raw = match args.raw_dims {
         Some(dims) => Some(RawSpec {
@@ -116,6 +111,37 @@ pub(super) fn jobs(args: &RenderArgs) -> Result<Vec<Job>> {
         args.view,
         args.preset,
     )?))
+}
+
+/// The jobs of a script's frames: those `--frames` selects, each to `DIR/NAME.png` (or
+/// `--output` when only one is selected).
+fn script_jobs(args: &RenderArgs, frames: Vec<brewster_script::FrameDesc>) -> Result<Vec<Job>> {
+    if frames.is_empty() {
+        bail!("the scene renders no frame (call render(\"name\"))");
+    }
+    let total = frames.len();
+    let (first, last) = match &args.frames {
+        Some(r) => parse_frames(r, total)?,
+        None => (0, total - 1),
+    };
+    let dir = args.out_dir.clone().unwrap_or_else(|| PathBuf::from("."));
+    let only_one = first == last;
+    Ok(frames
+        .into_iter()
+        .filter(|f| (first..=last).contains(&f.index))
+        .map(|f| {
+            let output = match (&args.output, only_one) {
+                (Some(o), true) => o.clone(),
+                _ => dir.join(format!("{}.png", f.name)),
+            };
+            Job {
+                name: f.name,
+                scene: f.scene,
+                stereo: f.stereo,
+                output,
+            }
+        })
+        .collect())
 }
 
 /// The one-line notice of a volume streamed because it would not fit in memory.

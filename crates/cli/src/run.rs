@@ -37,9 +37,9 @@ pub(crate) trait Fields {
 }
 
 /// Rendering in this process.
-pub(super) struct Local(pub(super) Renderer);
+pub(super) struct Local<'a>(pub(super) &'a mut Renderer);
 
-impl Fields for Local {
+impl Fields for Local<'_> {
     fn stream_within(&mut self, bytes: u64) {
         let o = self.0.options();
         self.0.set_options(brewster_render::ScanOptions {
@@ -63,11 +63,15 @@ impl Fields for Local {
     }
 }
 
-/// How a run treats its output directory.
+/// How a run treats its input and output.
 #[derive(Default)]
 pub(crate) struct RunMode {
     /// Keep a manifest of finished frames in `--out-dir` and skip them on a restart.
     pub resume: bool,
+    /// Where the pictures go: files, or memory for a program embedding the renderer.
+    pub sink: Sink,
+    /// What the embedding program hands over instead of an input file.
+    pub held: Option<Held>,
 }
 
 /// Which fields a frame has and how they become pictures.
@@ -175,7 +179,7 @@ pub(super) struct Written {
 
 /// Render every job of the run through `fields` and write the outputs; the files are
 /// written on a thread of their own, so the next frame starts while the last is encoded.
-pub(crate) fn run(args: &RenderArgs, fields: &mut dyn Fields, mode: &RunMode) -> Result<()> {
+pub(crate) fn run(args: &RenderArgs, fields: &mut dyn Fields, mode: RunMode) -> Result<()> {
     if let Some(v) = &args.video {
         let gif = v.extension().is_some_and(|e| e.eq_ignore_ascii_case("gif"));
         let ffmpeg = || {
@@ -191,7 +195,8 @@ pub(crate) fn run(args: &RenderArgs, fields: &mut dyn Fields, mode: &RunMode) ->
             );
         }
     }
-    let mut jobs = jobs(args)?;
+    let RunMode { resume, sink, held } = mode;
+    let mut jobs = jobs(args, held)?;
     // A volume left in its file (a script's `stream: true`, or one too big for memory)
     // is streamed within half the available memory unless `--memory-mb` says otherwise.
     let streamed = jobs.iter().any(|j| {
@@ -211,7 +216,7 @@ pub(crate) fn run(args: &RenderArgs, fields: &mut dyn Fields, mode: &RunMode) ->
         std::fs::create_dir_all(d)
             .with_context(|| format!("{}: cannot create the output directory", d.display()))?;
     }
-    let manifest = match (&args.out_dir, mode.resume) {
+    let manifest = match (&args.out_dir, resume) {
         (Some(d), true) => Some(Manifest::load(d)?),
         _ => None,
     };
@@ -247,7 +252,7 @@ pub(crate) fn run(args: &RenderArgs, fields: &mut dyn Fields, mode: &RunMode) ->
     let wargs = args.clone();
     let writer = std::thread::Builder::new()
         .name("brewster-write".into())
-        .spawn(move || write_loop(&wargs, rx, depth, manifest))
+        .spawn(move || write_loop(&wargs, rx, depth, manifest, &sink))
         .context("cannot start the writer thread")?;
     let mut failed = None;
     for job in &mut jobs {
@@ -338,10 +343,11 @@ fn write_loop(
     rx: std::sync::mpsc::Receiver<Written>,
     depth: Depth,
     mut manifest: Option<Manifest>,
+    sink: &Sink,
 ) -> Result<Vec<VideoFrame>> {
     let mut video = Vec::new();
     while let Ok(w) = rx.recv() {
-        let (pics, files) = write_frame(args, &w, depth)?;
+        let (pics, files) = write_frame(args, &w, depth, sink)?;
         if args.video.is_some() {
             video.extend(pics.iter().map(|p| video_frame(p, w.encoding)));
         }

@@ -9,6 +9,7 @@ pub(super) fn write_frame(
     args: &RenderArgs,
     w: &Written,
     depth: Depth,
+    sink: &Sink,
 ) -> Result<(Vec<Picture>, Vec<PathBuf>)> {
     let enc = w.encoding;
     let out = &w.output;
@@ -21,9 +22,9 @@ pub(super) fn write_frame(
     match &w.plan {
         Plan::Mono => {
             let f = &w.frames[0];
-            write_png(out, f, enc, depth)?;
+            sink.png(out, f.width, f.height, &f.color, enc, depth)?;
             files.push(out.clone());
-            files.extend(depth_map(args, out, "depth", f)?);
+            files.extend(depth_map(args, out, "depth", f, sink)?);
             Ok((vec![pic(f)], files))
         }
         Plan::Auto { system, pattern } => {
@@ -31,15 +32,15 @@ pub(super) fn write_frame(
             let z = autostereo::normalise_depth(&f.depth);
             let e = 2.0 * system.offset_x_pixels(f.width);
             let p = autostereo::autostereogram(&z, f.width, f.height, e, *pattern, 0);
-            write_png_rgb(out, p.width, p.height, &p.color, enc, depth)?;
+            sink.png(out, p.width, p.height, &p.color, enc, depth)?;
             files.push(out.clone());
-            files.extend(depth_map(args, out, "depth", f)?);
+            files.extend(depth_map(args, out, "depth", f, sink)?);
             Ok((vec![p], files))
         }
         Plan::Pair { mode, .. } => {
             let mut fields = Vec::new();
             for (f, suffix) in w.frames.iter().zip(["left", "right"]) {
-                files.extend(depth_map(args, out, &format!("{suffix}_depth"), f)?);
+                files.extend(depth_map(args, out, &format!("{suffix}_depth"), f, sink)?);
                 fields.push(pic(f));
             }
             let (l, r) = (&fields[0], &fields[1]);
@@ -47,7 +48,7 @@ pub(super) fn write_frame(
                 StereoMode::Separate | StereoMode::FrameSequential => {
                     for (p, suffix) in [(l, "left"), (r, "right")] {
                         let file = sibling(out, suffix);
-                        write_png_rgb(&file, p.width, p.height, &p.color, enc, depth)?;
+                        sink.png(&file, p.width, p.height, &p.color, enc, depth)?;
                         files.push(file);
                     }
                     if *mode == StereoMode::Separate {
@@ -59,7 +60,7 @@ pub(super) fn write_frame(
                 StereoMode::Mpo => {
                     let f = |p: &Picture| video_frame(p, enc);
                     let file = out.with_extension("mpo");
-                    write_mpo(&file, &f(l), &f(r), 92)?;
+                    sink.mpo(&file, &f(l), &f(r))?;
                     files.push(file);
                     vec![l.clone()]
                 }
@@ -83,7 +84,7 @@ pub(super) fn write_frame(
                             unreachable!("{m} is not a combined picture (handled above)")
                         }
                     };
-                    write_png_rgb(out, c.width, c.height, &c.color, enc, depth)?;
+                    sink.png(out, c.width, c.height, &c.color, enc, depth)?;
                     files.push(out.clone());
                     vec![c]
                 }
@@ -146,14 +147,84 @@ fn depth_map(
     output: &Path,
     suffix: &str,
     frame: &brewster_render::Frame,
+    sink: &Sink,
 ) -> Result<Option<PathBuf>> {
     if !args.depth_maps {
         return Ok(None);
     }
     let z = autostereo::normalise_depth(&frame.depth);
     let file = sibling(output, suffix);
-    write_depth_png(&file, frame.width, frame.height, &z)?;
+    sink.depth(&file, frame.width, frame.height, &z)?;
     Ok(Some(file))
+}
+
+/// Where a run's pictures go.
+#[derive(Clone, Default)]
+pub(crate) enum Sink {
+    /// Files, each written atomically.
+    #[default]
+    Files,
+    /// Memory: the pixels each file would hold, named by the file's stem, in order.
+    Memory(Arc<std::sync::Mutex<Vec<embed::Image>>>),
+}
+
+impl Sink {
+    /// An RGB picture of linear colours, as an 8- or 16-bit PNG would hold it.
+    fn png(
+        &self,
+        file: &Path,
+        width: u32,
+        height: u32,
+        color: &[Vec3],
+        enc: Encoding,
+        depth: Depth,
+    ) -> Result<()> {
+        match self {
+            Sink::Files => write_png_rgb(file, width, height, color, enc, depth)?,
+            Sink::Memory(images) => {
+                let pixels = match depth {
+                    Depth::Eight => embed::Pixels::U8(brewster_output::rgb8(color, enc)),
+                    Depth::Sixteen => embed::Pixels::U16(brewster_output::rgb16(color, enc)),
+                };
+                embed::Image::push(images, file, width, height, 3, pixels);
+            }
+        }
+        Ok(())
+    }
+
+    /// A stereo pair as an MPO file, or in memory as its two 8-bit fields
+    /// (`STEM_left`, `STEM_right`).
+    fn mpo(&self, file: &Path, left: &VideoFrame, right: &VideoFrame) -> Result<()> {
+        match self {
+            Sink::Files => write_mpo(file, left, right, 92)?,
+            Sink::Memory(images) => {
+                for (f, suffix) in [(left, "left"), (right, "right")] {
+                    let pixels = embed::Pixels::U8(f.rgb.clone());
+                    embed::Image::push(
+                        images,
+                        &sibling(file, suffix),
+                        f.width,
+                        f.height,
+                        3,
+                        pixels,
+                    );
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// A normalised depth map as a 16-bit grey PNG holds it.
+    fn depth(&self, file: &Path, width: u32, height: u32, z: &[f32]) -> Result<()> {
+        match self {
+            Sink::Files => write_depth_png(file, width, height, z)?,
+            Sink::Memory(images) => {
+                let pixels = embed::Pixels::U16(brewster_output::depth16(z));
+                embed::Image::push(images, file, width, height, 1, pixels);
+            }
+        }
+        Ok(())
+    }
 }
 
 /// `file` with `_suffix` added to its stem (`head.png` → `head_depth.png`).

@@ -86,6 +86,25 @@ pub fn rgb8(color: &[Vec3], enc: Encoding) -> Vec<u8> {
         .collect()
 }
 
+/// 16-bit RGB channels of linear colours (what a 16-bit PNG holds).
+pub fn rgb16(color: &[Vec3], enc: Encoding) -> Vec<u16> {
+    color
+        .iter()
+        .flat_map(|&c| {
+            let e = encode(c, enc) * 65535.0 + Vec3::splat(0.5);
+            [e.x as u16, e.y as u16, e.z as u16]
+        })
+        .collect()
+}
+
+/// A normalised depth map (`z ∈ [0, 1]`, 1 nearest) as 16-bit grey levels (what
+/// [`write_depth_png`] writes).
+pub fn depth16(z: &[f32]) -> Vec<u16> {
+    z.iter()
+        .map(|&v| (v.clamp(0.0, 1.0) * 65535.0 + 0.5) as u16)
+        .collect()
+}
+
 /// Write `frame` as an RGB PNG.
 pub fn write_png(
     path: &Path,
@@ -112,14 +131,7 @@ pub fn write_png_rgb(
             encode_png(path, image::DynamicImage::ImageRgb8(buf))?
         }
         Depth::Sixteen => {
-            let data: Vec<u16> = color
-                .iter()
-                .flat_map(|&c| {
-                    let e = encode(c, enc) * 65535.0 + Vec3::splat(0.5);
-                    [e.x as u16, e.y as u16, e.z as u16]
-                })
-                .collect();
-            let buf = image::ImageBuffer::<image::Rgb<u16>, _>::from_raw(w, h, data)
+            let buf = image::ImageBuffer::<image::Rgb<u16>, _>::from_raw(w, h, rgb16(color, enc))
                 .expect("buffer size");
             encode_png(path, image::DynamicImage::ImageRgb16(buf))?
         }
@@ -501,11 +513,7 @@ mod mpo_tests {
 
 /// Write a normalised depth map (`z ∈ [0, 1]`, 1 nearest) as a 16-bit grey PNG.
 pub fn write_depth_png(path: &Path, width: u32, height: u32, z: &[f32]) -> Result<(), OutputError> {
-    let data: Vec<u16> = z
-        .iter()
-        .map(|&v| (v.clamp(0.0, 1.0) * 65535.0 + 0.5) as u16)
-        .collect();
-    let buf = image::ImageBuffer::<image::Luma<u16>, _>::from_raw(width, height, data)
+    let buf = image::ImageBuffer::<image::Luma<u16>, _>::from_raw(width, height, depth16(z))
         .expect("depth size");
     let bytes = encode_png(path, image::DynamicImage::ImageLuma16(buf))?;
     write_atomic(path, &bytes)

@@ -4,6 +4,7 @@
 //! arrays, strings and call depth). The functions registered in `api/` build a scene
 //! step by step; each `render(name)` emits a frame: a snapshot of the scene at that
 //! moment. This crate knows nothing of rendering — the binary renders the frames.
+//! [`Session`] drives the same functions call by call (the Python package's `Scene`).
 //!
 //! Every function and option is documented in `docs/scene-language.md`.
 
@@ -13,6 +14,8 @@ mod api;
 mod opts;
 mod quality;
 
+pub use api::session::{Session, Value};
+pub use api::{Obj, Vol};
 use brewster_scene::{Scene, StereoDesc};
 use std::path::{Path, PathBuf};
 

@@ -88,6 +88,67 @@ impl ScalarData {
     }
 }
 
+/// A voxel type as files and arrays hold it, and how a grid stores it: u8, i16, u16 and
+/// f32 as they are, i8 widened to i16, bool as 0/1 bytes, the rest converted to f32.
+pub trait Voxel: Copy {
+    /// Grid storage of `values` (x fastest), without rescaling.
+    fn store(values: impl ExactSizeIterator<Item = Self>) -> ScalarData;
+    /// The value as a float (what rescaling multiplies).
+    fn to_f32(self) -> f32;
+}
+
+macro_rules! voxel {
+    ($($t:ty => $variant:ident as $s:ty),* $(,)?) => {$(
+        impl Voxel for $t {
+            fn store(values: impl ExactSizeIterator<Item = Self>) -> ScalarData {
+                ScalarData::$variant(values.map(|v| v as $s).collect())
+            }
+            fn to_f32(self) -> f32 {
+                self as f32
+            }
+        }
+    )*};
+}
+
+voxel!(
+    u8 => U8 as u8,
+    i8 => I16 as i16,
+    i16 => I16 as i16,
+    u16 => U16 as u16,
+    i32 => F32 as f32,
+    u32 => F32 as f32,
+    i64 => F32 as f32,
+    u64 => F32 as f32,
+    f32 => F32 as f32,
+    f64 => F32 as f32,
+);
+
+impl Voxel for bool {
+    fn store(values: impl ExactSizeIterator<Item = Self>) -> ScalarData {
+        ScalarData::U8(values.map(u8::from).collect())
+    }
+    fn to_f32(self) -> f32 {
+        f32::from(u8::from(self))
+    }
+}
+
+impl ScalarData {
+    /// Grid storage of `values` (x fastest), `value · slope + inter` applied in f32 when
+    /// `scale` is given and not the identity (then stored as f32): the one conversion of
+    /// file voxels and arrays alike, in a single pass.
+    pub fn from_values<T: Voxel>(
+        values: impl ExactSizeIterator<Item = T>,
+        scale: Option<(f32, f32)>,
+    ) -> ScalarData {
+        match scale.filter(|&s| s != (1.0, 0.0)) {
+            Some((slope, inter)) => {
+                ScalarData::F32(values.map(|v| v.to_f32() * slope + inter).collect())
+            }
+            None => T::store(values),
+        }
+    }
+}
+
 /// A regular 3-D grid of scalar voxels with physical spacing (anisotropic is normal).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Grid {

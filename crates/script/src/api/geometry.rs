@@ -84,36 +84,10 @@ pub(super) fn register_geometry(e: &mut Engine, st: &Shared) {
     // load_mesh(path, material[, #{ frame, scale, rotate: [x°, y°, z°], translate }])
     let s = st.clone();
     let mesh_fn = move |path: &str, m: &str, o: Map| -> Result<Obj, Fail> {
-        let mut o = Opts::new(o, "load_mesh");
-        let world = s.borrow().world;
-        let frame = match o.string("frame")? {
-            None => world,
-            Some(f) => f
-                .parse::<WorldFrame>()
-                .map_err(|e| fail(format!("load_mesh frame: {e}")))?,
-        };
-        let scale = o.num("scale")?.unwrap_or(1.0);
-        let rot = o.vec("rotate")?.unwrap_or(Vec3::ZERO);
-        let tr = o.vec("translate")?.unwrap_or(Vec3::ZERO);
-        o.finish()?;
-        if scale <= 0.0 {
-            return Err(fail("load_mesh option 'scale' must be positive"));
-        }
         let p = s.borrow().path(path);
-        let mesh = brewster_geometry::load_mesh(&p).map_err(|e| fail(e.to_string()))?;
-        // From the file's frame into the world's, then scale, rotate about x, y, z
-        // (degrees) and translate in the world frame.
-        let t = Mat4::from_translation(tr)
-            * Mat4::from_rotation_z(rot.z.to_radians())
-            * Mat4::from_rotation_y(rot.y.to_radians())
-            * Mat4::from_rotation_x(rot.x.to_radians())
-            * Mat4::from_scale(Vec3::splat(scale))
-            * world.from_frame(frame).matrix();
-        s.borrow_mut().placed = true;
-        let mesh = mesh
-            .transformed(t)
-            .map_err(|e| fail(format!("{}: {e}", p.display())))?;
-        s.borrow_mut().add(Arc::new(mesh), m)
+        place_mesh(&s, "load_mesh", o, m, &p.display().to_string(), |_| {
+            brewster_geometry::load_mesh(&p).map_err(|e| fail(e.to_string()))
+        })
     };
     let m2 = mesh_fn.clone();
     e.register_fn("load_mesh", move |path: &str, m: &str| {
@@ -199,4 +173,46 @@ pub(super) fn register_geometry(e: &mut Engine, st: &Shared) {
             Ok(())
         },
     );
+}
+
+/// Add a triangle mesh to the scene as `load_mesh` places one: its coordinates in the
+/// option `frame` (`"lps"` or `"ras"`, default the world's), converted into the world
+/// frame, then scaled, rotated about x, y, z (degrees) and translated. `make` builds the
+/// mesh once the options have been checked; `what` names the function and `source` the
+/// mesh in errors.
+pub(super) fn place_mesh(
+    s: &Shared,
+    what: &'static str,
+    o: Map,
+    material: &str,
+    source: &str,
+    make: impl FnOnce(&Shared) -> Result<brewster_geometry::Mesh, Fail>,
+) -> Result<Obj, Fail> {
+    let mut o = Opts::new(o, what);
+    let world = s.borrow().world;
+    let frame = match o.string("frame")? {
+        None => world,
+        Some(f) => f
+            .parse::<WorldFrame>()
+            .map_err(|e| fail(format!("{what} frame: {e}")))?,
+    };
+    let scale = o.num("scale")?.unwrap_or(1.0);
+    let rot = o.vec("rotate")?.unwrap_or(Vec3::ZERO);
+    let tr = o.vec("translate")?.unwrap_or(Vec3::ZERO);
+    o.finish()?;
+    if scale <= 0.0 {
+        return Err(fail(format!("{what} option 'scale' must be positive")));
+    }
+    let mesh = make(s)?;
+    let t = Mat4::from_translation(tr)
+        * Mat4::from_rotation_z(rot.z.to_radians())
+        * Mat4::from_rotation_y(rot.y.to_radians())
+        * Mat4::from_rotation_x(rot.x.to_radians())
+        * Mat4::from_scale(Vec3::splat(scale))
+        * world.from_frame(frame).matrix();
+    s.borrow_mut().placed = true;
+    let mesh = mesh
+        .transformed(t)
+        .map_err(|e| fail(format!("{source}: {e}")))?;
+    s.borrow_mut().add(Arc::new(mesh), material)
 }

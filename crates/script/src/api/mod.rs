@@ -4,6 +4,7 @@
 mod frames;
 mod geometry;
 mod materials;
+pub(crate) mod session;
 mod view;
 mod volumes;
 
@@ -179,14 +180,9 @@ impl State {
     }
 }
 
-/// Run a script.
-pub(crate) fn run(
-    source: &str,
-    file: &Path,
-    base: &Path,
-    limits: &Limits,
-) -> Result<Program, ScriptError> {
-    let state: Shared = Rc::new(RefCell::new(State {
+/// A fresh script state: an empty scene, relative paths against `base`.
+fn new_state(base: &Path, limits: &Limits) -> Shared {
+    Rc::new(RefCell::new(State {
         scene: Scene::default(),
         objects: Vec::new(),
         clips: Vec::new(),
@@ -199,7 +195,11 @@ pub(crate) fn run(
         voxels_left: limits.max_voxels,
         world: WorldFrame::Lps,
         placed: false,
-    }));
+    }))
+}
+
+/// The sandboxed engine with the scene language's functions, working on `state`.
+fn new_engine(state: &Shared, limits: &Limits) -> Engine {
     let mut engine = Engine::new();
     engine
         .set_max_operations(limits.max_operations)
@@ -211,7 +211,19 @@ pub(crate) fn run(
     engine.on_print(move |s| tracing::info!(target: "script", "{s}"));
     engine.on_debug(|s, _, pos| tracing::debug!(target: "script", "{pos:?}: {s}"));
     register_vec3(&mut engine);
-    register_scene(&mut engine, &state);
+    register_scene(&mut engine, state);
+    engine
+}
+
+/// Run a script.
+pub(crate) fn run(
+    source: &str,
+    file: &Path,
+    base: &Path,
+    limits: &Limits,
+) -> Result<Program, ScriptError> {
+    let state = new_state(base, limits);
+    let engine = new_engine(&state, limits);
     let err = |e: Box<EvalAltResult>| {
         let pos = e.position();
         let message = describe(&e);

@@ -14,7 +14,7 @@ pub use self::budget::{
 };
 pub use self::dicom::load_dicom_series;
 pub use self::metaimage::{load_metaimage, metaimage_layout};
-pub use self::nifti::{load_nifti, nifti_layout};
+pub use self::nifti::{load_nifti, nifti_layout, nifti_scale, ras_placement};
 pub use self::nrrd::{load_nrrd, nrrd_layout};
 pub use self::raw::{load_raw, raw_layout, RawSpec};
 pub use self::slices::load_slices;
@@ -247,7 +247,7 @@ pub fn load(path: &Path, opts: &LoadOptions) -> Result<Grid, VolumeError> {
         .file_name()
         .map(|n| n.to_string_lossy().to_ascii_lowercase())
         .unwrap_or_default();
-    let mut grid = if let Some(spec) = &opts.raw {
+    let grid = if let Some(spec) = &opts.raw {
         load_raw(path, spec)?
     } else if (path.is_dir() && dicom::dir_has_dicom(path))
         || (path.is_file() && dicom::looks_like_dicom(path))
@@ -269,17 +269,23 @@ pub fn load(path: &Path, opts: &LoadOptions) -> Result<Grid, VolumeError> {
                 .into(),
         });
     };
+    place_grid(grid, opts, path)
+}
+
+/// A grid in memory placed as `opts` say ([`LoadOptions::frame`], then the spacing and
+/// origin overrides), as a loaded file is; `path` names it in errors.
+pub fn place_grid(grid: Grid, opts: &LoadOptions, path: &Path) -> Result<Grid, VolumeError> {
     let info = place(crate::SliceSource::info(&grid), opts);
-    if info != crate::SliceSource::info(&grid) {
-        grid = Grid::new(grid.dims, info.spacing, info.origin, grid.data, path)?
-            .with_direction(info.direction, path)?;
+    if info == crate::SliceSource::info(&grid) {
+        return Ok(grid);
     }
-    Ok(grid)
+    Grid::new(grid.dims, info.spacing, info.origin, grid.data, path)?
+        .with_direction(info.direction, path)
 }
 
 /// A volume's geometry as the options want it: placed by [`LoadOptions::frame`], then
 /// the spacing and origin overrides.
-pub(crate) fn place(lps: VolumeInfo, opts: &LoadOptions) -> VolumeInfo {
+pub fn place(lps: VolumeInfo, opts: &LoadOptions) -> VolumeInfo {
     let mut info = opts.frame.apply(lps);
     if let Some(s) = opts.spacing {
         info.spacing = s;
@@ -332,24 +338,15 @@ pub(crate) fn decode(
             })
         };
     }
-    let data = match ty {
-        FileType::U8 => ScalarData::U8(bytes.to_vec()),
-        FileType::I8 => ScalarData::I16(bytes.iter().map(|&b| b as i8 as i16).collect()),
-        FileType::I16 => ScalarData::I16(words!(i16, 2).collect()),
-        FileType::U16 => ScalarData::U16(words!(u16, 2).collect()),
-        FileType::I32 => ScalarData::F32(words!(i32, 4).map(|v| v as f32).collect()),
-        FileType::U32 => ScalarData::F32(words!(u32, 4).map(|v| v as f32).collect()),
-        FileType::F32 => ScalarData::F32(words!(f32, 4).collect()),
-        FileType::F64 => ScalarData::F32(words!(f64, 8).map(|v| v as f32).collect()),
-    };
-    match scale {
-        Some((slope, inter)) if (slope, inter) != (1.0, 0.0) => {
-            let n = data.len();
-            let mut v = Vec::with_capacity(n);
-            data.extend_f32(0..n, &mut v);
-            ScalarData::F32(v.into_iter().map(|x| x * slope + inter).collect())
-        }
-        _ => data,
+    match ty {
+        FileType::U8 => ScalarData::from_values(bytes.iter().copied(), scale),
+        FileType::I8 => ScalarData::from_values(bytes.iter().map(|&b| b as i8), scale),
+        FileType::I16 => ScalarData::from_values(words!(i16, 2), scale),
+        FileType::U16 => ScalarData::from_values(words!(u16, 2), scale),
+        FileType::I32 => ScalarData::from_values(words!(i32, 4), scale),
+        FileType::U32 => ScalarData::from_values(words!(u32, 4), scale),
+        FileType::F32 => ScalarData::from_values(words!(f32, 4), scale),
+        FileType::F64 => ScalarData::from_values(words!(f64, 8), scale),
     }
 }
 

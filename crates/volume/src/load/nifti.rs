@@ -213,8 +213,7 @@ fn layout(h: &Header, gzip: bool, path: &Path) -> Result<Layout, VolumeError> {
         ));
     }
     let (spacing, direction, origin) = placement(h, dims, path)?;
-    let (slope, inter) = (h.scl_slope as f32, h.scl_inter as f32);
-    let scale = (slope != 0.0 && slope.is_finite() && inter.is_finite()).then_some((slope, inter));
+    let scale = nifti_scale(h.scl_slope, h.scl_inter);
     Layout::new(
         path,
         path,
@@ -230,6 +229,15 @@ fn layout(h: &Header, gzip: bool, path: &Path) -> Result<Layout, VolumeError> {
         scale,
         if gzip { Packing::Gzip } else { Packing::Plain },
     )
+}
+
+/// The rescaling a NIfTI header's `scl_slope` and `scl_inter` ask for, in f32: none when
+/// the slope is 0 or either is not finite (the standard's "no scaling"), or they are the
+/// identity.
+pub fn nifti_scale(slope: f64, inter: f64) -> Option<(f32, f32)> {
+    let (slope, inter) = (slope as f32, inter as f32);
+    (slope != 0.0 && slope.is_finite() && inter.is_finite() && (slope, inter) != (1.0, 0.0))
+        .then_some((slope, inter))
 }
 
 /// The best affine of a header (nibabel's rule), in RAS: rows of `[linear | offset]`;
@@ -312,7 +320,18 @@ fn placement_of(
     path: &Path,
     skip_sform: bool,
 ) -> Result<(Vec3, Mat3, Vec3), VolumeError> {
-    let ras = best_affine(h, dims, path, skip_sform);
+    ras_placement(best_affine(h, dims, path, skip_sform), dims, path)
+}
+
+/// Spacing, LPS directions and LPS origin of a voxel-to-RAS affine (rows of
+/// `[linear | offset]`, as NIfTI's sform and nibabel's `affine`), for a grid of `dims`:
+/// the x and y rows negated, a 2-D image's missing third axis completed by its normal.
+/// `path` names the volume in errors.
+pub fn ras_placement(
+    ras: [[f64; 4]; 3],
+    dims: [usize; 3],
+    path: &Path,
+) -> Result<(Vec3, Mat3, Vec3), VolumeError> {
     if ras.iter().flatten().any(|v| !v.is_finite()) {
         return Err(VolumeError::format(
             path,
