@@ -117,6 +117,11 @@ pub struct Renderers {
 }
 
 impl Renderers {
+    /// Drop every renderer and what it prepared.
+    pub fn clear(&mut self) {
+        self.by_threads.clear();
+    }
+
     /// Run `brewster render` on `input` with `options` (`("width", Int(320))` is
     /// `--width 320`; `place` names the caller in option errors) and return the pictures
     /// it would write, in order. Errors read as the CLI's (`{e:#}` is its line after

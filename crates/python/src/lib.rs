@@ -200,6 +200,18 @@ fn render_volume<'py>(
     pictures(py, images)
 }
 
+/// Drop the renderers kept between calls, with the prepared volumes (blocks, BSP trees,
+/// shadow maps) they hold: memory back after a large volume; the next render starts cold.
+#[pyfunction]
+fn clear_cache(py: Python<'_>) {
+    py.detach(|| {
+        RENDERERS
+            .lock()
+            .unwrap_or_else(std::sync::PoisonError::into_inner)
+            .clear();
+    });
+}
+
 /// An 8- or 16-bit RGB or grey array as PNG bytes (Jupyter's `_repr_png_`).
 #[pyfunction]
 fn png_bytes<'py>(py: Python<'py>, array: &Bound<'py, PyAny>) -> PyResult<Bound<'py, PyBytes>> {
@@ -253,16 +265,53 @@ struct Volume {
     grid: Arc<Grid>,
 }
 
-/// The grid storage of an array, x fastest, in one pass over it.
+/// The grid storage of an array indexed `[i, j, k]`, x fastest, in one pass over it: a
+/// Fortran-ordered array (nibabel's, a SimpleITK view's transpose) is read straight
+/// through, a C-ordered one (numpy's default) transposed in tiles that stay in cache,
+/// anything else element by element.
 fn storage<T: Voxel + numpy::Element>(
     a: ArrayViewD<'_, T>,
     scale: Option<(f32, f32)>,
 ) -> ScalarData {
-    let r = a.reversed_axes();
-    match r.as_slice() {
-        Some(s) => ScalarData::from_values(s.iter().copied(), scale),
-        None => ScalarData::from_values(r.iter().copied(), scale),
+    let scale = scale.filter(|&s| s != (1.0, 0.0));
+    let r = a.view().reversed_axes();
+    if let Some(s) = r.as_slice() {
+        return ScalarData::from_values(s.iter().copied(), scale);
     }
+    if let (Some(c), &[x, y, z]) = (a.as_slice(), a.shape()) {
+        return match scale {
+            Some(sc) => ScalarData::F32(transpose_c(c, [x, y, z], |v| {
+                brewster_volume::rescaled(v, sc)
+            })),
+            None => T::wrap(transpose_c(c, [x, y, z], Voxel::stored)),
+        };
+    }
+    ScalarData::from_values(r.iter().copied(), scale)
+}
+
+/// `src` in C order (index `[i, j, k]`, k fastest) rewritten x fastest through `f`, in
+/// 32 × 32 tiles of (i, k) per j, so both sides stay in cache (no crate transposes a
+/// strided 3-D array into a converted buffer in one pass).
+fn transpose_c<T: Copy, S: Copy + Default>(
+    src: &[T],
+    [x, y, z]: [usize; 3],
+    f: impl Fn(T) -> S,
+) -> Vec<S> {
+    const TILE: usize = 32;
+    let mut out = vec![S::default(); x * y * z];
+    for j in 0..y {
+        for k0 in (0..z).step_by(TILE) {
+            for i0 in (0..x).step_by(TILE) {
+                for k in k0..(k0 + TILE).min(z) {
+                    let row = &mut out[x * (j + y * k)..][..x];
+                    for i in i0..(i0 + TILE).min(x) {
+                        row[i] = f(src[k + z * (j + y * i)]);
+                    }
+                }
+            }
+        }
+    }
+    out
 }
 
 fn array_storage(
@@ -591,38 +640,46 @@ impl PySession {
         from_value(py, v)
     }
 
-    /// Add a triangle mesh: `vertices` (N, 3), `faces` (M, 3) vertex indices.
+    /// Add a triangle mesh: `vertices` (N, 3) float32, `faces` (M, 3) int64 vertex indices.
     #[pyo3(signature = (vertices, faces, material, **kwargs))]
     fn add_mesh<'py>(
         &mut self,
         py: Python<'py>,
-        vertices: Vec<[f32; 3]>,
-        faces: Vec<[i64; 3]>,
+        vertices: numpy::PyReadonlyArray2<'py, f32>,
+        faces: numpy::PyReadonlyArray2<'py, i64>,
         material: &str,
         kwargs: Option<&Bound<'py, PyDict>>,
     ) -> PyResult<Bound<'py, PyAny>> {
-        let n = vertices.len() as i64;
-        let tris = faces
-            .iter()
+        let (v, f) = (vertices.as_array(), faces.as_array());
+        if v.ncols() != 3 || f.ncols() != 3 {
+            return Err(PyValueError::new_err(format!(
+                "mesh: vertices must be (N, 3) and faces (M, 3), got {:?} and {:?}",
+                v.shape(),
+                f.shape()
+            )));
+        }
+        let n = v.nrows() as i64;
+        let tris = f
+            .rows()
+            .into_iter()
             .enumerate()
-            .map(|(t, f)| {
-                f.iter()
-                    .map(|&i| {
-                        if (0..n).contains(&i) {
-                            Ok(i as u32)
-                        } else {
-                            Err(PyValueError::new_err(format!(
-                                "mesh: face {t} names vertex {i}, but there are {n} vertices"
-                            )))
-                        }
-                    })
-                    .collect::<PyResult<Vec<u32>>>()
-                    .map(|v| [v[0], v[1], v[2]])
+            .map(|(t, row)| {
+                let mut tri = [0u32; 3];
+                for (c, &i) in tri.iter_mut().zip(row.iter()) {
+                    if !(0..n).contains(&i) {
+                        return Err(PyValueError::new_err(format!(
+                            "mesh: face {t} names vertex {i}, but there are {n} vertices"
+                        )));
+                    }
+                    *c = i as u32;
+                }
+                Ok(tri)
             })
             .collect::<PyResult<Vec<_>>>()?;
-        let positions = vertices
+        let positions = v
+            .rows()
             .into_iter()
-            .map(brewster_math::Vec3::from)
+            .map(|r| brewster_math::Vec3::new(r[0], r[1], r[2]))
             .collect();
         let v = self
             .session
@@ -677,5 +734,6 @@ fn _brewster(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(render_path, m)?)?;
     m.add_function(wrap_pyfunction!(render_volume, m)?)?;
     m.add_function(wrap_pyfunction!(png_bytes, m)?)?;
+    m.add_function(wrap_pyfunction!(clear_cache, m)?)?;
     Ok(())
 }

@@ -91,8 +91,12 @@ impl ScalarData {
 /// A voxel type as files and arrays hold it, and how a grid stores it: u8, i16, u16 and
 /// f32 as they are, i8 widened to i16, bool as 0/1 bytes, the rest converted to f32.
 pub trait Voxel: Copy {
-    /// Grid storage of `values` (x fastest), without rescaling.
-    fn store(values: impl ExactSizeIterator<Item = Self>) -> ScalarData;
+    /// The type the grid keeps.
+    type Stored: Copy + Default;
+    /// The value as the grid keeps it.
+    fn stored(self) -> Self::Stored;
+    /// Grid storage of values already converted by [`Voxel::stored`].
+    fn wrap(values: Vec<Self::Stored>) -> ScalarData;
     /// The value as a float (what rescaling multiplies).
     fn to_f32(self) -> f32;
 }
@@ -100,8 +104,12 @@ pub trait Voxel: Copy {
 macro_rules! voxel {
     ($($t:ty => $variant:ident as $s:ty),* $(,)?) => {$(
         impl Voxel for $t {
-            fn store(values: impl ExactSizeIterator<Item = Self>) -> ScalarData {
-                ScalarData::$variant(values.map(|v| v as $s).collect())
+            type Stored = $s;
+            fn stored(self) -> $s {
+                self as $s
+            }
+            fn wrap(values: Vec<$s>) -> ScalarData {
+                ScalarData::$variant(values)
             }
             fn to_f32(self) -> f32 {
                 self as f32
@@ -124,12 +132,22 @@ voxel!(
 );
 
 impl Voxel for bool {
-    fn store(values: impl ExactSizeIterator<Item = Self>) -> ScalarData {
-        ScalarData::U8(values.map(u8::from).collect())
+    type Stored = u8;
+    fn stored(self) -> u8 {
+        u8::from(self)
+    }
+    fn wrap(values: Vec<u8>) -> ScalarData {
+        ScalarData::U8(values)
     }
     fn to_f32(self) -> f32 {
         f32::from(u8::from(self))
     }
+}
+
+/// `value · slope + inter` in f32: how a file's (or array's) rescaling is applied.
+#[inline]
+pub fn rescaled<T: Voxel>(v: T, (slope, inter): (f32, f32)) -> f32 {
+    v.to_f32() * slope + inter
 }
 
 impl ScalarData {
@@ -141,10 +159,8 @@ impl ScalarData {
         scale: Option<(f32, f32)>,
     ) -> ScalarData {
         match scale.filter(|&s| s != (1.0, 0.0)) {
-            Some((slope, inter)) => {
-                ScalarData::F32(values.map(|v| v.to_f32() * slope + inter).collect())
-            }
-            None => T::store(values),
+            Some(s) => ScalarData::F32(values.map(|v| rescaled(v, s)).collect()),
+            None => T::wrap(values.map(Voxel::stored).collect()),
         }
     }
 }

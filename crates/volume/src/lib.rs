@@ -23,5 +23,5 @@ mod source;
 pub use classify::{Classification, Interpolation, MaterialId, Range, Transfer, EMPTY};
 pub use error::VolumeError;
 pub use frame::{Placement, WorldFrame};
-pub use grid::{Grid, ScalarData, ScalarType, Voxel};
+pub use grid::{rescaled, Grid, ScalarData, ScalarType, Voxel};
 pub use source::{SliceSource, VolumeInfo};

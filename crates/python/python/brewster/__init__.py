@@ -28,7 +28,7 @@ from typing import Any, Dict, Iterable, List, Optional, Sequence, Union
 import numpy as np
 
 from . import _brewster
-from ._brewster import BrewsterError, Handle, ScriptError, Volume
+from ._brewster import BrewsterError, Handle, ScriptError, Volume, clear_cache
 
 __all__ = [
     "BrewsterError",
@@ -39,6 +39,7 @@ __all__ = [
     "ScriptError",
     "Volume",
     "as_volume",
+    "clear_cache",
     "kernels",
     "render_script",
     "render_volume",
@@ -375,9 +376,13 @@ class Scene:
         """A triangle mesh from arrays: ``vertices`` ``(N, 3)``, ``faces`` ``(M, 3)``
         vertex indices; placed as ``load_mesh`` places a file's (``frame``, ``scale``,
         ``rotate``, ``translate``)."""
-        v = np.asarray(vertices, dtype=np.float32).reshape(-1, 3)
-        f = np.asarray(faces, dtype=np.int64).reshape(-1, 3)
-        return self._session.add_mesh(v.tolist(), f.tolist(), material, **_options(options))
+        v = np.ascontiguousarray(vertices, dtype=np.float32)
+        f = np.ascontiguousarray(faces, dtype=np.int64)
+        if v.ndim != 2 or f.ndim != 2:
+            raise ValueError(
+                f"mesh: vertices must be (N, 3) and faces (M, 3), got {v.shape} and {f.shape}"
+            )
+        return self._session.add_mesh(v, f, material, **_options(options))
 
     def union(self, a: Handle, b: Handle) -> Handle:
         """``union(a, b)``: CSG of two closed solids (they are replaced by the result)."""
