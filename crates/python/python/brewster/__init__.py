@@ -341,7 +341,8 @@ class Scene:
         self._session.call("preset", [volume, name])
 
     def clip_plane(self, point: Sequence[float], normal: Sequence[float]) -> None:
-        """``clip_plane(point, normal)``: remove the half-space the normal points into."""
+        """``clip_plane(point, normal)``: keep the half-space the normal points into (volume
+        and geometry alike; planes add up)."""
         self._session.call("clip_plane", [point, normal])
 
     def sphere(self, centre: Sequence[float], radius: float, material: str) -> Handle:
