@@ -259,7 +259,8 @@ fn farm_renders_with_one_two_and_three_slaves_are_byte_identical_mono_and_stereo
                     assert!(s[key].is_number(), "{key} missing: {s}");
                 }
             }
-            // Each field of each frame lists the region every slave got.
+            // Three frames, at least one per slave: each slave rendered whole frames
+            // (both fields of a stereo frame on one slave), none split into regions.
             let fields = doc["farm"]["fields"].as_array().unwrap();
             let real: Vec<_> = fields
                 .iter()
@@ -267,9 +268,16 @@ fn farm_renders_with_one_two_and_three_slaves_are_byte_identical_mono_and_stereo
                 .collect();
             let per_frame = if tag == "mono" { 1 } else { 2 };
             assert_eq!(real.len(), 3 * per_frame, "{doc}");
-            assert!(real
-                .iter()
-                .all(|f| f["regions"].as_array().unwrap().len() == n));
+            assert!(
+                real.iter()
+                    .all(|f| f["split"] == "frame" && f["regions"].as_array().unwrap().len() == 1),
+                "{doc}"
+            );
+            assert!(
+                fields.iter().all(|f| f["calibration"] == false),
+                "whole frames need no calibration: {doc}"
+            );
+
             // The orbit's light casts shadows: its map was split among the slaves once
             // (the camera moves, the light and data stay) and each slave got tiles of it.
             let maps = doc["farm"]["shadow_maps"].as_array().unwrap();
@@ -452,6 +460,18 @@ fn four_slaves_are_shipped_about_one_volume_not_four() {
     let doc: serde_json::Value = read_json(&stats);
     let slaves = doc["farm"]["slaves"].as_array().unwrap();
     assert_eq!(slaves.len(), 4);
+    // One frame for four slaves: split into regions, one per slave.
+    let real: Vec<_> = doc["farm"]["fields"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .filter(|f| f["calibration"] == false)
+        .collect();
+    assert!(
+        real.iter()
+            .all(|f| f["split"] == "regions" && f["regions"].as_array().unwrap().len() == 4),
+        "{doc}"
+    );
     // The phantom: 96 × 118 × 124 float voxels.
     let (nz, bytes) = (124.0, 96.0 * 118.0 * 124.0 * 4.0);
     let slices: f64 = slaves
@@ -586,7 +606,8 @@ fn a_job_every_slave_fails_stops_the_run_and_keeps_the_frames_written() {
     let reference = render_reference(t.path(), &o, &size);
     let out = t.path().join("farm");
     let od = out.to_string_lossy().into_owned();
-    // Each slave renders its first six jobs, then fails every one.
+    // Each slave renders its first three jobs (its share of the shadow map, two whole
+    // frames), then fails every one.
     let mut args = vec![
         "cluster",
         "--slaves",
@@ -594,7 +615,7 @@ fn a_job_every_slave_fails_stops_the_run_and_keeps_the_frames_written() {
         "--slave-threads",
         "1",
         "--slave-fail-after",
-        "6",
+        "3",
         o.as_str(),
         "--out-dir",
         od.as_str(),

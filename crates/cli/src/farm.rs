@@ -177,6 +177,22 @@ impl Fields for Farm {
         Ok(self.0.render_fields(scene, views, names)?)
     }
 
+    /// Eight frames per slave (whole frames go to slaves in consecutive runs), within
+    /// 256 MiB of frames in flight.
+    fn batch(&self, pixels: u64) -> usize {
+        // Colour, coverage, depth and cost: 24 bytes a pixel, twice for stereo pairs.
+        let fit = (256u64 << 20) / (pixels.max(1) * 48);
+        (8 * self.0.planned_slaves()).min(fit.max(1) as usize)
+    }
+
+    fn render_batch(
+        &mut self,
+        items: &[brewster_farm::FrameItem<'_>],
+        deliver: &mut dyn FnMut(usize, Vec<Frame>),
+    ) -> Result<()> {
+        Ok(self.0.render_frames(items, deliver)?)
+    }
+
     fn progress_note(&self) -> Option<String> {
         let r = self.0.report();
         let busy: f64 = r.slaves.iter().map(|s| s.busy_s).sum::<f64>().max(1e-9);

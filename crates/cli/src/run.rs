@@ -22,6 +22,25 @@ pub(crate) trait Fields {
     /// streamed that would not fit in memory; a farm's slaves have their own budgets).
     fn stream_within(&mut self, _bytes: u64) {}
 
+    /// How many frames of `pixels` pixels the run loop may hand over at once (one
+    /// unless the frames are rendered side by side).
+    fn batch(&self, _pixels: u64) -> usize {
+        1
+    }
+
+    /// Render a batch of frames, handing each to `deliver` in order as soon as it is
+    /// done (by default one after another); the error that stopped it, if one did.
+    fn render_batch(
+        &mut self,
+        items: &[brewster_farm::FrameItem<'_>],
+        deliver: &mut dyn FnMut(usize, Vec<Frame>),
+    ) -> Result<()> {
+        for (i, it) in items.iter().enumerate() {
+            deliver(i, self.render(it.scene, it.views, it.names)?);
+        }
+        Ok(())
+    }
+
     /// Extra `--stats-json` content.
     fn stats(&self) -> Option<serde_json::Value> {
         None
@@ -255,6 +274,8 @@ pub(crate) fn run(args: &RenderArgs, fields: &mut dyn Fields, mode: RunMode) -> 
         .spawn(move || write_loop(&wargs, rx, depth, manifest, &sink))
         .context("cannot start the writer thread")?;
     let mut failed = None;
+    let mut stopped: Option<anyhow::Error> = None;
+    let mut plans = Vec::with_capacity(jobs.len());
     for job in &mut jobs {
         apply_overrides(args, &mut job.scene);
         let stereo = match (&args.stereo, &job.stereo) {
@@ -268,43 +289,99 @@ pub(crate) fn run(args: &RenderArgs, fields: &mut dyn Fields, mode: RunMode) -> 
             }),
             (None, s) => s.clone(),
         };
-        let plan = Plan::new(stereo.as_ref())?;
-        let names = plan.names(&job.name);
-        if let Some(p) = &preview {
+        plans.push(Plan::new(stereo.as_ref())?);
+    }
+    // Frames go to `fields` in batches as large as it takes (the farm renders a batch's
+    // frames side by side; this process one after another), each batch's pictures to
+    // the writer in order.
+    let mut next = 0;
+    while next < jobs.len() {
+        let s = &jobs[next].scene.settings;
+        let n = fields
+            .batch(s.width as u64 * s.height as u64)
+            .clamp(1, jobs.len() - next);
+        let batch = next..next + n;
+        next += n;
+        let names: Vec<Vec<String>> = batch
+            .clone()
+            .map(|j| plans[j].names(&jobs[j].name))
+            .collect();
+        let views: Vec<Box<dyn Fn(&Scene) -> Result<Vec<View>, String> + '_>> = batch
+            .clone()
+            .map(|j| {
+                let plan = &plans[j];
+                Box::new(move |s: &Scene| plan.views(s)) as Box<dyn Fn(&Scene) -> _>
+            })
+            .collect();
+        let items: Vec<brewster_farm::FrameItem> = batch
+            .clone()
+            .zip(views.iter().zip(&names))
+            .map(|(j, (v, n))| brewster_farm::FrameItem {
+                scene: &jobs[j].scene,
+                views: &**v,
+                names: n,
+            })
+            .collect();
+        let begin = |p: &brewster_preview::Preview, job: &Job| {
             let s = &job.scene.settings;
             p.begin_frame(&job.name, total, s.width, s.height);
-        }
-        let mut frames = fields.render(&job.scene, &|s| plan.views(s), &names)?;
-        if let (Some(p), Some(f)) = (&preview, frames.first()) {
-            let rgb = brewster_output::rgb8(&f.color, job.scene.settings.encoding);
-            p.paste(
-                brewster_preview::Rect {
-                    x0: 0,
-                    y0: 0,
-                    x1: f.width,
-                    y1: f.height,
-                },
-                &rgb,
-            );
-        }
-        for f in &mut frames {
-            f.stats.stage("write_image", StageState::Ran);
-            stats.push(f.stats.clone());
-        }
-        let w = Written {
-            name: job.name.clone(),
-            output: job.output.clone(),
-            encoding: job.scene.settings.encoding,
-            plan,
-            frames,
         };
-        if tx.send(w).is_err() {
-            failed = Some(());
+        if let Some(p) = &preview {
+            begin(p, &jobs[batch.start]);
+        }
+        let note = fields.progress_note();
+        let mut deliver = |i: usize, mut frames: Vec<Frame>| {
+            let j = batch.start + i;
+            let job = &jobs[j];
+            if failed.is_some() {
+                return;
+            }
+            if let Some(p) = &preview {
+                if j > batch.start {
+                    begin(p, job);
+                }
+                if let Some(f) = frames.first() {
+                    let rgb = brewster_output::rgb8(&f.color, job.scene.settings.encoding);
+                    p.paste(
+                        brewster_preview::Rect {
+                            x0: 0,
+                            y0: 0,
+                            x1: f.width,
+                            y1: f.height,
+                        },
+                        &rgb,
+                    );
+                }
+            }
+            for f in &mut frames {
+                f.stats.stage("write_image", StageState::Ran);
+                stats.push(f.stats.clone());
+            }
+            let w = Written {
+                name: job.name.clone(),
+                output: job.output.clone(),
+                encoding: job.scene.settings.encoding,
+                plan: plans[j].clone(),
+                frames,
+            };
+            if tx.send(w).is_err() {
+                failed = Some(());
+                return;
+            }
+            progress.frame_done(&job.output, note.clone());
+            if let Some(p) = &preview {
+                p.frame_done();
+            }
+        };
+        let result = fields.render_batch(&items, &mut deliver);
+        drop(items);
+        if let Err(e) = result {
+            // The frames finished before it are written first.
+            stopped = Some(e);
             break;
         }
-        progress.frame_done(&job.output, fields.progress_note());
-        if let Some(p) = &preview {
-            p.frame_done();
+        if failed.is_some() {
+            break;
         }
     }
     if let Some(p) = &preview {
@@ -322,6 +399,9 @@ pub(crate) fn run(args: &RenderArgs, fields: &mut dyn Fields, mode: RunMode) -> 
     let video = writer
         .join()
         .map_err(|_| anyhow::anyhow!("the writer thread panicked"))??;
+    if let Some(e) = stopped {
+        return Err(e);
+    }
     if failed.is_some() {
         bail!("writing stopped early");
     }

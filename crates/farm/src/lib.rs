@@ -18,7 +18,7 @@ mod registry;
 mod shipped;
 pub mod slave;
 
-pub use master::{FarmReport, Master, MasterConfig, SlaveReport};
+pub use master::{Deliver, FarmReport, FrameItem, Master, MasterConfig, SlaveReport, ViewsFn};
 pub use slave::{run_slave, SlaveConfig};
 
 /// Why the farm cannot render.

@@ -341,7 +341,11 @@ fn render_loop(
         // A bug must cost the job, not the slave: a panic becomes a failed job the master
         // re-issues elsewhere.
         let frame = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
-            renderer.render_region(&w.scene, &w.job.view, w.job.region, &w.job.name)
+            if w.job.whole {
+                renderer.render_view(&w.scene, &w.job.view, &w.job.name)
+            } else {
+                renderer.render_region(&w.scene, &w.job.view, w.job.region, &w.job.name)
+            }
         }));
         let compute = t.elapsed();
         let frame = match frame {

@@ -23,9 +23,9 @@ use brewster_math::View;
 use brewster_render::Region;
 use serde::{Deserialize, Serialize};
 
-/// Protocol version; peers of another version are refused at the handshake. (3: scenes
-/// carry the camera's projection and the jitter, pre-integration and blend settings.)
-pub const VERSION: u32 = 3;
+/// Protocol version; peers of another version are refused at the handshake. (4: a job
+/// may be a whole frame, rendered as a stand-alone render renders it.)
+pub const VERSION: u32 = 4;
 
 /// Largest frame either side sends or accepts (bytes). Bigger payloads (slices, result
 /// rows) are split into several messages.
@@ -89,6 +89,10 @@ pub struct Job {
     pub shadow: Option<brewster_render::ShadowLayout>,
     /// The shadow maps (announced by [`Message::ShadowMaps`]) the region is lit with.
     pub maps: Option<u64>,
+    /// A whole frame: every slice was shipped, and the slave renders it as `brewster
+    /// render` does (in core, its blocks and prepared volume kept for the next frame)
+    /// rather than as a region read block by block.
+    pub whole: bool,
 }
 
 /// Counters of one rendered region.

@@ -10,12 +10,14 @@
 //! `shadow`, the listening socket and per-slave connections `net`.
 
 mod events;
+mod frames;
 mod net;
 mod reports;
 mod schedule;
 mod shadow;
 mod state;
 
+pub use frames::{Deliver, FrameItem, ViewsFn};
 use net::*;
 pub use reports::{FarmReport, FieldReport, ShadowReport, SlaveReport};
 use state::*;
@@ -102,6 +104,7 @@ pub struct Master {
     next_maps: u64,
     /// The browser preview, if one is open.
     preview: Option<Arc<brewster_preview::Preview>>,
+
     /// When the master started (for the slaves' busy shares).
     started: Instant,
 }
@@ -178,6 +181,7 @@ impl Master {
             shadow: None,
             next_maps: 1,
             preview: None,
+
             started: Instant::now(),
         })
     }
@@ -190,6 +194,12 @@ impl Master {
     /// Slaves connected now.
     pub fn slave_count(&self) -> usize {
         self.slaves.len()
+    }
+
+    /// The slaves frames are planned for: those connected, or as many as the first frame
+    /// waits for.
+    pub fn planned_slaves(&self) -> usize {
+        self.slaves.len().max(self.cfg.min_slaves).max(1)
     }
 
     /// The farm's figures so far.
@@ -309,6 +319,7 @@ impl Master {
                 self.report.fields.push(FieldReport {
                     name,
                     calibration: true,
+                    split: "regions",
                     regions: Vec::new(),
                     wall_s: t.elapsed().as_secs_f64(),
                     volume_bytes: 0,
@@ -318,8 +329,19 @@ impl Master {
             }
         }
         let shadows = self.shadow_pass(scene)?;
-        let fields: Vec<usize> = (0..full_views.len()).collect();
-        let mut frames = self.run(scene, &full_views, names, &fields, false)?;
+        let specs: Vec<FieldSpec> = full_views
+            .iter()
+            .zip(names)
+            .enumerate()
+            .map(|(key, (view, name))| FieldSpec {
+                scene,
+                view: *view,
+                name: name.clone(),
+                key,
+                whole: None,
+            })
+            .collect();
+        let mut frames = self.run(&specs, false, &mut |_, _| {})?;
         for f in &mut frames {
             f.stats.stage("shadow_calculation", shadows);
         }
@@ -393,47 +415,55 @@ impl Master {
         });
     }
 
-    /// Render `views` of `scene` (field indices `fields`, for the cost maps).
+    /// Render the fields `specs` describe: each cut into regions for the slaves, or
+    /// (where a spec names a slave) rendered whole by that slave; `finished(k, frame)`
+    /// hears of each field as soon as it is whole.
     fn run(
         &mut self,
-        scene: &Scene,
-        views: &[View],
-        names: &[String],
-        fields: &[usize],
+        specs: &[FieldSpec<'_>],
         calibration: bool,
+        finished: &mut dyn FnMut(usize, &Frame),
     ) -> Result<Vec<Frame>, FarmError> {
         let start = Instant::now();
-        let wire = self.registry.wire(scene)?;
-        let (w, h) = (scene.settings.width, scene.settings.height);
-        let mut work: Vec<FieldWork> = views
-            .iter()
-            .zip(names)
-            .map(|(v, n)| FieldWork {
-                wire: wire.clone(),
-                view: *v,
-                name: n.clone(),
+        let mut work: Vec<FieldWork> = Vec::with_capacity(specs.len());
+        for sp in specs {
+            let (w, h) = (sp.scene.settings.width, sp.scene.settings.height);
+            work.push(FieldWork {
+                wire: self.registry.wire(sp.scene)?,
+                view: sp.view,
+                name: sp.name.clone(),
                 frame: {
-                    let mut f = empty_frame(n, w, h);
-                    f.stats.describe(scene);
+                    let mut f = empty_frame(&sp.name, w, h);
+                    f.stats.describe(sp.scene);
                     f
                 },
                 shadow: None,
                 parts: Vec::new(),
-            })
-            .collect();
+            });
+        }
         let (ids, speeds) = self.planned_speeds(calibration);
         let mut tasks = Vec::new();
         let mut field_reports = Vec::new();
-        for (k, fw) in work.iter().enumerate() {
-            let map = match (calibration, self.costs.get(&fields[k])) {
+        for (k, (fw, sp)) in work.iter().zip(specs).enumerate() {
+            let scene = sp.scene;
+            let (w, h) = (scene.settings.width, scene.settings.height);
+            let map = match (calibration, self.costs.get(&sp.key)) {
                 (false, Some(m)) if (m.width, m.height) == (w, h) => m.clone(),
                 _ => CostMap::uniform(w, h),
             };
-            let axis = cut_axis(scene, &fw.view);
-            let live = live_regions(&ids, &partition(&map, &speeds, axis));
+            let live = match sp.whole {
+                Some(slave) => vec![(slave, Region::full(w, h))],
+                None => live_regions(&ids, &partition(&map, &speeds, cut_axis(scene, &fw.view))),
+            };
             let rs: Vec<Region> = live.iter().map(|x| x.1).collect();
             let needs = region_needs(scene, &fw.view, &rs, &self.cfg.options.into())?;
-            for ((slave, region), needs) in live.iter().zip(needs) {
+            let whole = sp.whole.is_some();
+            for ((slave, region), mut needs) in live.iter().zip(needs) {
+                if whole {
+                    // In core, the slave reads every slice of the volume.
+                    let nz = scene.volume.as_ref().map_or(0, |v| v.source.info().dims[2]);
+                    needs.slices = (0..nz).collect();
+                }
                 let sp = speeds[ids.iter().position(|i| i == slave).unwrap_or(0)];
                 let tiles = match (&self.shadow, calibration) {
                     (Some(st), false) => st
@@ -443,19 +473,14 @@ impl Master {
                         .collect(),
                     _ => Vec::new(),
                 };
-                tasks.push(Task::planned(
-                    k,
-                    *region,
-                    needs,
-                    *slave,
-                    map.sum(region),
-                    sp,
-                    tiles,
-                ));
+                let mut task = Task::planned(k, *region, needs, *slave, map.sum(region), sp, tiles);
+                task.whole = whole;
+                tasks.push(task);
             }
             field_reports.push(FieldReport {
                 name: fw.name.clone(),
                 calibration,
+                split: if whole { "frame" } else { "regions" },
                 regions: live,
                 wall_s: 0.0,
                 volume_bytes: 0,
@@ -470,7 +495,7 @@ impl Master {
             .sum::<u64>()
             + self.gone.iter().map(|s| s.volume_bytes).sum::<u64>();
         self.tiles.clear();
-        self.schedule(&mut work, &mut tasks)?;
+        self.schedule(&mut work, &mut tasks, finished)?;
         // Each slave's throughput on this run, and each field's ideal time from it.
         let mut per_slave: HashMap<u32, (f64, f64)> = HashMap::new();
         for &(_, s, u, t) in &self.tiles {
@@ -504,10 +529,11 @@ impl Master {
         }
         // The measured costs become the next frame's prediction.
         if !calibration {
-            for (k, fw) in work.iter().enumerate() {
+            for (fw, sp) in work.iter().zip(specs) {
+                let (w, h) = (fw.frame.width, fw.frame.height);
                 let mut m = CostMap::uniform(w, h);
                 m.paste(&Region::full(w, h), &fw.frame.cost);
-                self.costs.insert(fields[k], m);
+                self.costs.insert(sp.key, m);
             }
         }
         Ok(work

@@ -54,6 +54,9 @@ pub struct FieldReport {
     pub name: String,
     /// Whether this was a calibration render.
     pub calibration: bool,
+    /// How the scheduler split it: `"regions"` (among the slaves) or `"frame"` (one
+    /// slave rendered it whole, while the others rendered other frames).
+    pub split: &'static str,
     /// (slave id, region) pairs.
     pub regions: Vec<(u32, Region)>,
     /// Seconds from dispatch to the last result.

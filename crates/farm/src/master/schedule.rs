@@ -40,16 +40,26 @@ impl Master {
         }
     }
 
-    /// Dispatch, collect and re-issue until every task is done.
+    /// Dispatch, collect and re-issue until every task is done; `finished(k, frame)`
+    /// hears of each field the moment its last task is done.
     pub(super) fn schedule(
         &mut self,
         work: &mut [FieldWork],
         tasks: &mut [Task],
+        finished: &mut dyn FnMut(usize, &Frame),
     ) -> Result<(), FarmError> {
         let mut attempts: HashMap<u64, Attempt> = HashMap::new();
         let mut waiting_since: Option<Instant> = None;
         let deadline_check = Duration::from_millis(50);
+        let mut told = vec![false; work.len()];
         loop {
+            for (k, fw) in work.iter().enumerate() {
+                let mut of_k = tasks.iter().filter(|t| t.field == k).peekable();
+                if !told[k] && of_k.peek().is_some() && of_k.all(|t| t.done) {
+                    told[k] = true;
+                    finished(k, &fw.frame);
+                }
+            }
             if tasks.iter().all(|t| t.done) {
                 self.publish(tasks, &attempts, false);
                 // Copies still running were cancelled when their task completed; each
@@ -100,22 +110,39 @@ impl Master {
                 .filter(|&t| !tasks[t].done && running(t, attempts) == 0)
                 .filter(|&t| !tasks[t].excluded.contains(&slave))
                 .collect();
-            let largest = |f: &dyn Fn(&Task) -> bool| {
+            // Regions: the largest first (the long ones start early). Whole frames: in
+            // order (frames are written as they finish), but a frame taken from another
+            // slave's run is its last (that slave goes on in order with the rest).
+            let first = |f: &dyn Fn(&Task) -> bool, from_end: bool| {
                 open.iter()
                     .copied()
                     .filter(|&t| f(&tasks[t]))
-                    .max_by(|&a, &b| tasks[a].predicted.total_cmp(&tasks[b].predicted))
+                    .max_by(
+                        |&a, &b| match (tasks[a].whole && tasks[b].whole, from_end) {
+                            (true, false) => b.cmp(&a),
+                            (true, true) => a.cmp(&b),
+                            (false, _) => tasks[a].predicted.total_cmp(&tasks[b].predicted),
+                        },
+                    )
             };
             let slaves = &self.slaves;
             // Its own region first; then one nobody is planned for (its slave was lost
             // or failed it); then one planned for a slave still busy with other work.
-            let own = largest(&|t| t.planned == Some(slave));
-            let orphan = || largest(&|t| t.planned.is_none_or(|p| !slaves.contains_key(&p)));
+            let own = first(&|t| t.planned == Some(slave), false);
+            let orphan = || {
+                first(
+                    &|t| t.planned.is_none_or(|p| !slaves.contains_key(&p)),
+                    false,
+                )
+            };
             let steal = || {
-                largest(&|t| {
-                    t.planned
-                        .is_some_and(|p| slaves.get(&p).is_some_and(|s| s.busy.is_some()))
-                })
+                first(
+                    &|t| {
+                        t.planned
+                            .is_some_and(|p| slaves.get(&p).is_some_and(|s| s.busy.is_some()))
+                    },
+                    true,
+                )
             };
             // What a region should take on a slave, from what is known now: its own
             // measured speed, else the mean of those measured (the plan's guess for an
@@ -350,6 +377,7 @@ impl Master {
                 options: self.cfg.options,
                 shadow: fw.shadow.clone(),
                 maps,
+                whole: task.whole,
             })),
             false,
         ));

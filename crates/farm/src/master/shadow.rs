@@ -74,7 +74,7 @@ impl Master {
             }
             reports.push((l.light, res, live));
         }
-        self.schedule(&mut work, &mut tasks)?;
+        self.schedule(&mut work, &mut tasks, &mut |_, _| {})?;
         let mut maps = Vec::new();
         for ((l, fw), (light, res, regions)) in layouts.iter().zip(work).zip(reports) {
             let map = ShadowMap::assemble(l, &fw.parts)

@@ -56,6 +56,8 @@ pub(super) struct Task {
     pub(super) last_error: String,
     /// Per shadow-casting light: the map tiles the region looks up.
     pub(super) tiles: Vec<(u32, Vec<u32>)>,
+    /// A whole frame ([`brewster_protocol::Job::whole`]): its needs are every slice.
+    pub(super) whole: bool,
 }
 
 impl Task {
@@ -81,6 +83,7 @@ impl Task {
             excluded: HashSet::new(),
             last_error: String::new(),
             tiles,
+            whole: false,
         }
     }
 }
@@ -130,6 +133,16 @@ pub(super) struct Attempt {
     /// A shadow-map job's texels, once they arrived.
     pub(super) part: Option<ShadowPart>,
     pub(super) shadow: bool,
+}
+
+/// A field to render: its scene and camera, its name, the key of its cost map (its
+/// index among its frame's fields), and the slave rendering it whole, if one does.
+pub(super) struct FieldSpec<'a> {
+    pub(super) scene: &'a Scene,
+    pub(super) view: View,
+    pub(super) name: String,
+    pub(super) key: usize,
+    pub(super) whole: Option<u32>,
 }
 
 /// A field being rendered (or a light's shadow map, when `shadow` is set).
