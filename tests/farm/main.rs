@@ -278,27 +278,23 @@ fn farm_renders_with_one_two_and_three_slaves_are_byte_identical_mono_and_stereo
                 "whole frames need no calibration: {doc}"
             );
 
-            // The orbit's light casts shadows: its map was split among the slaves once
-            // (the camera moves, the light and data stay) and each slave got tiles of it.
-            let maps = doc["farm"]["shadow_maps"].as_array().unwrap();
-            assert_eq!(maps.len(), 1, "{doc}");
-            assert_eq!(maps[0]["regions"].as_array().unwrap().len(), n);
-            assert!(slaves
-                .iter()
-                .all(|s| s["shadow_tiles"].as_u64().unwrap() > 0));
+            // The orbit's light casts shadows. Whole frames: each slave builds the map
+            // itself with its first frame and reuses it for the next (the light and
+            // data stay); no distributed pass, no tiles shipped.
+            assert!(
+                doc["farm"]["shadow_maps"].as_array().unwrap().is_empty(),
+                "{doc}"
+            );
             let states: Vec<&str> = doc["frames"]
                 .as_array()
                 .unwrap()
                 .iter()
                 .map(|f| f["stages"]["shadow_calculation"].as_str().unwrap())
                 .collect();
-            // Both fields of the first frame share the map built for it.
+            assert_eq!(states[0], "ran", "{states:?}");
+            let built = states.iter().filter(|&&s| s == "ran").count();
             assert!(
-                states[..per_frame].iter().all(|&s| s == "ran"),
-                "{states:?}"
-            );
-            assert!(
-                states[per_frame..].iter().all(|&s| s == "reused"),
+                built <= n && states.iter().all(|&s| s == "ran" || s == "reused"),
                 "{states:?}"
             );
         }
@@ -571,10 +567,11 @@ for i in 0..3 {
     let od = out.to_string_lossy().into_owned();
     let stats = t.path().join("s.json");
     let st = stats.to_string_lossy().into_owned();
+    // Four slaves for three frames: each frame split into regions, its map by the farm.
     let mut args = vec![
         "cluster",
         "--slaves",
-        "3",
+        "4",
         "--slave-threads",
         "1",
         s.as_str(),
@@ -592,6 +589,32 @@ for i in 0..3 {
     assert_eq!(maps.len(), 3, "one map per light position: {doc}");
     for f in doc["frames"].as_array().unwrap() {
         assert_eq!(f["stages"]["shadow_calculation"], "ran");
+    }
+    // Two slaves: whole frames, each slave building every frame's map itself.
+    let whole = t.path().join("whole");
+    let wd = whole.to_string_lossy().into_owned();
+    let mut args = vec![
+        "cluster",
+        "--slaves",
+        "2",
+        "--slave-threads",
+        "1",
+        s.as_str(),
+        "--out-dir",
+        wd.as_str(),
+        "--stats-json",
+        st.as_str(),
+    ];
+    args.extend_from_slice(&size);
+    run(&args);
+    same_files(&reference, &whole, &names);
+    let doc = read_json(&stats);
+    assert!(
+        doc["farm"]["shadow_maps"].as_array().unwrap().is_empty(),
+        "{doc}"
+    );
+    for f in doc["frames"].as_array().unwrap() {
+        assert_eq!(f["stages"]["shadow_calculation"], "ran", "{doc}");
     }
 }
 

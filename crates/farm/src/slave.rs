@@ -318,6 +318,8 @@ fn render_loop(
     fail_after: Option<u64>,
 ) {
     let mut taken = 0u64;
+    // The renderer holds maps assembled from the master's tiles.
+    let mut installed = false;
     while let Ok(w) = jobs.recv() {
         let id = w.job.id;
         taken += 1;
@@ -337,7 +339,17 @@ fn render_loop(
             shadow_job(&mut renderer, &w, layout, t);
             continue;
         }
-        renderer.install_shadow_maps(&w.scene, &w.maps);
+        // A whole frame builds its own maps (it holds all the data), never lit with the
+        // tiles a region was sent; a region is lit with the master's tiles.
+        if w.job.whole {
+            if installed {
+                renderer.clear_shadow_maps();
+                installed = false;
+            }
+        } else if !w.maps.is_empty() {
+            renderer.install_shadow_maps(&w.scene, &w.maps);
+            installed = true;
+        }
         // A bug must cost the job, not the slave: a panic becomes a failed job the master
         // re-issues elsewhere.
         let frame = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {

@@ -17,12 +17,10 @@ impl Master {
                 match msg {
                     Message::Heartbeat => {}
                     // The report of a copy cancelled when its region finished elsewhere.
-                    Message::Done { job, .. } | Message::Failed { job, .. }
-                        if s.busy == Some(job) =>
-                    {
-                        s.busy = None
+                    Message::Done { job, .. } | Message::Failed { job, .. } if s.has(job) => {
+                        s.finished(job)
                     }
-                    Message::Rows { job, .. } if s.busy == Some(job) => {}
+                    Message::Rows { job, .. } if s.has(job) => {}
                     Message::Rows { job, .. }
                     | Message::Done { job, .. }
                     | Message::Failed { job, .. } => {
@@ -62,6 +60,8 @@ impl Master {
                 volumes: HashSet::new(),
                 shapes: HashSet::new(),
                 busy: None,
+                queued: None,
+                own_maps: None,
                 maps: None,
                 map_tiles: HashSet::new(),
             },
@@ -116,7 +116,7 @@ impl Master {
                 data,
             } => {
                 let Some(a) = attempts.get_mut(&job).filter(|a| a.slave == id) else {
-                    if s.busy == Some(job) {
+                    if s.has(job) {
                         return Ok(()); // a cancelled copy still reporting
                     }
                     self.violation(id, &format!("rows for job {job}, which it was never given"));
@@ -159,7 +159,7 @@ impl Master {
             }
             Message::ShadowPart { job, data } => {
                 let Some(a) = attempts.get_mut(&job).filter(|a| a.slave == id) else {
-                    if s.busy == Some(job) {
+                    if s.has(job) {
                         return Ok(());
                     }
                     self.violation(
@@ -195,10 +195,8 @@ impl Master {
                 }
             }
             Message::Done { job, stats } => {
-                let was_busy = s.busy == Some(job);
-                if was_busy {
-                    s.busy = None;
-                }
+                let was_busy = s.has(job);
+                s.finished(job);
                 let Some(a) = attempts.get(&job).filter(|a| a.slave == id) else {
                     if was_busy {
                         return Ok(()); // a copy cancelled in an earlier field
@@ -224,10 +222,8 @@ impl Master {
                 self.complete(a, stats, work, tasks, attempts);
             }
             Message::Failed { job, message } => {
-                let was_busy = s.busy == Some(job);
-                if was_busy {
-                    s.busy = None;
-                }
+                let was_busy = s.has(job);
+                s.finished(job);
                 match attempts.get(&job) {
                     Some(a) if a.slave == id && a.cancelled => {
                         attempts.remove(&job);
@@ -344,9 +340,7 @@ impl Master {
         }
         if let Some(s) = self.slaves.get_mut(&a.slave) {
             s.report.failures += 1;
-            if s.busy == Some(job) {
-                s.busy = None;
-            }
+            s.finished(job);
         }
         t.planned = None;
     }

@@ -58,23 +58,16 @@ impl Master {
         }
         Ok(())
     }
-    /// How many of `items`, from the first, to render as whole frames: the run that
-    /// shares the first frame's shadow inputs and fits the slaves' memory, if it holds at
-    /// least a frame per slave; else 0.
+    /// How many of `items`, from the first, to render as whole frames: the run whose
+    /// voxels fit every slave's memory, if it holds at least a frame per slave; else 0.
     fn whole_frame_group(&self, items: &[FrameItem<'_>]) -> usize {
         let slaves = self.slaves.len();
         if slaves == 0 {
             return 0;
         }
-        let first = ShadowInputs::of(items[0].scene);
-        let layouts = shadow_layouts(items[0].scene);
         let n = items
             .iter()
-            .take_while(|it| {
-                ShadowInputs::of(it.scene).same(&first)
-                    && shadow_layouts(it.scene) == layouts
-                    && self.fits_every_slave(it.scene)
-            })
+            .take_while(|it| self.fits_every_slave(it.scene))
             .count();
         if n >= slaves {
             n
@@ -97,13 +90,16 @@ impl Master {
 
     /// Render `items` as whole frames: consecutive frames planned for the same slave,
     /// an idle slave taking frames planned for a busy one; each frame delivered in order.
+    /// Each slave builds the shadow maps its frames need itself, from the data it holds
+    /// (kept while lights and data stay, as a stand-alone render keeps them), so no
+    /// shadow pass waits between frames.
     fn render_whole(
         &mut self,
         items: &[FrameItem<'_>],
         deliver: Deliver<'_>,
     ) -> Result<(), FarmError> {
         let start = Instant::now();
-        let shadows = self.shadow_pass(items[0].scene)?;
+        self.shadow = None;
         let ids: Vec<u32> = self.slaves.keys().copied().collect();
         let mut specs = Vec::new();
         // Per spec, its frame; per frame, its fields as they finish.
@@ -129,12 +125,6 @@ impl Master {
             let (i, key) = owner[k];
             let mut f = frame.clone();
             f.stats.wall_s = start.elapsed().as_secs_f64();
-            // Maps built for the batch were built for its first frame; the rest reuse them.
-            let state = match (i, shadows) {
-                (0, s) | (_, s @ (StageState::Skipped | StageState::Reused)) => s,
-                _ => StageState::Reused,
-            };
-            f.stats.stage("shadow_calculation", state);
             fields[i][key] = Some(f);
             while next < fields.len() && fields[next].iter().all(Option::is_some) {
                 deliver(next, fields[next].drain(..).flatten().collect());

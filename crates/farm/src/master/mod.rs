@@ -439,6 +439,13 @@ impl Master {
                 },
                 shadow: None,
                 parts: Vec::new(),
+                shadow_inputs: sp
+                    .scene
+                    .lights
+                    .iter()
+                    .any(|l| l.casts_shadows())
+                    .then(|| ShadowInputs::of(sp.scene)),
+                shadow_told: false,
             });
         }
         let (ids, speeds) = self.planned_speeds(calibration);
@@ -460,9 +467,11 @@ impl Master {
             let whole = sp.whole.is_some();
             for ((slave, region), mut needs) in live.iter().zip(needs) {
                 if whole {
-                    // In core, the slave reads every slice of the volume.
+                    // In core, the slave reads every slice of the volume, and its shadow
+                    // maps may see every object.
                     let nz = scene.volume.as_ref().map_or(0, |v| v.source.info().dims[2]);
                     needs.slices = (0..nz).collect();
+                    needs.objects = (0..scene.objects.len()).collect();
                 }
                 let sp = speeds[ids.iter().position(|i| i == slave).unwrap_or(0)];
                 let tiles = match (&self.shadow, calibration) {

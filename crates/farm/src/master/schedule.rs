@@ -96,13 +96,23 @@ impl Master {
         tasks: &mut [Task],
         attempts: &mut HashMap<u64, Attempt>,
     ) -> Result<(), FarmError> {
-        let idle: Vec<u32> = self
+        // Idle slaves, and those rendering a whole frame with none queued behind it
+        // (they get their next frame now, to start on it the moment this one is done).
+        let idle: Vec<(u32, bool)> = self
             .slaves
             .iter()
-            .filter(|(_, s)| s.busy.is_none())
-            .map(|(&i, _)| i)
+            .filter_map(|(&i, s)| match s.busy {
+                None => Some((i, false)),
+                Some(b)
+                    if s.queued.is_none()
+                        && attempts.get(&b).is_some_and(|a| tasks[a.task].whole) =>
+                {
+                    Some((i, true))
+                }
+                Some(_) => None,
+            })
             .collect();
-        for slave in idle {
+        for (slave, behind) in idle {
             let running = |t: usize, a: &HashMap<u64, Attempt>| {
                 a.values().filter(|x| x.task == t && !x.cancelled).count()
             };
@@ -159,8 +169,11 @@ impl Master {
                 // Near the end of the field: copy the running region whose expected
                 // finish is latest, once it runs well past what it should take; the
                 // first result wins.
+                // (A frame queued behind another has not started: it is not late.)
                 attempts
-                    .values()
+                    .iter()
+                    .filter(|(&id, a)| slaves.get(&a.slave).is_some_and(|s| s.busy == Some(id)))
+                    .map(|(_, a)| a)
                     .filter(|a| !a.cancelled && !tasks[a.task].done && a.slave != slave)
                     .filter(|a| !tasks[a.task].excluded.contains(&slave))
                     .filter(|a| running(a.task, attempts) < 2)
@@ -173,9 +186,15 @@ impl Master {
                     .max_by(|a, b| a.1.total_cmp(&b.1))
                     .map(|(t, _, _, _)| t)
             };
-            let (pick, dup) = match own.or_else(orphan).or_else(steal) {
-                Some(t) => (Some(t), false),
-                None => (duplicate(), true),
+            let (pick, dup) = match (behind, own.or_else(orphan)) {
+                // Behind a frame: its own next frame or an orphan, nothing taken from
+                // others (they may yet get to it first).
+                (true, next) => (next.filter(|&t| tasks[t].whole), false),
+                (false, Some(t)) => (Some(t), false),
+                (false, None) => match steal() {
+                    Some(t) => (Some(t), false),
+                    None => (duplicate(), true),
+                },
             };
             if dup && pick.is_some() {
                 self.report.duplicated += 1;
@@ -393,9 +412,32 @@ impl Master {
             }
             let _ = s.tx.send(b);
         }
-        s.busy = Some(id);
-        let n = task.region.pixels() as usize;
+        if s.busy.is_none() {
+            s.busy = Some(id);
+        } else {
+            s.queued = Some(id);
+        }
         let shadow = fw.shadow.is_some();
+        // A whole frame's shadow maps: built by the slave, or those of its last frame
+        // (as its first dispatch found them; a late copy does not change the record).
+        if task.whole && !work[task.field].shadow_told {
+            work[task.field].shadow_told = true;
+            let state = match &work[task.field].shadow_inputs {
+                None => StageState::Skipped,
+                Some(i) if s.own_maps.as_ref().is_some_and(|o| o.same(i)) => StageState::Reused,
+                Some(i) => {
+                    s.own_maps = Some(i.clone());
+                    StageState::Ran
+                }
+            };
+            work[task.field]
+                .frame
+                .stats
+                .stage("shadow_calculation", state);
+        } else if maps.is_some() {
+            s.own_maps = None;
+        }
+        let n = task.region.pixels() as usize;
         attempts.insert(
             id,
             Attempt {
@@ -419,7 +461,7 @@ impl Master {
                 shadow,
             },
         );
-        tracing::debug!(slave, job = id, region = ?task.region, field = %fw.name, "dispatched");
+        tracing::debug!(slave, job = id, region = ?task.region, field = task.field, "dispatched");
         Ok(())
     }
 

@@ -48,6 +48,8 @@ impl Master {
                     name,
                     shadow: Some(l.clone()),
                     parts: Vec::new(),
+                    shadow_inputs: None,
+                    shadow_told: false,
                 }
             })
             .collect();

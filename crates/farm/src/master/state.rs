@@ -35,10 +35,33 @@ pub(super) struct SlaveState {
     pub(super) shapes: HashSet<u64>,
     /// The attempt it is working on.
     pub(super) busy: Option<u64>,
+    /// A whole frame sent while it works on another, so that it starts at once when that
+    /// one is done (no round trip between frames).
+    pub(super) queued: Option<u64>,
     pub(super) report: SlaveReport,
     /// The shadow maps it was told of, and the (light, tile) pairs it holds of them.
     pub(super) maps: Option<u64>,
     pub(super) map_tiles: HashSet<(u32, u32)>,
+    /// The shadow inputs of the last whole frame it was sent: its renderer keeps those
+    /// maps (forgotten when it is lit with the master's tiles again).
+    pub(super) own_maps: Option<ShadowInputs>,
+}
+
+impl SlaveState {
+    /// Whether `job` is the one it works on or the one queued behind it.
+    pub(super) fn has(&self, job: u64) -> bool {
+        self.busy == Some(job) || self.queued == Some(job)
+    }
+
+    /// It reported `job` done or failed: the job queued behind it, if any, is now the
+    /// one it works on.
+    pub(super) fn finished(&mut self, job: u64) {
+        if self.busy == Some(job) {
+            self.busy = self.queued.take();
+        } else if self.queued == Some(job) {
+            self.queued = None;
+        }
+    }
 }
 
 /// A region of a field to be rendered.
@@ -153,6 +176,11 @@ pub(super) struct FieldWork {
     pub(super) frame: Frame,
     pub(super) shadow: Option<ShadowLayout>,
     pub(super) parts: Vec<ShadowPart>,
+    /// What its shadow maps are built from, when a light casts shadows (a whole frame's
+    /// slave builds them, or reuses those of its previous frame).
+    pub(super) shadow_inputs: Option<ShadowInputs>,
+    /// Its `shadow_calculation` stage was recorded (at its first dispatch).
+    pub(super) shadow_told: bool,
 }
 
 /// The shadow maps the farm built, with what they were built from.

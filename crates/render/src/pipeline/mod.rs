@@ -329,6 +329,13 @@ impl Renderer {
         })
     }
 
+    /// Forget every shadow map kept or installed: the next frame builds its own (a farm's
+    /// slave before a whole frame, which may have been lit with only some tiles of an
+    /// installed map before).
+    pub fn clear_shadow_maps(&mut self) {
+        self.shadows.maps.clear();
+    }
+
     /// Use `maps` (light index, map: assembled by a farm's master) for frames of
     /// `scene` and of later scenes with the same shadow inputs, instead of building them.
     pub fn install_shadow_maps(&mut self, scene: &Scene, maps: &[(usize, Arc<ShadowMap>)]) {
