@@ -82,6 +82,9 @@ impl Fields for Local<'_> {
     }
 }
 
+/// A frame's field cameras for a scene, as a batch hands them over.
+type FieldViews<'a> = Box<dyn Fn(&Scene) -> Result<Vec<View>, String> + 'a>;
+
 /// How a run treats its input and output.
 #[derive(Default)]
 pub(crate) struct RunMode {
@@ -306,7 +309,7 @@ pub(crate) fn run(args: &RenderArgs, fields: &mut dyn Fields, mode: RunMode) -> 
             .clone()
             .map(|j| plans[j].names(&jobs[j].name))
             .collect();
-        let views: Vec<Box<dyn Fn(&Scene) -> Result<Vec<View>, String> + '_>> = batch
+        let views: Vec<FieldViews> = batch
             .clone()
             .map(|j| {
                 let plan = &plans[j];
