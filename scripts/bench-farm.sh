@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # The farm's figures on this machine (docs/farm.md): load balance with one slave
-# throttled to half speed, parallel efficiency for 1 and 2 slaves, and data shipping for
-# 4 slaves (one frame of the front view, a 36-frame orbit with a roomy and a tight
+# throttled to half speed (frames cut into regions: --split regions), parallel
+# efficiency for 1 and 2 slaves (whole frames, the default for an animation), and data
+# shipping for 4 slaves (regions) (one frame of the front view, a 36-frame orbit with a roomy and a tight
 # memory budget). Real processes on loopback through `brewster cluster`.
 #
 #   scripts/bench-farm.sh            # prints markdown tables
@@ -21,7 +22,7 @@ timed() { # run a command, print its wall seconds
 
 echo "## Load balance: two slaves, one throttled to half speed"
 echo
-$B cluster --slaves 2 --slave-threads 1 --slowdown 1,2 scenes/orbit.rhai --frames 0..11 \
+$B cluster --slaves 2 --slave-threads 1 --slowdown 1,2 --split regions scenes/orbit.rhai --frames 0..11 \
   "${SIZE[@]}" --out-dir "$T/lb" --stats-json "$T/lb.json" >/dev/null 2>&1
 python3 - "$T/lb.json" <<'PY'
 import json, sys
@@ -63,8 +64,8 @@ echo "## Data shipping, 4 slaves (phantom: 96 × 118 × 124 float voxels = 5.6 M
 echo
 $B cluster --slaves 4 --slave-threads 1 scenes/side.rhai "${SIZE[@]}" --out-dir "$T/side" --stats-json "$T/side.json" >/dev/null 2>&1
 $B cluster --slaves 4 --slave-threads 1 scenes/orbit.rhai --frames 0 "${SIZE[@]}" --out-dir "$T/o1" --stats-json "$T/o1.json" >/dev/null 2>&1
-$B cluster --slaves 4 --slave-threads 1 scenes/orbit.rhai "${SIZE[@]}" --out-dir "$T/o36" --stats-json "$T/o36.json" >/dev/null 2>&1
-$B cluster --slaves 4 --slave-threads 1 --slave-memory-mb 2 scenes/orbit.rhai "${SIZE[@]}" --out-dir "$T/o36t" --stats-json "$T/o36t.json" >/dev/null 2>&1
+$B cluster --slaves 4 --slave-threads 1 --split regions scenes/orbit.rhai "${SIZE[@]}" --out-dir "$T/o36" --stats-json "$T/o36.json" >/dev/null 2>&1
+$B cluster --slaves 4 --slave-threads 1 --slave-memory-mb 2 --split regions scenes/orbit.rhai "${SIZE[@]}" --out-dir "$T/o36t" --stats-json "$T/o36t.json" >/dev/null 2>&1
 python3 - "$T" <<'PY'
 import json, sys, os
 T = sys.argv[1]
@@ -86,7 +87,7 @@ PY
 echo
 echo "## Distributed Shadow_Calculation (the orbit's shadow-casting light, 36 frames, 4 slaves)"
 echo
-$B cluster --slaves 4 --slave-threads 1 scenes/orbit.rhai "${SIZE[@]}" \
+$B cluster --slaves 4 --slave-threads 1 --split regions scenes/orbit.rhai "${SIZE[@]}" \
   --out-dir "$T/sh" --stats-json "$T/sh.json" >/dev/null 2>&1
 $B render scenes/orbit.rhai "${SIZE[@]}" --out-dir "$T/shref" >/dev/null 2>&1
 for f in "$T"/shref/*.png; do cmp -s "$f" "$T/sh/$(basename "$f")" || { echo "farm image differs: $f"; exit 1; }; done

@@ -52,6 +52,29 @@ pub(crate) struct FarmArgs {
     /// Seconds to wait for a slave when none is connected.
     #[arg(long, default_value_t = 600.0)]
     pub slave_wait: f64,
+    /// How frames are shared: `auto` (whole frames, consecutive ones per slave, where an
+    /// animation has at least a frame per slave and the data fits each slave's memory;
+    /// else each frame cut into regions), `regions` or `frames`.
+    #[arg(long, value_enum, default_value_t = SplitFlag::Auto)]
+    pub split: SplitFlag,
+}
+
+/// `--split`: [`brewster_farm::Split`] on the command line.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub(crate) enum SplitFlag {
+    Auto,
+    Regions,
+    Frames,
+}
+
+impl From<SplitFlag> for brewster_farm::Split {
+    fn from(s: SplitFlag) -> Self {
+        match s {
+            SplitFlag::Auto => brewster_farm::Split::Auto,
+            SplitFlag::Regions => brewster_farm::Split::Regions,
+            SplitFlag::Frames => brewster_farm::Split::Frames,
+        }
+    }
 }
 
 /// `brewster slave`.
@@ -154,6 +177,7 @@ fn master_config(listen: SocketAddr, farm: &FarmArgs, render: &RenderArgs) -> Re
             block_slices: render.block_slices,
             no_bsp: render.no_bsp,
         },
+        split: farm.split.into(),
     })
 }
 

@@ -18,7 +18,9 @@ mod registry;
 mod shipped;
 pub mod slave;
 
-pub use master::{Deliver, FarmReport, FrameItem, Master, MasterConfig, SlaveReport, ViewsFn};
+pub use master::{
+    Deliver, FarmReport, FrameItem, Master, MasterConfig, SlaveReport, Split, ViewsFn,
+};
 pub use slave::{run_slave, SlaveConfig};
 
 /// Why the farm cannot render.

@@ -59,17 +59,21 @@ impl Master {
         Ok(())
     }
     /// How many of `items`, from the first, to render as whole frames: the run whose
-    /// voxels fit every slave's memory, if it holds at least a frame per slave; else 0.
+    /// voxels fit every slave's memory, if it holds at least a frame per slave (or
+    /// `--split frames` says so); none with `--split regions`.
     fn whole_frame_group(&self, items: &[FrameItem<'_>]) -> usize {
         let slaves = self.slaves.len();
         if slaves == 0 {
+            return 0;
+        }
+        if self.cfg.split == Split::Regions {
             return 0;
         }
         let n = items
             .iter()
             .take_while(|it| self.fits_every_slave(it.scene))
             .count();
-        if n >= slaves {
+        if n >= slaves || self.cfg.split == Split::Frames {
             n
         } else {
             0

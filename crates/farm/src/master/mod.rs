@@ -18,6 +18,7 @@ mod shadow;
 mod state;
 
 pub use frames::{Deliver, FrameItem, ViewsFn};
+
 use net::*;
 pub use reports::{FarmReport, FieldReport, ShadowReport, SlaveReport};
 use state::*;
@@ -62,6 +63,20 @@ pub struct MasterConfig {
     pub slave_wait: Duration,
     /// Blocking options every slave renders with.
     pub options: JobOptions,
+    /// How frames are shared among the slaves.
+    pub split: Split,
+}
+
+/// How the master shares an animation's frames among its slaves.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum Split {
+    /// Whole frames where a batch has a frame per slave and the data fits, else regions.
+    #[default]
+    Auto,
+    /// Every frame cut into regions, one per slave.
+    Regions,
+    /// Whole frames wherever the data fits (a lone frame goes to one slave).
+    Frames,
 }
 
 impl Default for MasterConfig {
@@ -75,6 +90,7 @@ impl Default for MasterConfig {
             heartbeat_timeout: Duration::from_secs(10),
             slave_wait: Duration::from_secs(600),
             options: JobOptions::default(),
+            split: Split::Auto,
         }
     }
 }
