@@ -479,16 +479,19 @@ impl Master {
                 None => live_regions(&ids, &partition(&map, &speeds, cut_axis(scene, &fw.view))),
             };
             let rs: Vec<Region> = live.iter().map(|x| x.1).collect();
-            let needs = region_needs(scene, &fw.view, &rs, &self.cfg.options.into())?;
             let whole = sp.whole.is_some();
-            for ((slave, region), mut needs) in live.iter().zip(needs) {
-                if whole {
-                    // In core, the slave reads every slice of the volume, and its shadow
-                    // maps may see every object.
-                    let nz = scene.volume.as_ref().map_or(0, |v| v.source.info().dims[2]);
-                    needs.slices = (0..nz).collect();
-                    needs.objects = (0..scene.objects.len()).collect();
-                }
+            let needs = if whole {
+                // In core, the slave reads every slice of the volume, and its shadow maps
+                // may see every object: no footprints to work out.
+                let nz = scene.volume.as_ref().map_or(0, |v| v.source.info().dims[2]);
+                vec![RegionNeeds {
+                    slices: (0..nz).collect(),
+                    objects: (0..scene.objects.len()).collect(),
+                }]
+            } else {
+                region_needs(scene, &fw.view, &rs, &self.cfg.options.into())?
+            };
+            for ((slave, region), needs) in live.iter().zip(needs) {
                 let sp = speeds[ids.iter().position(|i| i == slave).unwrap_or(0)];
                 let tiles = match (&self.shadow, calibration) {
                     (Some(st), false) => st
