@@ -108,6 +108,16 @@ impl Session {
         }
     }
 
+    /// An error of this scene without a place in a script.
+    fn here(&self, message: String) -> ScriptError {
+        ScriptError {
+            file: self.name.clone(),
+            line: 0,
+            col: 0,
+            message,
+        }
+    }
+
     fn error(&self, e: &EvalAltResult, located: bool) -> ScriptError {
         let pos = e.position();
         ScriptError {
@@ -133,12 +143,7 @@ impl Session {
                 .chars()
                 .all(|c| c.is_ascii_alphanumeric() || c == '_');
         if !ident {
-            return Err(ScriptError {
-                file: self.name.clone(),
-                line: 0,
-                col: 0,
-                message: format!("'{function}' is not a function name"),
-            });
+            return Err(self.here(format!("'{function}' is not a function name")));
         }
         let mut scope = rhai::Scope::new();
         let mut names = Vec::with_capacity(args.len());
@@ -169,27 +174,13 @@ impl Session {
         options: Vec<(String, Value)>,
         name: &str,
     ) -> Result<Value, ScriptError> {
-        let fail_here = |message: String| ScriptError {
-            file: self.name.clone(),
-            line: 0,
-            col: 0,
-            message,
-        };
-        let map = match Value::Map(options).dynamic().try_cast::<Map>() {
-            Some(m) => m,
-            None => return Err(fail_here("volume: options must be a map".into())),
-        };
+        let map = Value::Map(options)
+            .dynamic()
+            .try_cast::<Map>()
+            .ok_or_else(|| self.here("volume: options must be a map".into()))?;
         let opts = (|| -> Result<LoadOptions, Fail> {
             let mut o = Opts::new(map, "volume");
-            let index_frame = match o.string("frame")?.as_deref() {
-                None | Some("world") => false,
-                Some("index") => true,
-                Some(f) => {
-                    return Err(fail(format!(
-                        "volume frame '{f}': use \"world\" (where its geometry puts it, the default) or \"index\""
-                    )))
-                }
-            };
+            let index_frame = volumes::index_frame(&mut o, "volume")?;
             let spacing = o.vec("spacing")?;
             let origin = o.vec("origin")?;
             o.finish()?;
@@ -205,12 +196,12 @@ impl Session {
                 },
             })
         })()
-        .map_err(|e| fail_here(describe(&e)))?;
+        .map_err(|e| self.here(describe(&e)))?;
         let source: Arc<dyn SliceSource> = if load::place(grid.info(), &opts) == grid.info() {
             grid
         } else {
             let moved = load::place_grid(Arc::unwrap_or_clone(grid), &opts, Path::new(name))
-                .map_err(|e| fail_here(e.to_string()))?;
+                .map_err(|e| self.here(e.to_string()))?;
             Arc::new(moved)
         };
         let mut st = self.state.borrow_mut();
@@ -230,22 +221,16 @@ impl Session {
         options: Vec<(String, Value)>,
         name: &str,
     ) -> Result<Value, ScriptError> {
-        let here = |message: String| ScriptError {
-            file: self.name.clone(),
-            line: 0,
-            col: 0,
-            message,
-        };
         let map = Value::Map(options)
             .dynamic()
             .try_cast::<Map>()
-            .ok_or_else(|| here("mesh: options must be a map".into()))?;
+            .ok_or_else(|| self.here("mesh: options must be a map".into()))?;
         geometry::place_mesh(&self.state, "mesh", map, material, name, |_| {
             brewster_geometry::Mesh::new(positions, triangles, None, None)
                 .map_err(|e| fail(format!("{name}: {e}")))
         })
         .map(Value::Object)
-        .map_err(|e| here(describe(&e)))
+        .map_err(|e| self.here(describe(&e)))
     }
 
     /// The frames `render(name)` emitted since the last call, in order.
@@ -255,11 +240,9 @@ impl Session {
 
     /// The scene as a frame would see it now (lights defaulted, objects resolved).
     pub fn snapshot(&self) -> Result<Scene, ScriptError> {
-        self.state.borrow().snapshot().map_err(|e| ScriptError {
-            file: self.name.clone(),
-            line: 0,
-            col: 0,
-            message: describe(&e),
-        })
+        self.state
+            .borrow()
+            .snapshot()
+            .map_err(|e| self.here(describe(&e)))
     }
 }

@@ -56,15 +56,7 @@ pub(super) fn register_volumes(e: &mut Engine, st: &Shared) {
     let s = st.clone();
     let load_fn = move |path: &str, o: Map| -> Result<Vol, Fail> {
         let mut o = Opts::new(o, "load_volume");
-        let index_frame = match o.string("frame")?.as_deref() {
-            None | Some("world") => false,
-            Some("index") => true,
-            Some(f) => {
-                return Err(fail(format!(
-                    "load_volume frame '{f}': use \"world\" (the header's placement, the default) or \"index\""
-                )))
-            }
-        };
+        let index_frame = index_frame(&mut o, "load_volume")?;
         let spacing = o.vec("spacing")?;
         let origin = o.vec("origin")?;
         let slice_spacing = o.num("slice_spacing")?;
@@ -154,6 +146,18 @@ pub(super) fn register_volumes(e: &mut Engine, st: &Shared) {
     let l2 = load_fn.clone();
     e.register_fn("load_volume", move |path: &str| l2(path, Map::new()));
     e.register_fn("load_volume", load_fn);
+}
+
+/// The option `frame` of a volume: `"world"` (where its header or geometry puts it, the
+/// default: false) or `"index"` (true).
+pub(super) fn index_frame(o: &mut Opts, what: &str) -> Result<bool, Fail> {
+    match o.string("frame")?.as_deref() {
+        None | Some("world") => Ok(false),
+        Some("index") => Ok(true),
+        Some(f) => Err(fail(format!(
+            "{what} frame '{f}': use \"world\" (the header's placement, the default) or \"index\""
+        ))),
+    }
 }
 
 /// Registers the classification functions `transfer`, `preset` and `classify` on `e`.
