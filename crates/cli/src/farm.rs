@@ -254,9 +254,15 @@ pub(crate) fn master(args: MasterArgs) -> Result<()> {
     let master = Master::start(cfg)?;
     // The bound address on stderr, for scripts that listen on port 0.
     eprintln!("brewster: master listening on {}", master.local_addr());
+    run_farm(&args.render, master)
+}
+
+/// Render through the farm with the run loop of `brewster render` (a restart skips the
+/// frames already finished), then stop the slaves.
+fn run_farm(render: &RenderArgs, master: Master) -> Result<()> {
     let mut farm = Farm(master);
     let result = run(
-        &args.render,
+        render,
         &mut farm,
         RunMode {
             resume: true,
@@ -353,16 +359,7 @@ pub(crate) fn cluster(args: ClusterArgs) -> Result<()> {
         children.0.push(child);
     }
     tracing::info!(slaves = args.slaves, %addr, "cluster started");
-    let mut farm = Farm(master);
-    let result = run(
-        &args.render,
-        &mut farm,
-        RunMode {
-            resume: true,
-            ..RunMode::default()
-        },
-    );
-    farm.0.shutdown();
+    let result = run_farm(&args.render, master);
     drop(children);
     result
 }

@@ -40,14 +40,18 @@ impl Value {
             Value::Str(s) => Dynamic::from(s),
             Value::Vec3(v) => Dynamic::from(Vec3::from(v)),
             Value::List(l) => Dynamic::from_array(l.into_iter().map(Value::dynamic).collect()),
-            Value::Map(m) => Dynamic::from_map(
-                m.into_iter()
-                    .map(|(k, v)| (k.into(), v.dynamic()))
-                    .collect::<Map>(),
-            ),
+            Value::Map(m) => Dynamic::from_map(Value::map(m)),
             Value::Object(o) => Dynamic::from(o),
             Value::Volume(v) => Dynamic::from(v),
         }
+    }
+
+    /// An option map of `(key, value)` pairs.
+    fn map(options: Vec<(String, Value)>) -> Map {
+        options
+            .into_iter()
+            .map(|(k, v)| (k.into(), v.dynamic()))
+            .collect()
     }
 
     fn of(d: Dynamic) -> Value {
@@ -174,10 +178,7 @@ impl Session {
         options: Vec<(String, Value)>,
         name: &str,
     ) -> Result<Value, ScriptError> {
-        let map = Value::Map(options)
-            .dynamic()
-            .try_cast::<Map>()
-            .ok_or_else(|| self.here("volume: options must be a map".into()))?;
+        let map = Value::map(options);
         let opts = (|| -> Result<LoadOptions, Fail> {
             let mut o = Opts::new(map, "volume");
             let index_frame = volumes::index_frame(&mut o, "volume")?;
@@ -221,10 +222,7 @@ impl Session {
         options: Vec<(String, Value)>,
         name: &str,
     ) -> Result<Value, ScriptError> {
-        let map = Value::Map(options)
-            .dynamic()
-            .try_cast::<Map>()
-            .ok_or_else(|| self.here("mesh: options must be a map".into()))?;
+        let map = Value::map(options);
         geometry::place_mesh(&self.state, "mesh", map, material, name, |_| {
             brewster_geometry::Mesh::new(positions, triangles, None, None)
                 .map_err(|e| fail(format!("{name}: {e}")))
