@@ -86,6 +86,9 @@ pub enum RenderError {
         "exact shadow rays need the whole volume resident: raise --memory-mb, or use shadow maps"
     )]
     ShadowRays,
+    /// The frame was abandoned: its cancellation flag was set (`Renderer::set_cancel`).
+    #[error("the frame was cancelled")]
+    Cancelled,
     /// The worker pool could not start.
     #[error("cannot start render threads: {0}")]
     Threads(String),

@@ -13,11 +13,13 @@
 mod api;
 mod opts;
 mod quality;
+mod view;
 
 pub use api::session::{Session, Value};
 pub use api::{Obj, Vol};
 use brewster_scene::{Scene, StereoDesc};
 use std::path::{Path, PathBuf};
+pub use view::{MaterialEdit, SavedView, ViewCamera, ViewClip, ViewInput, TRANSFER_MATERIAL};
 
 /// One frame a script emitted.
 #[derive(Clone, Debug)]

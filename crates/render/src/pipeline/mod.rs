@@ -96,6 +96,9 @@ pub struct Renderer {
     shadows: ShadowCache,
     /// The scene's objects moved into an oblique volume's grid frame, kept across frames.
     moved: Moved,
+    /// Set by another thread to abandon the frame in flight (an interactive viewer's
+    /// newer camera): `RenderError::Cancelled` within a row's work.
+    cancel: Option<Arc<std::sync::atomic::AtomicBool>>,
 }
 
 /// BSP trees per block, valid for one prepared volume and one block plan.
@@ -142,7 +145,15 @@ impl Renderer {
             blocks: BlockCache::default(),
             shadows: ShadowCache::default(),
             moved: Moved::default(),
+            cancel: None,
         })
+    }
+
+    /// Check `flag` while scanning: once it is set the frame in flight (and any later
+    /// one, until it is cleared) stops within a row's work with
+    /// [`RenderError::Cancelled`]. What earlier frames prepared stays valid.
+    pub fn set_cancel(&mut self, flag: Option<Arc<std::sync::atomic::AtomicBool>>) {
+        self.cancel = flag;
     }
 
     /// Set the memory and blocking options for later frames.
@@ -252,6 +263,7 @@ impl Renderer {
                 sp: &sp,
                 full: full.as_deref(),
                 blocks: &mut blocks,
+                cancel: self.cancel.as_deref(),
             };
             shadow_calculation(shadows, &mut ctx, &mut ps, &mut stats)?;
             let ps = &ps;
@@ -324,6 +336,7 @@ impl Renderer {
                 sp: &sp,
                 full: None,
                 blocks: &mut blocks,
+                cancel: self.cancel.as_deref(),
             };
             shadow_probe(&mut ctx, &ps, layout, region, &mut stats)
         })

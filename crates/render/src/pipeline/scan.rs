@@ -3,6 +3,7 @@
 //! cursor resumed where the last block left it.
 
 use super::*;
+use std::sync::atomic::{AtomicBool, Ordering};
 
 /// What a scan of the current frame reads: the scene, its prepared volume, the memory
 /// plan, the resident volume and the BSP trees.
@@ -14,6 +15,8 @@ pub(crate) struct ScanCtx<'a> {
     pub sp: &'a ScanPlan,
     pub full: Option<&'a Window>,
     pub blocks: &'a mut BlockCache,
+    /// Set by another thread to abandon the frame (`Renderer::set_cancel`).
+    pub cancel: Option<&'a AtomicBool>,
 }
 
 impl ScanCtx<'_> {
@@ -34,6 +37,7 @@ impl ScanCtx<'_> {
             Cached {
                 full: self.full,
                 blocks: self.blocks,
+                cancel: self.cancel,
             },
             scan,
             stats,
@@ -51,6 +55,13 @@ pub(crate) struct Target<'a> {
 pub(crate) struct Cached<'a> {
     pub full: Option<&'a Window>,
     pub blocks: &'a mut BlockCache,
+    /// The frame's cancellation flag, checked per row (in core) or per block (streamed).
+    pub cancel: Option<&'a AtomicBool>,
+}
+
+/// True once `cancel` is set: the scan stops taking rows and blocks.
+fn cancelled(cancel: Option<&AtomicBool>) -> bool {
+    cancel.is_some_and(|c| c.load(Ordering::Relaxed))
 }
 
 /// One image row of a pass's z-buffer: the traced pixels' columns and their rays'
@@ -80,7 +91,11 @@ pub(crate) fn scan_data(
     let _s = info_span!("scan_data").entered();
     let view = target.view;
     let region = scan.region;
-    let Cached { full, blocks } = cache;
+    let Cached {
+        full,
+        blocks,
+        cancel,
+    } = cache;
     stats.stage("scan_data", StageState::Ran);
     let hybrid = hybrid_box(ps, vol, stats);
     let plan = &sp.plan;
@@ -174,7 +189,11 @@ pub(crate) fn scan_data(
                 .iter()
                 .map(|(j, p)| (block_ctx(*j, p, ps, vol, sp, &buckets), &footprints[*j]))
                 .collect();
-            let (per_row, c) = scan_pixels(&blks, view, &scan.pattern, hybrid, &rows, ps, per);
+            let (per_row, c) =
+                scan_pixels(&blks, view, &scan.pattern, hybrid, &rows, ps, per, cancel);
+            if cancelled(cancel) {
+                return Err(RenderError::Cancelled);
+            }
             counters = counters + c;
             for (row, r) in rows.iter().zip(per_row) {
                 out.take_row(row, r);
@@ -206,6 +225,10 @@ pub(crate) fn scan_data(
         for &j in &order {
             if left == 0 {
                 break;
+            }
+            if cancelled(cancel) {
+                blocks.cursors.extend(rows.into_iter().map(|r| r.cur));
+                return Err(RenderError::Cancelled);
             }
             // A block whose footprint misses this pass's pixels changes none of them: it
             // is not even read (a slave's region needs only the blocks it sees).
@@ -386,6 +409,8 @@ fn start_ray(c: &mut Cursor, (ray, t_min): (brewster_math::Ray, f32), hybrid: Aa
 /// start, go through `blks` in loading order wherever the pixel lies in the block's
 /// footprint, and are resolved, in parallel over rows. Every ray takes exactly the
 /// blocks, in the order and with the state, that block-by-block scanning gives it.
+/// Once `cancel` is set the remaining rows are left untraced (the caller drops them).
+#[allow(clippy::too_many_arguments)]
 fn scan_pixels(
     blks: &[(BlockCtx, &Regions)],
     view: &View,
@@ -394,6 +419,7 @@ fn scan_pixels(
     rows: &[ZRow],
     ps: &PreparedScene,
     per: usize,
+    cancel: Option<&AtomicBool>,
 ) -> (Vec<RowResults>, Counters) {
     let _s = info_span!("hybrid_scanning", blocks = blks.len()).entered();
     let buckets: Vec<_> = blks.iter().map(|(b, _)| bucket_of(b)).collect();
@@ -408,6 +434,9 @@ fn scan_pixels(
             |(scratch, cur), row| {
                 let mut c = Counters::default();
                 let mut r = RowResults::with_capacity(row.xs.len(), per);
+                if cancelled(cancel) {
+                    return (r, c);
+                }
                 let y = row.y;
                 // The columns some block's footprint covers: elsewhere no block scans the
                 // pixel, which keeps the background without its rays even being made.

@@ -227,6 +227,7 @@ pub(super) fn shadow_probe(
         Cached {
             full: ctx.full,
             blocks: ctx.blocks,
+            cancel: ctx.cancel,
         },
         &Scan {
             region,

@@ -109,38 +109,90 @@ pub(super) fn register_frames(e: &mut Engine, st: &Shared) {
     let s = st.clone();
     e.register_fn("render", move |name: &str| -> Result<(), Fail> {
         let mut st = s.borrow_mut();
-        let ok = !name.is_empty()
-            && name.len() <= 200
-            && name != "."
-            && name != ".."
-            && name
-                .chars()
-                .all(|c| c.is_alphanumeric() || "-_.".contains(c));
-        if !ok {
-            return Err(fail(format!(
-                "render('{name}'): a frame name is a file name: letters, digits, '-', '_', '.'"
-            )));
-        }
-        if st.frames.iter().any(|f| f.name == name) {
-            return Err(fail(format!(
-                "render('{name}'): a frame of that name was already rendered"
-            )));
-        }
-        if st.frames.len() >= st.max_frames {
-            return Err(fail(format!("render: more than {} frames", st.max_frames)));
-        }
         let scene = st.snapshot()?;
-        scene
-            .validate()
-            .map_err(|e| fail(format!("render('{name}'): {e}")))?;
-        let index = st.frames.len();
         let stereo = st.stereo.clone();
-        st.frames.push(FrameDesc {
-            name: name.to_owned(),
-            index,
-            scene,
-            stereo,
-        });
-        Ok(())
+        emit(&mut st, name, scene, stereo, "render")
     });
+
+    // render_view(#{ input, camera, … }): a view saved by `brewster view`, rendered as
+    // the viewer showed it.
+    let s = st.clone();
+    e.register_fn("render_view", move |o: Map| -> Result<(), Fail> {
+        // Through JSON, whose numbers become the `f32`s and integers the view holds
+        // (Rhai's own deserialiser gives only `f64` and `i64`).
+        let view: crate::SavedView = serde_json::to_value(Dynamic::from_map(o))
+            .and_then(serde_json::from_value)
+            .map_err(|e| fail(format!("render_view: {e}")))?;
+        let mut input = view.input.clone();
+        let limits = {
+            let st = s.borrow();
+            input.path = input.path.map(|p| st.path(&p.to_string_lossy()));
+            st.limits
+        };
+        if VIEW_DEPTH.with(|d| d.get()) >= 8 {
+            return Err(fail("render_view: views nested more than 8 deep"));
+        }
+        VIEW_DEPTH.with(|d| d.set(d.get() + 1));
+        let base = crate::SavedView::base(&input, &limits);
+        VIEW_DEPTH.with(|d| d.set(d.get() - 1));
+        let base = base.map_err(|e| fail(format!("render_view: {e}")))?;
+        let frame = view
+            .apply(&base)
+            .map_err(|e| fail(format!("render_view: {e}")))?;
+        let mut st = s.borrow_mut();
+        emit(
+            &mut st,
+            &view.name,
+            frame.scene,
+            frame.stereo,
+            "render_view",
+        )
+    });
+}
+
+thread_local! {
+    /// How many `render_view` bases are being loaded on this thread (a view of a script
+    /// that renders a view of …), so a view of itself ends with an error.
+    static VIEW_DEPTH: std::cell::Cell<usize> = const { std::cell::Cell::new(0) };
+}
+
+/// Emit a frame named `name` (a file name, not used before) of `scene`.
+fn emit(
+    st: &mut State,
+    name: &str,
+    scene: Scene,
+    stereo: Option<StereoDesc>,
+    what: &str,
+) -> Result<(), Fail> {
+    let ok = !name.is_empty()
+        && name.len() <= 200
+        && name != "."
+        && name != ".."
+        && name
+            .chars()
+            .all(|c| c.is_alphanumeric() || "-_.".contains(c));
+    if !ok {
+        return Err(fail(format!(
+            "{what}('{name}'): a frame name is a file name: letters, digits, '-', '_', '.'"
+        )));
+    }
+    if st.frames.iter().any(|f| f.name == name) {
+        return Err(fail(format!(
+            "{what}('{name}'): a frame of that name was already rendered"
+        )));
+    }
+    if st.frames.len() >= st.max_frames {
+        return Err(fail(format!("{what}: more than {} frames", st.max_frames)));
+    }
+    scene
+        .validate()
+        .map_err(|e| fail(format!("{what}('{name}'): {e}")))?;
+    let index = st.frames.len();
+    st.frames.push(FrameDesc {
+        name: name.to_owned(),
+        index,
+        scene,
+        stereo,
+    });
+    Ok(())
 }

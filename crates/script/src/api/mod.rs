@@ -54,6 +54,8 @@ struct State {
     frames: Vec<FrameDesc>,
     base: PathBuf,
     max_frames: usize,
+    /// The sandbox's bounds (for the scripts `render_view` loads).
+    limits: Limits,
     /// Voxels the script may still make (phantoms), so a loop cannot exhaust memory.
     voxels_left: u64,
     /// The scene's patient frame (`set("world", …)`), into which files are placed.
@@ -192,6 +194,7 @@ fn new_state(base: &Path, limits: &Limits) -> Shared {
         frames: Vec::new(),
         base: base.to_owned(),
         max_frames: limits.max_frames,
+        limits: *limits,
         voxels_left: limits.max_voxels,
         world: WorldFrame::Lps,
         placed: false,
