@@ -36,6 +36,9 @@ pub(super) enum Command {
     /// Describe a volume file: dimensions, voxel type, value range, spacing, the
     /// voxel-to-world matrix and its orientation (as fslhd or nib-ls do).
     Info(info::InfoArgs),
+    /// Explore the demo, a volume file or a scene in the browser: orbit, zoom, edit the
+    /// transfer function, save the view as a scene, render an animation.
+    View(view::ViewArgs),
 }
 
 #[derive(Args, Clone, Debug)]

@@ -189,7 +189,7 @@ fn secs(s: f64, flag: &str) -> Result<Duration> {
 }
 
 /// The farm behind the run loop.
-struct Farm(Master);
+pub(crate) struct Farm(pub(crate) Master);
 
 impl Fields for Farm {
     fn render(
@@ -290,7 +290,7 @@ pub(crate) fn slave(args: SlaveArgs) -> Result<()> {
 }
 
 /// Child processes killed when dropped (a cluster never leaves slaves behind).
-struct Children(Vec<Child>);
+pub(crate) struct Children(Vec<Child>);
 
 impl Drop for Children {
     fn drop(&mut self) {
@@ -310,58 +310,79 @@ impl Drop for Children {
 }
 
 pub(crate) fn cluster(args: ClusterArgs) -> Result<()> {
-    let dir = tempfile::tempdir().context("cannot make a directory for the cluster's token")?;
-    let token_file = match &args.farm.token_file {
-        Some(t) => t.clone(),
-        None => {
-            let mut t = [0u8; 32];
-            getrandom::getrandom(&mut t).map_err(|e| anyhow::anyhow!("no random numbers: {e}"))?;
-            let hex: String = t.iter().map(|b| format!("{b:02x}")).collect();
-            let f = dir.path().join("token");
-            brewster_output::write_private(&f, hex.as_bytes())?;
-            f
-        }
-    };
-    let mut farm_args = args.farm.clone();
-    farm_args.token_file = Some(token_file.clone());
-    farm_args.min_slaves = farm_args.min_slaves.max(args.slaves as usize);
-    let listen = SocketAddr::from(([127, 0, 0, 1], 0));
-    let cfg = master_config(listen, &farm_args, &args.render)?;
-    let master = Master::start(cfg)?;
-    let addr = master.local_addr();
-    let exe = std::env::current_exe().context("cannot find the brewster executable")?;
-    let mut children = Children(Vec::new());
-    for i in 0..args.slaves as usize {
-        let mut cmd = Command::new(&exe);
-        cmd.arg("slave")
-            .arg("--connect")
-            .arg(addr.to_string())
-            .arg("--token-file")
-            .arg(&token_file)
-            .arg("--threads")
-            .arg(args.slave_threads.to_string())
-            .arg("--memory-mb")
-            .arg(args.slave_memory_mb.to_string())
-            .arg("--max-attempts")
-            .arg("5")
-            .arg("--heartbeat-timeout")
-            .arg(args.farm.heartbeat_timeout.to_string())
-            .stdin(Stdio::null());
-        if let Some(f) = args.slowdown.get(i) {
-            cmd.arg("--slowdown").arg(f.to_string());
-        }
-        if let Some(n) = args.slave_fail_after {
-            cmd.arg("--fail-after").arg(n.to_string());
-        }
-        let child = cmd
-            .spawn()
-            .with_context(|| format!("cannot start slave {i} ({})", exe.display()))?;
-        children.0.push(child);
-    }
-    tracing::info!(slaves = args.slaves, %addr, "cluster started");
-    let result = run_farm(&args.render, master);
-    drop(children);
+    let local = LocalFarm::start(&args, &args.render)?;
+    let result = run_farm(&args.render, local.master);
+    drop(local.children);
     result
+}
+
+/// A master on loopback with slave processes of this executable, as `cluster` starts
+/// them (and `view --slaves`): the children are killed when dropped, the token's
+/// directory removed.
+pub(crate) struct LocalFarm {
+    pub(crate) master: Master,
+    pub(crate) children: Children,
+    pub(crate) token_dir: tempfile::TempDir,
+}
+
+impl LocalFarm {
+    pub(crate) fn start(args: &ClusterArgs, render: &RenderArgs) -> Result<LocalFarm> {
+        let dir = tempfile::tempdir().context("cannot make a directory for the cluster's token")?;
+        let token_file = match &args.farm.token_file {
+            Some(t) => t.clone(),
+            None => {
+                let mut t = [0u8; 32];
+                getrandom::getrandom(&mut t)
+                    .map_err(|e| anyhow::anyhow!("no random numbers: {e}"))?;
+                let hex: String = t.iter().map(|b| format!("{b:02x}")).collect();
+                let f = dir.path().join("token");
+                brewster_output::write_private(&f, hex.as_bytes())?;
+                f
+            }
+        };
+        let mut farm_args = args.farm.clone();
+        farm_args.token_file = Some(token_file.clone());
+        farm_args.min_slaves = farm_args.min_slaves.max(args.slaves as usize);
+        let listen = SocketAddr::from(([127, 0, 0, 1], 0));
+        let cfg = master_config(listen, &farm_args, render)?;
+        let master = Master::start(cfg)?;
+        let addr = master.local_addr();
+        let exe = std::env::current_exe().context("cannot find the brewster executable")?;
+        let mut children = Children(Vec::new());
+        for i in 0..args.slaves as usize {
+            let mut cmd = Command::new(&exe);
+            cmd.arg("slave")
+                .arg("--connect")
+                .arg(addr.to_string())
+                .arg("--token-file")
+                .arg(&token_file)
+                .arg("--threads")
+                .arg(args.slave_threads.to_string())
+                .arg("--memory-mb")
+                .arg(args.slave_memory_mb.to_string())
+                .arg("--max-attempts")
+                .arg("5")
+                .arg("--heartbeat-timeout")
+                .arg(args.farm.heartbeat_timeout.to_string())
+                .stdin(Stdio::null());
+            if let Some(f) = args.slowdown.get(i) {
+                cmd.arg("--slowdown").arg(f.to_string());
+            }
+            if let Some(n) = args.slave_fail_after {
+                cmd.arg("--fail-after").arg(n.to_string());
+            }
+            let child = cmd
+                .spawn()
+                .with_context(|| format!("cannot start slave {i} ({})", exe.display()))?;
+            children.0.push(child);
+        }
+        tracing::info!(slaves = args.slaves, %addr, "cluster started");
+        Ok(LocalFarm {
+            master,
+            children,
+            token_dir: dir,
+        })
+    }
 }
 
 pub(crate) fn tls_cert(args: TlsCertArgs) -> Result<()> {

@@ -18,6 +18,7 @@ mod info;
 mod jobs;
 mod progress;
 mod run;
+mod view;
 mod write;
 
 use args::*;
@@ -86,6 +87,7 @@ pub fn main() -> ExitCode {
         Command::Cluster(args) => farm::cluster(args),
         Command::TlsCert(args) => farm::tls_cert(args),
         Command::Info(args) => info::info(args),
+        Command::View(args) => view::view(args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -290,6 +290,7 @@ impl Store {
             lights: w.lights.clone(),
             camera: w.camera,
             settings: w.settings.clone(),
+            world: brewster_scene::WorldFrame::default(),
         };
         Ok((scene, absent))
     }

@@ -126,10 +126,7 @@ pub fn write_png_rgb(
 ) -> Result<(), OutputError> {
     assert_eq!(color.len(), w as usize * h as usize, "picture size");
     let bytes = match depth {
-        Depth::Eight => {
-            let buf = image::RgbImage::from_raw(w, h, rgb8(color, enc)).expect("buffer size");
-            encode_png(path, image::DynamicImage::ImageRgb8(buf))?
-        }
+        Depth::Eight => png_rgb8(path, w, h, rgb8(color, enc))?,
         Depth::Sixteen => {
             let buf = image::ImageBuffer::<image::Rgb<u16>, _>::from_raw(w, h, rgb16(color, enc))
                 .expect("buffer size");
@@ -137,6 +134,17 @@ pub fn write_png_rgb(
         }
     };
     write_atomic(path, &bytes)
+}
+
+/// The bytes of the 8-bit RGB PNG [`write_png_rgb`] writes for these pixels (`path`
+/// names the picture in errors): what a server sends instead of a file.
+pub fn png_rgb8(path: &Path, w: u32, h: u32, rgb: Vec<u8>) -> Result<Vec<u8>, OutputError> {
+    let n = rgb.len();
+    let buf = image::RgbImage::from_raw(w, h, rgb).ok_or_else(|| OutputError::Encode {
+        path: path.to_owned(),
+        message: format!("{n} bytes are not a {w}×{h} RGB picture"),
+    })?;
+    encode_png(path, image::DynamicImage::ImageRgb8(buf))
 }
 
 fn encode_png(path: &Path, img: image::DynamicImage) -> Result<Vec<u8>, OutputError> {

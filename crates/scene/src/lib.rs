@@ -22,6 +22,7 @@ pub use quality::{
 };
 
 pub use brewster_math::CameraDesc;
+pub use brewster_volume::WorldFrame;
 pub use brewster_volume::{
     Classification, Grid, Interpolation, MaterialId, SliceSource, Transfer, VolumeInfo, EMPTY,
 };
@@ -336,6 +337,9 @@ pub struct Scene {
     pub camera: CameraDesc,
     /// Image and integration settings.
     pub settings: Settings,
+    /// The patient frame world coordinates are in (where anterior, left and superior
+    /// lie: what a viewer's anatomical views turn to). Rendering does not read it.
+    pub world: WorldFrame,
 }
 
 impl Scene {

@@ -95,7 +95,8 @@ pub struct MaterialEdit {
     pub name: String,
     /// Shown at all.
     pub visible: bool,
-    /// Its opacity (`material()`'s), replacing the scene's.
+    /// Its opacity (`material()`'s), replacing the scene's; for the material of a
+    /// transfer function, a factor on the function's opacities.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub opacity: Option<f32>,
 }
@@ -247,7 +248,6 @@ impl SavedView {
                 .id(m.name.as_str())
                 .filter(|&id| id != brewster_scene::EMPTY)
                 .ok_or_else(|| format!("materials: unknown material '{}'", m.name))?;
-            let mut mat = scene.materials.get(id).clone();
             if let Some(o) = m.opacity {
                 if !(0.0..=1.0).contains(&o) {
                     return Err(format!(
@@ -255,15 +255,35 @@ impl SavedView {
                         m.name
                     ));
                 }
-                mat.opacity = o;
+            }
+            let layer = scene.volume.as_mut();
+            match layer {
+                // A transfer function's own opacities carry its material's: the edit
+                // scales them.
+                Some(l)
+                    if l.classification.transfer_function().is_some()
+                        && l.classification.materials().any(|c| c == id) =>
+                {
+                    if let Some(o) = m.opacity {
+                        l.classification = l.classification.opacity_scaled(o);
+                    }
+                }
+                _ => {
+                    if let Some(o) = m.opacity {
+                        let mut mat = scene.materials.get(id).clone();
+                        mat.opacity = o;
+                        scene.materials.add(mat);
+                    }
+                }
             }
             if !m.visible {
-                mat.opacity = 0.0;
+                if let Some(l) = scene.volume.as_mut() {
+                    l.classification = l.classification.without(id);
+                }
                 scene
                     .objects
                     .retain(|o| !(o.material == id && o.role == Role::Visible));
             }
-            scene.materials.add(mat);
         }
         if let Some(c) = self.clip {
             let normal = c

@@ -251,6 +251,30 @@ impl Classification {
         self.transfer.as_ref()
     }
 
+    /// This classification with `material`'s values empty: a material hidden from view
+    /// (and skipped as empty space).
+    pub fn without(&self, material: MaterialId) -> Classification {
+        let mut c = self.clone();
+        for m in &mut c.cells {
+            if *m == material {
+                *m = EMPTY;
+            }
+        }
+        c
+    }
+
+    /// This classification with its transfer function's opacities scaled by `f`
+    /// (clamped to 1); unchanged without one.
+    pub fn opacity_scaled(&self, f: f32) -> Classification {
+        let mut c = self.clone();
+        if let Some(t) = &mut c.transfer {
+            for p in &mut t.opacity {
+                p.1 = (p.1 * f).clamp(0.0, 1.0);
+            }
+        }
+        c
+    }
+
     /// Classify a label volume: label value `l` is `table[l]`, other labels are empty.
     pub fn labels(table: Vec<MaterialId>) -> Classification {
         Classification {

@@ -124,18 +124,31 @@ pub(super) fn register_frames(e: &mut Engine, st: &Shared) {
             .and_then(serde_json::from_value)
             .map_err(|e| fail(format!("render_view: {e}")))?;
         let mut input = view.input.clone();
-        let limits = {
+        let (limits, known) = {
             let st = s.borrow();
             input.path = input.path.map(|p| st.path(&p.to_string_lossy()));
-            st.limits
+            let known = st
+                .view_bases
+                .iter()
+                .find(|(i, _)| *i == input)
+                .map(|(_, b)| b.clone());
+            (st.limits, known)
         };
-        if VIEW_DEPTH.with(|d| d.get()) >= 8 {
-            return Err(fail("render_view: views nested more than 8 deep"));
-        }
-        VIEW_DEPTH.with(|d| d.set(d.get() + 1));
-        let base = crate::SavedView::base(&input, &limits);
-        VIEW_DEPTH.with(|d| d.set(d.get() - 1));
-        let base = base.map_err(|e| fail(format!("render_view: {e}")))?;
+        // A script of many views (a turntable) loads their base once.
+        let base = match known {
+            Some(b) => b,
+            None => {
+                if VIEW_DEPTH.with(|d| d.get()) >= 8 {
+                    return Err(fail("render_view: views nested more than 8 deep"));
+                }
+                VIEW_DEPTH.with(|d| d.set(d.get() + 1));
+                let base = crate::SavedView::base(&input, &limits);
+                VIEW_DEPTH.with(|d| d.set(d.get() - 1));
+                let base = base.map_err(|e| fail(format!("render_view: {e}")))?;
+                s.borrow_mut().view_bases.push((input, base.clone()));
+                base
+            }
+        };
         let frame = view
             .apply(&base)
             .map_err(|e| fail(format!("render_view: {e}")))?;

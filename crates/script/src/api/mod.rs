@@ -56,6 +56,8 @@ struct State {
     max_frames: usize,
     /// The sandbox's bounds (for the scripts `render_view` loads).
     limits: Limits,
+    /// The frames `render_view` started from so far, by input.
+    view_bases: Vec<(crate::ViewInput, FrameDesc)>,
     /// Voxels the script may still make (phantoms), so a loop cannot exhaust memory.
     voxels_left: u64,
     /// The scene's patient frame (`set("world", …)`), into which files are placed.
@@ -145,6 +147,7 @@ impl State {
     /// The scene as a frame would see it.
     fn snapshot(&self) -> Result<Scene, Fail> {
         let mut s = self.scene.clone();
+        s.world = self.world;
         for e in self.objects.iter().flatten() {
             let id = |n: &str| {
                 s.materials
@@ -195,6 +198,7 @@ fn new_state(base: &Path, limits: &Limits) -> Shared {
         base: base.to_owned(),
         max_frames: limits.max_frames,
         limits: *limits,
+        view_bases: Vec::new(),
         voxels_left: limits.max_voxels,
         world: WorldFrame::Lps,
         placed: false,

@@ -1,0 +1,1 @@
+//! The page in headless Chromium (Debian's), driven over the DevTools protocol.
