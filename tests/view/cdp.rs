@@ -43,7 +43,7 @@ impl Browser {
                 &format!("--window-size={w},{h}"),
             ])
             .arg(format!("--user-data-dir={}", profile.display()))
-            .arg(url)
+            .arg("about:blank")
             .stdin(Stdio::null())
             .stdout(Stdio::null())
             .stderr(Stdio::piped())
@@ -82,7 +82,13 @@ impl Browser {
             .set_read_timeout(Some(Duration::from_secs(120)))
             .unwrap();
         let (ws, _) = tungstenite::client(page.as_str(), stream).expect("DevTools WebSocket");
-        Browser { child, ws, next: 1 }
+        let mut b = Browser { child, ws, next: 1 };
+        // Navigate, then wait for the page's load event (a promise in the new document).
+        b.call("Page.navigate", json!({"url": url}));
+        b.eval(
+            r#"new Promise(r => document.readyState === "complete" ? r(true) : addEventListener("load", () => r(true)))"#,
+        );
+        b
     }
 
     /// Call `method` and wait for its answer (events in between are skipped).

@@ -120,12 +120,41 @@ pub fn request(addr: &str, method: &str, path: &str, body: &[u8]) -> Reply {
     )
     .unwrap();
     s.write_all(body).unwrap();
+    // To the end of the head, then as much body as its length says (a server may keep
+    // the connection open), or to the end.
     let mut raw = Vec::new();
-    s.read_to_end(&mut raw).expect("an answer");
-    let split = raw
-        .windows(4)
-        .position(|w| w == b"\r\n\r\n")
-        .expect("an HTTP answer");
+    let mut buf = [0u8; 65536];
+    let split = loop {
+        if let Some(p) = raw.windows(4).position(|w| w == b"\r\n\r\n") {
+            break p;
+        }
+        let n = s.read(&mut buf).expect("an answer");
+        assert!(
+            n > 0,
+            "the connection closed before the answer's head ended"
+        );
+        raw.extend_from_slice(&buf[..n]);
+    };
+    let length = String::from_utf8_lossy(&raw[..split])
+        .lines()
+        .find_map(|l| {
+            let (k, v) = l.split_once(':')?;
+            k.trim()
+                .eq_ignore_ascii_case("content-length")
+                .then(|| v.trim().parse::<usize>().ok())?
+        });
+    match length {
+        Some(n) => {
+            while raw.len() < split + 4 + n {
+                let got = s.read(&mut buf).expect("the answer's body");
+                assert!(got > 0, "the connection closed inside the body");
+                raw.extend_from_slice(&buf[..got]);
+            }
+        }
+        None => {
+            s.read_to_end(&mut raw).expect("the answer's body");
+        }
+    }
     let head = String::from_utf8_lossy(&raw[..split]).into_owned();
     let mut lines = head.lines();
     let status: u16 = lines
