@@ -2,6 +2,7 @@
 //! camera changes renders one frame at a time and answers the newest, edits change the
 //! picture the expected way and survive saving; a headless Chromium drives the page.
 
+mod bench;
 mod browser;
 mod cdp;
 mod support;
@@ -148,8 +149,9 @@ fn burst(v: &Viewer, n: usize, camera: impl Fn(usize) -> Value) -> Vec<(usize, u
     let mut handles = Vec::new();
     for i in 0..n {
         let addr = v.addr.clone();
-        let body = json!({"camera": camera(i), "width": 200, "height": 160, "seq": 1_000_000 + i})
-            .to_string();
+        let body =
+            json!({"camera": camera(i), "width": 200, "height": 160, "seq": i, "client": "burst"})
+                .to_string();
         let tx = sent_tx.clone();
         handles.push(std::thread::spawn(move || {
             use std::io::{Read, Write};
@@ -422,4 +424,20 @@ fn render_animation_writes_a_turntable_whose_first_frame_is_the_view() {
     assert_eq!(std::fs::read(frames.join("turn_0000.png")).unwrap(), shown);
     let other = std::fs::read(frames.join("turn_0002.png")).unwrap();
     assert_ne!(other, shown);
+}
+
+#[test]
+fn frames_on_two_local_slaves_are_the_bytes_of_frames_rendered_alone() {
+    let dir = tempfile::tempdir().unwrap();
+    let alone = Viewer::start(&["--threads", "2"], dir.path());
+    let farm = Viewer::start(&["--slaves", "2", "--slave-threads", "1"], dir.path());
+    assert_eq!(farm.json("/api/status")["mode"], "farm (2 slaves)");
+    for i in [0usize, 7] {
+        let a = i as f32 * 0.1;
+        let cam = json!({"from": [-500.0 * a.sin(), -500.0 * a.cos(), 150.0], "at": [0.0, -10.0, 5.0], "up": [0.0, 0.0, 1.0], "fov": 34.0});
+        assert!(
+            farm.frame(&cam, 160, 128) == alone.frame(&cam, 160, 128),
+            "camera {i}: the farm's frame differs"
+        );
+    }
 }

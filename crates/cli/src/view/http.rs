@@ -26,9 +26,16 @@ struct RenderRequest {
     height: u32,
     #[serde(default)]
     quality: Option<Quality>,
-    /// The page's request counter: a request older than one already seen is refused.
+    /// A preview's size divisor (2 to 8).
+    #[serde(default)]
+    scale: Option<u32>,
+    /// The client's request counter: a request older than one the same client has
+    /// already sent is refused.
     #[serde(default)]
     seq: Option<u64>,
+    /// Who counts `seq` (the page: a random name per load).
+    #[serde(default)]
+    client: Option<String>,
 }
 
 /// A camera as `camera()` takes it.
@@ -154,7 +161,15 @@ async fn render(State(v): State<Arc<Viewer>>, body: Bytes) -> Response {
         Err(e) => return bad("render request", e),
     };
     let quality = req.quality.unwrap_or(Quality::Full);
-    match v.request(req.seq, frame, quality).await {
+    let scale = req.scale.unwrap_or(2);
+    if !(2..=8).contains(&scale) || (req.scale.is_some() && quality != Quality::Preview) {
+        return bad(
+            "render request",
+            format!("scale {scale}: a preview's, 2 to 8"),
+        );
+    }
+    let order = req.seq.map(|s| (req.client.unwrap_or_default(), s));
+    match v.request(order, frame, quality, scale).await {
         Ok(r) => (
             [
                 (header::CONTENT_TYPE, "image/png".to_owned()),
@@ -162,6 +177,10 @@ async fn render(State(v): State<Arc<Viewer>>, body: Bytes) -> Response {
                 (
                     header::HeaderName::from_static("x-frame-seconds"),
                     format!("{:.4}", r.seconds),
+                ),
+                (
+                    header::HeaderName::from_static("x-render-seconds"),
+                    format!("{:.4}", r.render_seconds),
                 ),
                 (
                     header::HeaderName::from_static("x-frame-size"),

@@ -60,23 +60,25 @@ pub(crate) enum Quality {
     Full,
     /// Full resolution without anti-aliasing (shown before an anti-aliased full frame).
     Fast,
-    /// Half resolution each way, twice the sample distance, no anti-aliasing: for a
-    /// pointer in motion.
+    /// A reduced resolution (`scale`: 2 to 8, default 2, the size divided by it each
+    /// way), no anti-aliasing: for a pointer in motion. (The sample distance stays: what
+    /// Global_Update and the shadow maps made for it is reused, and the full frame after
+    /// it needs them again.)
     Preview,
 }
 
 impl Quality {
-    /// The frame a request of this quality renders of `frame` (the view's).
-    fn frame(self, mut frame: FrameDesc) -> FrameDesc {
+    /// The frame a request of this quality renders of `frame` (the view's); `scale`
+    /// divides a preview's size.
+    fn frame(self, mut frame: FrameDesc, scale: u32) -> FrameDesc {
         let s = &mut frame.scene.settings;
         match self {
             Quality::Full => {}
             Quality::Fast => s.antialias = brewster_scene::Antialias::None,
             Quality::Preview => {
                 s.antialias = brewster_scene::Antialias::None;
-                s.width = s.width.div_ceil(2);
-                s.height = s.height.div_ceil(2);
-                s.step *= 2.0;
+                s.width = s.width.div_ceil(scale);
+                s.height = s.height.div_ceil(scale);
             }
         }
         frame
@@ -88,7 +90,10 @@ pub(crate) struct Rendered {
     pub(crate) png: Vec<u8>,
     pub(crate) width: u32,
     pub(crate) height: u32,
+    /// The whole job: rendering, the picture, its PNG.
     pub(crate) seconds: f64,
+    /// The renderer's part (the frames' stages).
+    pub(crate) render_seconds: f64,
 }
 
 /// Why a request got no picture.
@@ -104,6 +109,7 @@ struct Job {
     seq: u64,
     frame: FrameDesc,
     quality: Quality,
+    scale: u32,
     reply: tokio::sync::oneshot::Sender<Result<Rendered, Refused>>,
 }
 
@@ -111,8 +117,9 @@ struct Job {
 #[derive(Default)]
 struct Slot {
     pending: Option<Job>,
-    /// The newest sequence number seen: older requests are refused on arrival.
-    latest: u64,
+    /// Each client's newest sequence number: its older requests are refused on arrival
+    /// (a page counts its own; clients, and a reloaded page, do not share a count).
+    latest: std::collections::HashMap<String, u64>,
     /// Requests so far (the sequence of those that carry none).
     arrived: u64,
 }
@@ -311,7 +318,12 @@ impl Viewer {
             let now = c.rendering.fetch_add(1, Ordering::SeqCst) + 1;
             c.max_rendering.fetch_max(now, Ordering::SeqCst);
             let start = Instant::now();
-            let result = self.render(fields, &render_args, job.frame, job.quality);
+            let result = self.render(
+                fields,
+                &render_args,
+                job.quality.frame(job.frame, job.scale),
+                job.quality,
+            );
             c.rendering.fetch_sub(1, Ordering::SeqCst);
             let answer = match result {
                 Ok((rendered, shown)) => {
@@ -365,12 +377,13 @@ impl Viewer {
         frame: FrameDesc,
         quality: Quality,
     ) -> Result<(Rendered, Option<Shown>)> {
-        let frame = quality.frame(frame);
         let scene = &frame.scene;
         let plan = Plan::new(frame.stereo.as_ref())?;
         let names = plan.names(&frame.name);
         let views = plan.views(scene).map_err(anyhow::Error::msg)?;
+        let start = Instant::now();
         let frames = fields.render(scene, &|s| plan.views(s), &names)?;
+        let render_seconds = start.elapsed().as_secs_f64();
         let shown = (quality != Quality::Preview).then(|| Shown {
             view: views[0],
             depth: frames[0].depth.clone(),
@@ -399,6 +412,7 @@ impl Viewer {
                 width: image.width,
                 height: image.height,
                 seconds: 0.0,
+                render_seconds,
             },
             shown,
         ))
@@ -408,25 +422,37 @@ impl Viewer {
     /// replacing any waiting one) and wait for its picture.
     pub(crate) async fn request(
         &self,
-        seq: Option<u64>,
+        order: Option<(String, u64)>,
         frame: FrameDesc,
         quality: Quality,
+        scale: u32,
     ) -> Result<Rendered, Refused> {
         let (tx, rx) = tokio::sync::oneshot::channel();
         {
             let mut slot = lock(&self.slot);
             self.counters.requests.fetch_add(1, Ordering::Relaxed);
             slot.arrived += 1;
-            let seq = seq.unwrap_or(slot.latest + 1);
-            if seq < slot.latest {
-                self.counters.superseded.fetch_add(1, Ordering::Relaxed);
-                return Err(Refused::Superseded);
-            }
-            slot.latest = seq;
+            let seq = match order {
+                Some((client, seq)) => {
+                    let newest = slot.latest.get(&client).copied().unwrap_or(0);
+                    if seq < newest {
+                        self.counters.superseded.fetch_add(1, Ordering::Relaxed);
+                        return Err(Refused::Superseded);
+                    }
+                    // A bounded memory of clients: the oldest forgotten first.
+                    if slot.latest.len() >= 256 && !slot.latest.contains_key(&client) {
+                        slot.latest.clear();
+                    }
+                    slot.latest.insert(client, seq);
+                    seq
+                }
+                None => slot.arrived,
+            };
             if let Some(old) = slot.pending.replace(Job {
                 seq,
                 frame,
                 quality,
+                scale,
                 reply: tx,
             }) {
                 self.counters.superseded.fetch_add(1, Ordering::Relaxed);
