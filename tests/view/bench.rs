@@ -203,6 +203,12 @@ fn measure_the_viewer() {
     }
     let dragged = start.elapsed().as_secs_f64();
     b.mouse("mouseReleased", cx, cy, "left", 0);
+    if let Ok(path) = std::env::var("BREWSTER_VIEW_SCREENSHOT") {
+        // The full frame after the drag, on the page as the user sees it.
+        let after = b.eval("window.viewer.lastFull").as_i64().unwrap_or(0);
+        b.eval(&format!("window.viewer.waitFull({after})"));
+        std::fs::write(&path, b.screenshot()).unwrap();
+    }
     let previews = b
         .eval("window.viewer.shown.filter(s => s.quality === 'preview').length")
         .as_f64()

@@ -441,3 +441,87 @@ fn frames_on_two_local_slaves_are_the_bytes_of_frames_rendered_alone() {
         );
     }
 }
+
+#[test]
+fn slaves_that_connect_to_the_viewers_farm_render_its_frames() {
+    use std::io::BufRead;
+    let dir = tempfile::tempdir().unwrap();
+    let alone = Viewer::start(&["--threads", "2"], dir.path());
+    let mut child = std::process::Command::new(brewster())
+        .args([
+            "view",
+            "--listen",
+            "127.0.0.1:0",
+            "--listen-farm",
+            "127.0.0.1:0",
+        ])
+        .stdin(std::process::Stdio::null())
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    // The master's address on stderr, the page's on stdout.
+    let (tx, rx) = std::sync::mpsc::channel();
+    let err = child.stderr.take().unwrap();
+    let tx2 = tx.clone();
+    std::thread::spawn(move || {
+        for l in std::io::BufReader::new(err).lines().map_while(Result::ok) {
+            if let Some(a) = l.strip_prefix("brewster: view's master listening on ") {
+                let _ = tx2.send(("farm", a.to_owned()));
+            }
+        }
+    });
+    let out = child.stdout.take().unwrap();
+    std::thread::spawn(move || {
+        for l in std::io::BufReader::new(out).lines().map_while(Result::ok) {
+            if let Some(a) = l.strip_prefix("brewster view: http://") {
+                let _ = tx.send(("page", a.trim_end_matches('/').to_owned()));
+            }
+        }
+    });
+    let (mut farm, mut page) = (None, None);
+    while farm.is_none() || page.is_none() {
+        let (what, addr) = rx
+            .recv_timeout(std::time::Duration::from_secs(60))
+            .expect("the viewer names its addresses");
+        if what == "farm" {
+            farm = Some(addr)
+        } else {
+            page = Some(addr)
+        }
+    }
+    let mut slave = std::process::Command::new(brewster())
+        .args([
+            "slave",
+            "--connect",
+            farm.as_deref().unwrap(),
+            "--threads",
+            "1",
+        ])
+        .stdin(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    let cam = json!({"from": [-230.0, -500.0, 170.0], "at": [0.0, -10.0, 5.0], "up": [0.0, 0.0, 1.0], "fov": 34.0});
+    let body = json!({"camera": cam, "width": 128, "height": 96}).to_string();
+    let r = request(
+        page.as_deref().unwrap(),
+        "POST",
+        "/api/render",
+        body.as_bytes(),
+    );
+    let status = request(page.as_deref().unwrap(), "GET", "/api/status", b"");
+    let _ = child.kill();
+    let _ = child.wait();
+    let _ = slave.kill();
+    let _ = slave.wait();
+    assert_eq!(r.status, 200, "{}", r.text());
+    assert!(
+        status.text().contains("slaves connecting to"),
+        "{}",
+        status.text()
+    );
+    assert!(
+        r.body == alone.frame(&cam, 128, 96),
+        "the connected slave's frame differs"
+    );
+}

@@ -162,7 +162,11 @@ fn token(path: Option<&Path>) -> Result<Vec<u8>> {
     Ok(t)
 }
 
-fn master_config(listen: SocketAddr, farm: &FarmArgs, render: &RenderArgs) -> Result<MasterConfig> {
+pub(crate) fn master_config(
+    listen: SocketAddr,
+    farm: &FarmArgs,
+    render: &RenderArgs,
+) -> Result<MasterConfig> {
     crate::check_block_slices(render)?;
     Ok(MasterConfig {
         listen,

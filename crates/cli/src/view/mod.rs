@@ -47,6 +47,13 @@ pub(crate) struct ViewArgs {
     /// Render threads per slave (default: one per core).
     #[arg(long, default_value_t = 0)]
     pub(crate) slave_threads: usize,
+    /// Render every frame on slaves that connect to this address (`brewster slave
+    /// --connect`), as `master` does; off loopback it needs --token-file, and TLS or
+    /// --insecure.
+    #[arg(long, value_name = "ADDR", conflicts_with = "slaves")]
+    pub(crate) listen_farm: Option<SocketAddr>,
+    #[command(flatten)]
+    pub(crate) farm: farm::FarmArgs,
     /// Where "Render animation" writes its frames.
     #[arg(long, value_name = "DIR", default_value = "brewster-view-frames")]
     pub(crate) out_dir: PathBuf,
@@ -210,6 +217,8 @@ pub(crate) fn view(args: ViewArgs) -> Result<()> {
     let viewer = Arc::new(Viewer {
         mode: if args.slaves > 0 {
             format!("farm ({} slaves)", args.slaves)
+        } else if let Some(a) = args.listen_farm {
+            format!("farm (slaves connecting to {a})")
         } else {
             "local".to_owned()
         },
@@ -266,7 +275,24 @@ impl Viewer {
         // The slave processes and their token live as long as the worker.
         let _farm_parts;
         let mut farm_fields;
-        let fields: &mut dyn Fields = if self.args.slaves > 0 {
+        let fields: &mut dyn Fields = if let Some(addr) = self.args.listen_farm {
+            match farm::master_config(addr, &self.args.farm, &render_args)
+                .and_then(|cfg| Ok(brewster_farm::Master::start(cfg)?))
+            {
+                Ok(master) => {
+                    eprintln!(
+                        "brewster: view's master listening on {}",
+                        master.local_addr()
+                    );
+                    farm_fields = farm::Farm(master);
+                    &mut farm_fields
+                }
+                Err(e) => {
+                    let _ = started.send(Err(e));
+                    return;
+                }
+            }
+        } else if self.args.slaves > 0 {
             match self.start_farm(&render_args) {
                 Ok(f) => {
                     let farm::LocalFarm {
@@ -365,6 +391,7 @@ impl Viewer {
         };
         cluster.slaves = self.args.slaves;
         cluster.slave_threads = self.args.slave_threads;
+        cluster.farm = self.args.farm.clone();
         let farm = farm::LocalFarm::start(&cluster, render)?;
         Ok(farm)
     }
