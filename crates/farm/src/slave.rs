@@ -9,7 +9,7 @@ use crate::FarmError;
 use brewster_protocol::{
     handshake, tls, Conn, Io, Job, Message, SlaveInfo, TileStats, WireError, CHUNK_BYTES,
 };
-use brewster_render::Renderer;
+use brewster_render::{Region, Renderer};
 use std::collections::HashSet;
 use std::path::PathBuf;
 use std::sync::{mpsc, Arc, Mutex};
@@ -353,8 +353,11 @@ fn render_loop(
         // A bug must cost the job, not the slave: a panic becomes a failed job the master
         // re-issues elsewhere.
         let frame = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
-            if w.job.whole {
+            let full = Region::full(w.job.view.width, w.job.view.height);
+            if w.job.whole && w.job.region == full {
                 renderer.render_view(&w.scene, &w.job.view, &w.job.name)
+            } else if w.job.whole {
+                renderer.render_region_whole(&w.scene, &w.job.view, w.job.region, &w.job.name)
             } else {
                 renderer.render_region(&w.scene, &w.job.view, w.job.region, &w.job.name)
             }

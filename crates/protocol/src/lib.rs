@@ -89,9 +89,10 @@ pub struct Job {
     pub shadow: Option<brewster_render::ShadowLayout>,
     /// The shadow maps (announced by [`Message::ShadowMaps`]) the region is lit with.
     pub maps: Option<u64>,
-    /// A whole frame: every slice was shipped, and the slave renders it as `brewster
-    /// render` does (in core, its blocks and prepared volume kept for the next frame)
-    /// rather than as a region read block by block.
+    /// Every slice was shipped: the slave renders the frame (a whole frame, or its
+    /// `region` of one) as `brewster render` does — in core, its own shadow maps, its
+    /// blocks and prepared volume kept for the next frame — rather than as a region read
+    /// block by block from the slices it needs.
     pub whole: bool,
 }
 

@@ -321,3 +321,43 @@ fn a_region_outside_the_image_is_an_error() {
         .unwrap_err();
     assert!(e.to_string().contains("not inside"), "{e}");
 }
+
+#[test]
+fn a_region_rendered_with_the_whole_volume_in_core_matches_the_whole_frame_bit_for_bit() {
+    let (mut s, _) = scene(Vec3::new(-420.0, -300.0, 10.0));
+    s.settings.antialias = brewster_scene::Antialias::Adaptive {
+        threshold: 0.03,
+        levels: 2,
+    };
+    let view = s.camera.view(80, 64).unwrap();
+    let full = Renderer::new(2).unwrap().render(&s, "full").unwrap();
+    // A fresh renderer per region: each builds its own shadow map, as a slave does.
+    for r in [
+        Region {
+            x0: 0,
+            y0: 0,
+            x1: 80,
+            y1: 23,
+        },
+        Region {
+            x0: 17,
+            y0: 23,
+            x1: 61,
+            y1: 64,
+        },
+        Region {
+            x0: 79,
+            y0: 0,
+            x1: 80,
+            y1: 1,
+        },
+    ] {
+        let part = Renderer::new(1)
+            .unwrap()
+            .render_region_whole(&s, &view, r, "part")
+            .unwrap();
+        assert_eq!((part.width, part.height), (r.width(), r.height()));
+        let (a, b) = bits(&part, r, &full);
+        assert!(a == b, "region {r:?} differs from the whole frame");
+    }
+}

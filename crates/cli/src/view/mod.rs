@@ -284,6 +284,10 @@ impl Viewer {
                         "brewster: view's master listening on {}",
                         master.local_addr()
                     );
+                    let mut master = master;
+                    // Frame after frame of the same data: shipped whole once, each
+                    // region rendered in core.
+                    master.set_whole_data_regions(true);
                     farm_fields = farm::Farm(master);
                     &mut farm_fields
                 }
@@ -301,6 +305,10 @@ impl Viewer {
                         token_dir,
                     } = f;
                     _farm_parts = (children, token_dir);
+                    let mut master = master;
+                    // Frame after frame of the same data: shipped whole once, each
+                    // region rendered in core.
+                    master.set_whole_data_regions(true);
                     farm_fields = farm::Farm(master);
                     &mut farm_fields
                 }

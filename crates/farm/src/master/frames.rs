@@ -82,7 +82,7 @@ impl Master {
 
     /// Whether all of `scene`'s voxels, as floats, fit in every slave's memory budget
     /// (a whole frame may look at all of them).
-    fn fits_every_slave(&self, scene: &Scene) -> bool {
+    pub(super) fn fits_every_slave(&self, scene: &Scene) -> bool {
         let Some(v) = &scene.volume else {
             return true;
         };
@@ -121,6 +121,7 @@ impl Master {
                     name: name.clone(),
                     key,
                     whole: Some(slave),
+                    all_data: false,
                 });
             }
         }

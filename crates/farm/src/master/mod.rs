@@ -120,6 +120,9 @@ pub struct Master {
     next_maps: u64,
     /// The browser preview, if one is open.
     preview: Option<Arc<brewster_preview::Preview>>,
+    /// Ship the whole volume to every slave it fits and have each render its region in
+    /// core, with shadow maps of its own (`set_whole_data_regions`).
+    whole_data: bool,
 
     /// When the master started (for the slaves' busy shares).
     started: Instant,
@@ -197,6 +200,7 @@ impl Master {
             shadow: None,
             next_maps: 1,
             preview: None,
+            whole_data: false,
 
             started: Instant::now(),
         })
@@ -344,7 +348,15 @@ impl Master {
                 });
             }
         }
-        let shadows = self.shadow_pass(scene)?;
+        // With the whole volume on every slave, each builds its maps itself (the run
+        // records whether it did), and no distributed shadow pass runs.
+        let all_data = self.whole_data && self.fits_every_slave(scene);
+        let shadows = if all_data {
+            self.shadow = None;
+            None
+        } else {
+            Some(self.shadow_pass(scene)?)
+        };
         let specs: Vec<FieldSpec> = full_views
             .iter()
             .zip(names)
@@ -355,13 +367,25 @@ impl Master {
                 name: name.clone(),
                 key,
                 whole: None,
+                all_data,
             })
             .collect();
         let mut frames = self.run(&specs, false, &mut |_, _| {})?;
-        for f in &mut frames {
-            f.stats.stage("shadow_calculation", shadows);
+        if let Some(shadows) = shadows {
+            for f in &mut frames {
+                f.stats.stage("shadow_calculation", shadows);
+            }
         }
         Ok(frames)
+    }
+
+    /// Where the volume fits every slave, ship all of it once and have each slave render
+    /// its region of a frame in core (thick blocks, its own shadow maps) instead of from
+    /// the slices its region needs: more data shipped once, each frame after it faster —
+    /// what an interactive viewer, frame after frame of the same data, wants. The
+    /// pixels are the same either way.
+    pub fn set_whole_data_regions(&mut self, on: bool) {
+        self.whole_data = on;
     }
 
     /// Show progress in a browser preview: regions as they arrive, the slaves' table.
@@ -465,6 +489,7 @@ impl Master {
             });
         }
         let (ids, speeds) = self.planned_speeds(calibration);
+        let all_data = |sp: &FieldSpec| sp.all_data && !calibration;
         let mut tasks = Vec::new();
         let mut field_reports = Vec::new();
         for (k, (fw, sp)) in work.iter().zip(specs).enumerate() {
@@ -480,20 +505,22 @@ impl Master {
             };
             let rs: Vec<Region> = live.iter().map(|x| x.1).collect();
             let whole = sp.whole.is_some();
-            let needs = if whole {
+            let in_core = all_data(sp);
+            let needs = if whole || in_core {
                 // In core, the slave reads every slice of the volume, and its shadow maps
                 // may see every object: no footprints to work out.
                 let nz = scene.volume.as_ref().map_or(0, |v| v.source.info().dims[2]);
-                vec![RegionNeeds {
+                let all = RegionNeeds {
                     slices: (0..nz).collect(),
                     objects: (0..scene.objects.len()).collect(),
-                }]
+                };
+                vec![all; live.len()]
             } else {
                 region_needs(scene, &fw.view, &rs, &self.cfg.options.into())?
             };
             for ((slave, region), needs) in live.iter().zip(needs) {
                 let sp = speeds[ids.iter().position(|i| i == slave).unwrap_or(0)];
-                let tiles = match (&self.shadow, calibration) {
+                let tiles = match (&self.shadow, calibration || in_core) {
                     (Some(st), false) => st
                         .maps
                         .iter()
@@ -503,6 +530,7 @@ impl Master {
                 };
                 let mut task = Task::planned(k, *region, needs, *slave, map.sum(region), sp, tiles);
                 task.whole = whole;
+                task.in_core = in_core && !whole;
                 tasks.push(task);
             }
             field_reports.push(FieldReport {

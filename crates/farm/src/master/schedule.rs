@@ -396,7 +396,7 @@ impl Master {
                 options: self.cfg.options,
                 shadow: fw.shadow.clone(),
                 maps,
-                whole: task.whole,
+                whole: task.whole || task.in_core,
             })),
             false,
         ));
@@ -420,7 +420,7 @@ impl Master {
         let shadow = fw.shadow.is_some();
         // A whole frame's shadow maps: built by the slave, or those of its last frame
         // (as its first dispatch found them; a late copy does not change the record).
-        if task.whole && !work[task.field].shadow_told {
+        if (task.whole || task.in_core) && !work[task.field].shadow_told {
             work[task.field].shadow_told = true;
             let state = match &work[task.field].shadow_inputs {
                 None => StageState::Skipped,

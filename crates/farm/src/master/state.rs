@@ -81,6 +81,9 @@ pub(super) struct Task {
     pub(super) tiles: Vec<(u32, Vec<u32>)>,
     /// A whole frame ([`brewster_protocol::Job::whole`]): its needs are every slice.
     pub(super) whole: bool,
+    /// A region rendered in core from every slice (also `Job::whole` on the wire), not
+    /// a whole frame to the scheduler.
+    pub(super) in_core: bool,
 }
 
 impl Task {
@@ -107,6 +110,7 @@ impl Task {
             last_error: String::new(),
             tiles,
             whole: false,
+            in_core: false,
         }
     }
 }
@@ -166,6 +170,8 @@ pub(super) struct FieldSpec<'a> {
     pub(super) name: String,
     pub(super) key: usize,
     pub(super) whole: Option<u32>,
+    /// Its regions rendered in core from the whole volume (`set_whole_data_regions`).
+    pub(super) all_data: bool,
 }
 
 /// A field being rendered (or a light's shadow map, when `shadow` is set).

@@ -196,6 +196,20 @@ impl Renderer {
         self.render_part(scene, view, full, false, name)
     }
 
+    /// Render only `region` of the frame seen through `view` as the stand-alone frame is
+    /// rendered — every slice at hand, in core with its thick blocks, shadow maps of its
+    /// own — for a slave that holds the whole volume (an interactive viewer's farm): the
+    /// region's pixels are the stand-alone frame's, bit for bit.
+    pub fn render_region_whole(
+        &mut self,
+        scene: &Scene,
+        view: &View,
+        region: Region,
+        name: &str,
+    ) -> Result<Frame, RenderError> {
+        self.render_part(scene, view, region, false, name)
+    }
+
     /// Render only `region` of the frame seen through `view`, as a slave does (paper
     /// §3.1): Global_Relocate maps the region's pixels to the full image's rays,
     /// Z_Buffer_Irrelevant leaves everything else alone, and only the blocks whose
