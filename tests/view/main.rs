@@ -525,3 +525,44 @@ fn slaves_that_connect_to_the_viewers_farm_render_its_frames() {
         "the connected slave's frame differs"
     );
 }
+
+/// The processes whose parent is `pid`.
+fn children_of(pid: u32) -> Vec<u32> {
+    let mut out = Vec::new();
+    for e in std::fs::read_dir("/proc").unwrap().flatten() {
+        let Ok(p) = e.file_name().to_string_lossy().parse::<u32>() else {
+            continue;
+        };
+        let stat = std::fs::read_to_string(format!("/proc/{p}/stat")).unwrap_or_default();
+        // pid (comm) state ppid …: the fields after the command's closing parenthesis.
+        let ppid = stat
+            .rsplit_once(')')
+            .and_then(|(_, rest)| rest.split_whitespace().nth(1))
+            .and_then(|x| x.parse::<u32>().ok());
+        if ppid == Some(pid) {
+            out.push(p);
+        }
+    }
+    out
+}
+
+#[test]
+fn sigterm_stops_the_viewer_and_its_slaves() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut v = Viewer::start(&["--slaves", "2", "--slave-threads", "1"], dir.path());
+    let cam = json!({"from": [-230.0, -500.0, 170.0], "at": [0.0, -10.0, 5.0], "up": [0.0, 0.0, 1.0], "fov": 34.0});
+    v.frame(&cam, 64, 48);
+    let slaves = children_of(v.pid());
+    assert_eq!(slaves.len(), 2, "{slaves:?}");
+    let o = std::process::Command::new("kill")
+        .args(["-TERM", &v.pid().to_string()])
+        .output()
+        .unwrap();
+    assert!(o.status.success());
+    let status = v.wait_exit(std::time::Duration::from_secs(30));
+    assert!(status.success(), "{status}");
+    for s in slaves {
+        let state = std::fs::read_to_string(format!("/proc/{s}/stat")).unwrap_or_default();
+        assert!(state.is_empty(), "slave {s} outlived the viewer: {state}");
+    }
+}

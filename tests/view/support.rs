@@ -58,6 +58,19 @@ impl Viewer {
         self.child.id()
     }
 
+    /// Wait (bounded) for the process to end by itself.
+    pub fn wait_exit(&mut self, limit: Duration) -> std::process::ExitStatus {
+        let end = std::time::Instant::now() + limit;
+        loop {
+            if let Some(s) = self.child.try_wait().expect("the viewer's status") {
+                return s;
+            }
+            assert!(std::time::Instant::now() < end, "the viewer did not stop");
+            // Polling another process's exit.
+            std::thread::sleep(Duration::from_millis(20));
+        }
+    }
+
     pub fn get(&self, path: &str) -> Reply {
         request(&self.addr, "GET", path, b"")
     }
@@ -83,7 +96,20 @@ impl Viewer {
 }
 
 impl Drop for Viewer {
+    /// SIGTERM (the viewer stops its slaves), then, if it is still there after 10 s,
+    /// SIGKILL.
     fn drop(&mut self) {
+        let _ = Command::new("kill")
+            .args(["-TERM", &self.child.id().to_string()])
+            .output();
+        let end = std::time::Instant::now() + Duration::from_secs(10);
+        while std::time::Instant::now() < end {
+            if let Ok(Some(_)) = self.child.try_wait() {
+                return;
+            }
+            // Polling another process's exit.
+            std::thread::sleep(Duration::from_millis(20));
+        }
         let _ = self.child.kill();
         let _ = self.child.wait();
     }

@@ -137,9 +137,27 @@ pub(super) fn serve(viewer: Arc<Viewer>) -> Result<()> {
             .route("/api/animation", post(animation))
             .with_state(viewer);
         axum::serve(listener, app)
+            .with_graceful_shutdown(interrupted())
             .await
             .context("the viewer's server stopped")
     })
+}
+
+/// Ctrl-C or SIGTERM.
+async fn interrupted() {
+    let term = async {
+        match tokio::signal::unix::signal(tokio::signal::unix::SignalKind::terminate()) {
+            Ok(mut s) => {
+                s.recv().await;
+            }
+            Err(_) => std::future::pending::<()>().await,
+        }
+    };
+    tokio::select! {
+        _ = tokio::signal::ctrl_c() => {}
+        _ = term => {}
+    }
+    eprintln!("brewster view: stopping");
 }
 
 async fn render(State(v): State<Arc<Viewer>>, body: Bytes) -> Response {

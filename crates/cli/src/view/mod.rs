@@ -186,6 +186,8 @@ pub(crate) struct Viewer {
     animation: Mutex<Animation>,
     /// "local" or "farm (N slaves)".
     mode: String,
+    /// Set when the server has stopped: the worker ends.
+    stop: AtomicBool,
     started: Instant,
 }
 
@@ -234,11 +236,12 @@ pub(crate) fn view(args: ViewArgs) -> Result<()> {
         shown: Mutex::new(None),
         histogram: OnceLock::new(),
         animation: Mutex::default(),
+        stop: AtomicBool::new(false),
         started: Instant::now(),
     });
     let (started_tx, started_rx) = std::sync::mpsc::channel();
     let worker = viewer.clone();
-    std::thread::Builder::new()
+    let handle = std::thread::Builder::new()
         .name("brewster-view".into())
         .spawn(move || worker.work(started_tx))
         .context("cannot start the render worker")?;
@@ -246,7 +249,14 @@ pub(crate) fn view(args: ViewArgs) -> Result<()> {
     started_rx
         .recv()
         .map_err(|_| anyhow::anyhow!("the render worker stopped"))??;
-    http::serve(viewer)
+    let served = http::serve(viewer.clone());
+    // Interrupted (or the server failed): the worker ends its frame, stops its farm's
+    // slaves, and the process ends.
+    viewer.stop.store(true, Ordering::SeqCst);
+    viewer.cancel.store(true, Ordering::SeqCst);
+    viewer.ready.notify_all();
+    let _ = handle.join();
+    served
 }
 
 /// Lock `m`, even if a panicking thread poisoned it (the data is plain values).
@@ -274,7 +284,7 @@ impl Viewer {
         let mut local;
         // The slave processes and their token live as long as the worker.
         let _farm_parts;
-        let mut farm_fields;
+        let mut farm_fields: Option<farm::Farm> = None;
         let fields: &mut dyn Fields = if let Some(addr) = self.args.listen_farm {
             match farm::master_config(addr, &self.args.farm, &render_args)
                 .and_then(|cfg| Ok(brewster_farm::Master::start(cfg)?))
@@ -288,8 +298,7 @@ impl Viewer {
                     // Frame after frame of the same data: shipped whole once, each
                     // region rendered in core.
                     master.set_whole_data_regions(true);
-                    farm_fields = farm::Farm(master);
-                    &mut farm_fields
+                    farm_fields.insert(farm::Farm(master))
                 }
                 Err(e) => {
                     let _ = started.send(Err(e));
@@ -309,8 +318,7 @@ impl Viewer {
                     // Frame after frame of the same data: shipped whole once, each
                     // region rendered in core.
                     master.set_whole_data_regions(true);
-                    farm_fields = farm::Farm(master);
-                    &mut farm_fields
+                    farm_fields.insert(farm::Farm(master))
                 }
                 Err(e) => {
                     let _ = started.send(Err(e));
@@ -337,16 +345,22 @@ impl Viewer {
             let job = {
                 let mut slot = lock(&self.slot);
                 loop {
+                    if self.stop.load(Ordering::SeqCst) {
+                        break None;
+                    }
                     if let Some(j) = slot.pending.take() {
                         // Under the lock: a request arriving after this sets it again.
                         self.cancel.store(false, Ordering::SeqCst);
-                        break j;
+                        break Some(j);
                     }
                     slot = self
                         .ready
                         .wait(slot)
                         .unwrap_or_else(std::sync::PoisonError::into_inner);
                 }
+            };
+            let Some(job) = job else {
+                break;
             };
             let c = &self.counters;
             let now = c.rendering.fetch_add(1, Ordering::SeqCst) + 1;
@@ -388,6 +402,10 @@ impl Viewer {
             };
             // The page may have gone; nothing to do then.
             let _ = job.reply.send(answer);
+        }
+        // The farm's slaves are told to stop (then its children are reaped).
+        if let Some(farm::Farm(master)) = farm_fields.take() {
+            master.shutdown();
         }
     }
 
