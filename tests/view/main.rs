@@ -424,6 +424,40 @@ fn render_animation_writes_a_turntable_whose_first_frame_is_the_view() {
     assert_eq!(std::fs::read(frames.join("turn_0000.png")).unwrap(), shown);
     let other = std::fs::read(frames.join("turn_0002.png")).unwrap();
     assert_ne!(other, shown);
+
+    // A camera path: its ends are the key cameras' frames.
+    let key = json!({"from": [200.0, -200.0, 0.0], "at": [0.0, 0.0, 0.0], "up": [0.0, 0.0, 1.0], "fov": 40.0});
+    let r = v.post(
+        "/api/animation",
+        &json!({"frames": 3, "path": [cam]}).to_string(),
+    );
+    assert_eq!(r.status, 400, "one key is no path");
+    assert!(r.text().contains("at least two"), "{}", r.text());
+    let r = v.post(
+        "/api/animation",
+        &json!({"frames": 3, "path": [cam, key]}).to_string(),
+    );
+    assert_eq!(r.status, 200, "{}", r.text());
+    let end = std::time::Instant::now() + std::time::Duration::from_secs(120);
+    let status = loop {
+        let s = v.json("/api/status");
+        if s["animation"]["running"] == false {
+            break s;
+        }
+        assert!(std::time::Instant::now() < end, "the path did not end: {s}");
+        // Polling another process's progress.
+        std::thread::sleep(std::time::Duration::from_millis(50));
+    };
+    assert_eq!(status["animation"]["error"], Value::Null, "{status}");
+    assert_eq!(std::fs::read(frames.join("turn_0000.png")).unwrap(), shown);
+    let last = std::fs::read(frames.join("turn_0002.png")).unwrap();
+    assert_eq!(
+        last,
+        v.frame(&key, 80, 64),
+        "the path's last frame is the last key's"
+    );
+    let middle = std::fs::read(frames.join("turn_0001.png")).unwrap();
+    assert!(middle != shown && middle != last);
 }
 
 #[test]

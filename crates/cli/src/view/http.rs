@@ -314,11 +314,24 @@ async fn views(State(v): State<Arc<Viewer>>) -> Response {
 #[serde(deny_unknown_fields)]
 struct AnimationRequest {
     frames: usize,
+    /// Key cameras of a path (a turntable without).
+    #[serde(default)]
+    path: Option<Vec<CameraRequest>>,
 }
 
 async fn animation(State(v): State<Arc<Viewer>>, body: Bytes) -> Response {
     match serde_json::from_slice::<AnimationRequest>(&body) {
-        Ok(a) => match v.animate(a.frames) {
+        Ok(a) => match a
+            .path
+            .map(|p| {
+                p.iter()
+                    .map(CameraRequest::camera)
+                    .collect::<Result<Vec<_>, _>>()
+            })
+            .transpose()
+            .map_err(|e| format!("path: {e}"))
+            .and_then(|path| v.animate(a.frames, path))
+        {
             Ok(anim) => json_response(serde_json::to_value(anim).unwrap_or_default()),
             Err(e) => bad("animation", e),
         },

@@ -716,12 +716,26 @@ impl Viewer {
             .ok_or_else(|| format!("preset {name} makes no transfer function"))
     }
 
-    /// Start "Render animation": a turntable of `frames` frames about the view's
-    /// look-at point, rendered by a `brewster render` (or `cluster`) process into
-    /// `--out-dir`.
-    pub(crate) fn animate(self: &Arc<Self>, frames: usize) -> Result<Animation, String> {
+    /// Start "Render animation": `frames` frames — a turntable about the view's look-at
+    /// point, or along `path`, the cameras given (at least two), linearly between them —
+    /// rendered by a `brewster render` (or `cluster`) process into `--out-dir`.
+    pub(crate) fn animate(
+        self: &Arc<Self>,
+        frames: usize,
+        path: Option<Vec<brewster_script::ViewCamera>>,
+    ) -> Result<Animation, String> {
         if !(1..=3600).contains(&frames) {
             return Err(format!("frames {frames}: 1 to 3600"));
+        }
+        if let Some(p) = &path {
+            if p.len() < 2 {
+                return Err(format!("path: {} camera(s); give at least two", p.len()));
+            }
+            if p.iter()
+                .any(|c| c.height.is_some() != p[0].height.is_some())
+            {
+                return Err("path: every camera perspective, or every one orthographic".into());
+            }
         }
         let mut anim = lock(&self.animation);
         if anim.running {
@@ -735,16 +749,41 @@ impl Viewer {
         let c = view.camera;
         let axis = c.up.normalize_or_zero();
         for i in 0..frames {
-            let a = std::f32::consts::TAU * i as f32 / frames as f32;
-            let turn = brewster_math::Mat3::from_axis_angle(axis, a);
             let mut v = view.clone();
             v.name = format!("turn_{i:04}");
-            v.camera.from = c.at + turn * (c.from - c.at);
-            text.push_str(&v.to_script(if i == 0 {
-                "A turntable saved by `brewster view`."
-            } else {
-                ""
-            }));
+            match &path {
+                None => {
+                    let a = std::f32::consts::TAU * i as f32 / frames as f32;
+                    let turn = brewster_math::Mat3::from_axis_angle(axis, a);
+                    v.camera.from = c.at + turn * (c.from - c.at);
+                }
+                Some(p) => {
+                    // Evenly over the keys, the first and the last included.
+                    let t = if frames > 1 {
+                        i as f32 * (p.len() - 1) as f32 / (frames - 1) as f32
+                    } else {
+                        0.0
+                    };
+                    let k = (t.floor() as usize).min(p.len() - 2);
+                    let f = t - k as f32;
+                    let (a, b) = (&p[k], &p[k + 1]);
+                    v.camera = brewster_script::ViewCamera {
+                        from: a.from.lerp(b.from, f),
+                        at: a.at.lerp(b.at, f),
+                        up: a.up.lerp(b.up, f).normalize_or(a.up),
+                        fov: a.fov + (b.fov - a.fov) * f,
+                        roll: a.roll + (b.roll - a.roll) * f,
+                        height: a.height.zip(b.height).map(|(x, y)| x + (y - x) * f),
+                    };
+                }
+            }
+            v.apply(&self.base).map_err(|e| format!("frame {i}: {e}"))?;
+            let note = match (i, &path) {
+                (0, None) => "A turntable saved by `brewster view`.",
+                (0, Some(_)) => "A camera path saved by `brewster view`.",
+                _ => "",
+            };
+            text.push_str(&v.to_script(note));
         }
         let script = dir.join("turntable.rhai");
         brewster_output::write_atomic(&script, text.as_bytes()).map_err(|e| e.to_string())?;
