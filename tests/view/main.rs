@@ -600,3 +600,146 @@ fn sigterm_stops_the_viewer_and_its_slaves() {
         assert!(state.is_empty(), "slave {s} outlived the viewer: {state}");
     }
 }
+
+/// One HTTPS request to `addr`, trusting `cert`; the status line and the rest. (ring,
+/// as the product uses: deprecated only for lacking post-quantum key exchange.)
+#[allow(deprecated)]
+fn https(addr: &str, cert: &Path, request: &str) -> String {
+    use std::io::{Read, Write};
+    use tokio_rustls::rustls;
+    let mut roots = rustls::RootCertStore::empty();
+    let pem = std::fs::read(cert).unwrap();
+    for c in rustls_pemfile::certs(&mut pem.as_slice()) {
+        roots.add(c.unwrap()).unwrap();
+    }
+    let config = rustls::ClientConfig::builder_with_provider(std::sync::Arc::new(
+        rustls::crypto::ring::default_provider(),
+    ))
+    .with_safe_default_protocol_versions()
+    .unwrap()
+    .with_root_certificates(roots)
+    .with_no_client_auth();
+    let name = rustls::pki_types::ServerName::try_from("localhost").unwrap();
+    let conn = rustls::ClientConnection::new(std::sync::Arc::new(config), name).unwrap();
+    let tcp = std::net::TcpStream::connect(addr).unwrap();
+    tcp.set_read_timeout(Some(std::time::Duration::from_secs(60)))
+        .unwrap();
+    let mut tls = rustls::StreamOwned::new(conn, tcp);
+    tls.write_all(request.as_bytes()).unwrap();
+    let mut out = Vec::new();
+    // The server closes after `Connection: close`; a TLS close may come as an error.
+    let _ = tls.read_to_end(&mut out);
+    String::from_utf8_lossy(&out).into_owned()
+}
+
+#[test]
+fn off_loopback_the_viewer_needs_a_token_and_tls_and_the_token_is_checked() {
+    let dir = tempfile::tempdir().unwrap();
+    let token = dir.path().join("token");
+    std::fs::write(&token, "s3cret-token\n").unwrap();
+    let run = |args: &[&str]| {
+        std::process::Command::new(brewster())
+            .arg("view")
+            .args(args)
+            .stdin(std::process::Stdio::null())
+            .output()
+            .unwrap()
+    };
+    // Refused before anything binds.
+    let o = run(&["--listen", "0.0.0.0:0"]);
+    assert!(!o.status.success());
+    assert!(
+        String::from_utf8_lossy(&o.stderr).contains("--token-file"),
+        "{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    let o = run(&[
+        "--listen",
+        "0.0.0.0:0",
+        "--token-file",
+        token.to_str().unwrap(),
+    ]);
+    assert!(!o.status.success());
+    assert!(
+        String::from_utf8_lossy(&o.stderr).contains("--tls-cert"),
+        "{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+
+    // On loopback with a token and TLS: HTTPS, and nothing without the token.
+    let certs = dir.path().join("certs");
+    let o = std::process::Command::new(brewster())
+        .args([
+            "tls-cert",
+            "--out-dir",
+            certs.to_str().unwrap(),
+            "--name",
+            "localhost",
+        ])
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let (cert, key) = (certs.join("cert.pem"), certs.join("key.pem"));
+    let mut child = std::process::Command::new(brewster())
+        .args([
+            "view",
+            "--listen",
+            "127.0.0.1:0",
+            "--token-file",
+            token.to_str().unwrap(),
+        ])
+        .args([
+            "--tls-cert",
+            cert.to_str().unwrap(),
+            "--tls-key",
+            key.to_str().unwrap(),
+        ])
+        .stdin(std::process::Stdio::null())
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    let mut line = String::new();
+    std::io::BufRead::read_line(
+        &mut std::io::BufReader::new(child.stdout.take().unwrap()),
+        &mut line,
+    )
+    .unwrap();
+    let addr = line
+        .trim()
+        .strip_prefix("brewster view: https://")
+        .unwrap()
+        .trim_end_matches('/')
+        .to_owned();
+    let get = |path: &str, extra: &str| {
+        https(
+            &addr,
+            &cert,
+            &format!("GET {path} HTTP/1.1\r\nHost: localhost\r\nConnection: close\r\n{extra}\r\n"),
+        )
+    };
+    let none = get("/api/status", "");
+    let wrong = get("/api/status", "Authorization: Bearer guess\r\n");
+    let bearer = get("/api/status", "Authorization: Bearer s3cret-token\r\n");
+    let login = get("/?token=s3cret-token", "");
+    let cookie = get("/", "Cookie: brewster_token=s3cret-token\r\n");
+    let _ = child.kill();
+    let _ = child.wait();
+    assert!(none.starts_with("HTTP/1.1 401"), "{none}");
+    assert!(wrong.starts_with("HTTP/1.1 401"), "{wrong}");
+    assert!(
+        bearer.starts_with("HTTP/1.1 200") && bearer.contains("\"rendered\""),
+        "{bearer}"
+    );
+    assert!(login.starts_with("HTTP/1.1 303"), "{login}");
+    assert!(
+        login
+            .to_ascii_lowercase()
+            .contains("set-cookie: brewster_token=s3cret-token"),
+        "{login}"
+    );
+    assert!(
+        cookie.starts_with("HTTP/1.1 200") && cookie.contains("brewster view"),
+        "{cookie}"
+    );
+}

@@ -149,7 +149,7 @@ pub(crate) struct TlsCertArgs {
 }
 
 /// Read a token file: its bytes without trailing white space; never empty.
-fn token(path: Option<&Path>) -> Result<Vec<u8>> {
+pub(crate) fn token(path: Option<&Path>) -> Result<Vec<u8>> {
     let Some(p) = path else { return Ok(Vec::new()) };
     let mut t =
         std::fs::read(p).with_context(|| format!("{}: cannot read the token file", p.display()))?;

@@ -106,8 +106,9 @@ fn json_response(v: serde_json::Value) -> Response {
         .into_response()
 }
 
-/// Serve the page and the API on `--listen` until the process is interrupted.
-pub(super) fn serve(viewer: Arc<Viewer>) -> Result<()> {
+/// Serve the page and the API on `--listen` until the process is interrupted: HTTPS
+/// with `tls`, and with a token every request presents it.
+pub(super) fn serve(viewer: Arc<Viewer>, tls: Option<tokio_rustls::TlsAcceptor>) -> Result<()> {
     let rt = tokio::runtime::Builder::new_multi_thread()
         .worker_threads(2)
         .thread_name("brewster-view-http")
@@ -121,7 +122,13 @@ pub(super) fn serve(viewer: Arc<Viewer>) -> Result<()> {
             .with_context(|| format!("cannot serve the viewer on {addr}"))?;
         let bound = listener.local_addr()?;
         // The address on stdout, for people and for scripts that listen on port 0.
-        println!("brewster view: http://{bound}/");
+        let scheme = if tls.is_some() { "https" } else { "http" };
+        println!("brewster view: {scheme}://{bound}/");
+        if viewer.token.is_some() {
+            eprintln!(
+                "brewster view: open {scheme}://{bound}/?token=TOKEN once (TOKEN: the --token-file's text); scripts send Authorization: Bearer TOKEN"
+            );
+        }
         use std::io::Write;
         let _ = std::io::stdout().flush();
         let app = Router::new()
@@ -135,12 +142,122 @@ pub(super) fn serve(viewer: Arc<Viewer>) -> Result<()> {
             .route("/api/pick", post(pick))
             .route("/api/views", get(views))
             .route("/api/animation", post(animation))
+            .layer(axum::middleware::from_fn_with_state(viewer.clone(), authorise))
             .with_state(viewer);
-        axum::serve(listener, app)
-            .with_graceful_shutdown(interrupted())
-            .await
-            .context("the viewer's server stopped")
+        match tls {
+            None => axum::serve(listener, app)
+                .with_graceful_shutdown(interrupted())
+                .await
+                .context("the viewer's server stopped"),
+            Some(acceptor) => serve_tls(listener, acceptor, app).await,
+        }
     })
+}
+
+/// HTTPS: each connection's TLS handshake, then HTTP/1.1 on it, until interrupted.
+/// (axum serves plain TCP only; hyper serves any stream.)
+async fn serve_tls(
+    listener: tokio::net::TcpListener,
+    acceptor: tokio_rustls::TlsAcceptor,
+    app: Router,
+) -> Result<()> {
+    let stop = interrupted();
+    tokio::pin!(stop);
+    let mut backoff = std::time::Duration::from_millis(10);
+    loop {
+        let (stream, peer) = tokio::select! {
+            _ = &mut stop => return Ok(()),
+            r = listener.accept() => match r {
+                Ok(x) => { backoff = std::time::Duration::from_millis(10); x }
+                Err(e) => {
+                    // Out of descriptors, say: wait a little longer each time.
+                    tracing::warn!("accept: {e}");
+                    tokio::time::sleep(backoff).await;
+                    backoff = (backoff * 2).min(std::time::Duration::from_secs(1));
+                    continue;
+                }
+            },
+        };
+        let acceptor = acceptor.clone();
+        let app = app.clone();
+        tokio::spawn(async move {
+            let tls = match tokio::time::timeout(
+                std::time::Duration::from_secs(10),
+                acceptor.accept(stream),
+            )
+            .await
+            {
+                Ok(Ok(t)) => t,
+                Ok(Err(e)) => {
+                    tracing::info!(%peer, "TLS handshake failed: {e}");
+                    return;
+                }
+                Err(_) => return,
+            };
+            let service = hyper_util::service::TowerToHyperService::new(app);
+            if let Err(e) = hyper::server::conn::http1::Builder::new()
+                .serve_connection(hyper_util::rt::TokioIo::new(tls), service)
+                .await
+            {
+                tracing::debug!(%peer, "connection: {e}");
+            }
+        });
+    }
+}
+
+/// With a token: every request presents it — `Authorization: Bearer TOKEN`, or the
+/// cookie `/?token=TOKEN` sets (then a redirect drops it from the address bar).
+async fn authorise(
+    State(v): State<Arc<Viewer>>,
+    req: axum::extract::Request,
+    next: axum::middleware::Next,
+) -> Response {
+    let Some(want) = &v.token else {
+        return next.run(req).await;
+    };
+    use sha2::Digest;
+    // Digests compared: how long the comparison takes says nothing of the token.
+    let ok = |t: &str| sha2::Sha256::digest(t.as_bytes()).as_slice() == want.as_slice();
+    let query = req.uri().query().unwrap_or_default();
+    if let Some(t) = query.split('&').find_map(|kv| kv.strip_prefix("token=")) {
+        if !ok(t) {
+            return (StatusCode::UNAUTHORIZED, "wrong token\n").into_response();
+        }
+        let secure = if v.args.farm.tls_cert.is_some() {
+            "; Secure"
+        } else {
+            ""
+        };
+        let cookie = format!("brewster_token={t}; Path=/; HttpOnly; SameSite=Strict{secure}");
+        return (
+            StatusCode::SEE_OTHER,
+            [
+                (header::SET_COOKIE, cookie),
+                (header::LOCATION, req.uri().path().to_owned()),
+            ],
+        )
+            .into_response();
+    }
+    let h = req.headers();
+    let bearer = h
+        .get(header::AUTHORIZATION)
+        .and_then(|a| a.to_str().ok())
+        .and_then(|a| a.strip_prefix("Bearer "));
+    let cookie = h
+        .get_all(header::COOKIE)
+        .iter()
+        .filter_map(|c| c.to_str().ok())
+        .flat_map(|c| c.split(';'))
+        .find_map(|c| c.trim().strip_prefix("brewster_token="));
+    if bearer.or(cookie).is_some_and(ok) {
+        next.run(req).await
+    } else {
+        (
+            StatusCode::UNAUTHORIZED,
+            "this viewer needs its token: open /?token=TOKEN, or send Authorization: Bearer TOKEN\n",
+        )
+            .into_response()
+    }
 }
 
 /// Ctrl-C or SIGTERM.

@@ -188,17 +188,32 @@ pub(crate) struct Viewer {
     mode: String,
     /// Set when the server has stopped: the worker ends.
     stop: AtomicBool,
+    /// The SHA-256 of the token a request must present (`--token-file`), if any.
+    pub(crate) token: Option<Vec<u8>>,
     started: Instant,
 }
 
 /// `brewster view`: load the input, start the worker and the server, serve until
 /// interrupted.
 pub(crate) fn view(args: ViewArgs) -> Result<()> {
-    if !args.listen.ip().is_loopback() {
-        bail!(
-            "--listen {}: the viewer shows the scan unencrypted and takes commands without a token; bind it to loopback (127.0.0.1) and reach it through an SSH tunnel (ssh -L 8765:127.0.0.1:8765 host)",
-            args.listen
-        );
+    let token = farm::token(args.farm.token_file.as_deref())?;
+    let tls = match (&args.farm.tls_cert, &args.farm.tls_key) {
+        (Some(c), Some(k)) => Some(brewster_protocol::tls::acceptor(c, k)?),
+        _ => None,
+    };
+    if !brewster_protocol::tls::is_loopback(&args.listen) {
+        if token.is_empty() {
+            bail!(
+                "--listen {}: off loopback the viewer takes commands only with a token: give --token-file (or bind 127.0.0.1 and reach it through an SSH tunnel, ssh -L 8765:127.0.0.1:8765 host)",
+                args.listen
+            );
+        }
+        if tls.is_none() && !args.farm.insecure {
+            bail!(
+                "--listen {}: the page shows the scan; off loopback it must not cross a network in clear: give --tls-cert and --tls-key (brewster tls-cert makes them), or --insecure",
+                args.listen
+            );
+        }
     }
     let input = ViewInput {
         path: match &args.input {
@@ -216,7 +231,10 @@ pub(crate) fn view(args: ViewArgs) -> Result<()> {
     let view = SavedView::of(input.clone(), &base);
     // The view must be renderable before the page opens.
     view.apply(&base).map_err(anyhow::Error::msg)?;
+    use sha2::Digest;
+    let token = (!token.is_empty()).then(|| sha2::Sha256::digest(&token).to_vec());
     let viewer = Arc::new(Viewer {
+        token,
         mode: if args.slaves > 0 {
             format!("farm ({} slaves)", args.slaves)
         } else if let Some(a) = args.listen_farm {
@@ -249,7 +267,7 @@ pub(crate) fn view(args: ViewArgs) -> Result<()> {
     started_rx
         .recv()
         .map_err(|_| anyhow::anyhow!("the render worker stopped"))??;
-    let served = http::serve(viewer.clone());
+    let served = http::serve(viewer.clone(), tls);
     // Interrupted (or the server failed): the worker ends its frame, stops its farm's
     // slaves, and the process ends.
     viewer.stop.store(true, Ordering::SeqCst);
