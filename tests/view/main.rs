@@ -206,6 +206,10 @@ fn a_burst_of_camera_changes_renders_one_frame_at_a_time_and_answers_the_newest(
         refused >= 1,
         "a burst of 50 supersedes some requests: {status}"
     );
+    eprintln!(
+        "burst: {} rendered, {} cancelled in flight, {} replaced while waiting; a newer request to the cancelled frame's end: last {} ms, longest {} ms",
+        status["rendered"], status["cancelled"], status["superseded"], status["cancel_ms"]["last"], status["cancel_ms"]["max"]
+    );
     let rendered_in_burst: usize = first.iter().filter(|r| r.1 == 200).count();
     assert!(rendered_in_burst < 50, "{status}");
     // Memory stays bounded over more bursts.
