@@ -121,10 +121,14 @@ fn measure_the_viewer() {
         ],
         dir.path(),
     );
+    let farm2 = Viewer::start(&[scene.to_str().unwrap(), "--slaves", "2"], dir.path());
+    time(&farm2, 0, "full");
+    time(&farm2, 1, "full");
     time(&v, 0, "full");
     time(&farm, 0, "full");
     time(&farm, 1, "full");
     let (mut full, mut preview, mut farmed) = (Vec::new(), Vec::new(), Vec::new());
+    let mut farmed2 = Vec::new();
     let (mut full_render, mut full_job) = (Vec::new(), Vec::new());
     for round in 0..3 {
         for i in 1..frames {
@@ -135,9 +139,12 @@ fn measure_the_viewer() {
             full_job.push(job);
             preview.push(time(&v, i, "preview").0);
             farmed.push(time(&farm, i, "full").0);
+            farmed2.push(time(&farm2, i, "full").0);
         }
     }
     drop(farm);
+    drop(farm2);
+    let m2 = median(farmed2);
     let (r, f, p, m) = (
         median(render_further),
         median(full),
@@ -165,6 +172,10 @@ fn measure_the_viewer() {
     println!(
         "| API full frame, 2 local slaves × 1 thread | {m:.4} | {:.2} |",
         m / r
+    );
+    println!(
+        "| API full frame, 2 local slaves × 2 threads | {m2:.4} | {:.2} |",
+        m2 / r
     );
 
     // The page at a 512² viewport: a 3 s drag at 60 events a second.
