@@ -478,6 +478,18 @@ fn frames_on_two_local_slaves_are_the_bytes_of_frames_rendered_alone() {
             "camera {i}: the farm's frame differs"
         );
     }
+    // The status shows the farm: two slaves, the last frame split in two regions.
+    let status = farm.json("/api/status");
+    assert_eq!(
+        status["farm"]["slaves"].as_array().map(Vec::len),
+        Some(2),
+        "{status}"
+    );
+    assert_eq!(
+        status["farm"]["last"]["regions"].as_array().map(Vec::len),
+        Some(2),
+        "{status}"
+    );
 }
 
 #[test]

@@ -251,6 +251,10 @@ impl Fields for Farm {
     fn set_preview(&mut self, p: std::sync::Arc<brewster_preview::Preview>) {
         self.0.set_preview(p);
     }
+
+    fn forget_frames(&mut self, keep: usize) {
+        self.0.forget_fields(keep);
+    }
 }
 
 pub(crate) fn master(args: MasterArgs) -> Result<()> {

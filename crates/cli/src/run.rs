@@ -53,6 +53,9 @@ pub(crate) trait Fields {
 
     /// Hand the preview to whatever shows regions as they arrive (the farm).
     fn set_preview(&mut self, _p: Arc<brewster_preview::Preview>) {}
+
+    /// Keep only the last `keep` frames' records (for a viewer's endless frames).
+    fn forget_frames(&mut self, _keep: usize) {}
 }
 
 /// Rendering in this process.

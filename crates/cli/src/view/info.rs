@@ -62,6 +62,15 @@ impl Viewer {
             })),
             "animation": *lock(&self.animation),
             "kernels": brewster_render::isa::name(),
+            "farm": lock(&self.farm_report).as_ref().map(|r| {
+                // The slaves and the last frame's split (the whole history stays out).
+                let fields = r["fields"].as_array().map_or(0, Vec::len);
+                serde_json::json!({
+                    "slaves": r["slaves"],
+                    "frames": fields,
+                    "last": r["fields"].as_array().and_then(|f| f.last()).cloned(),
+                })
+            }),
         })
     }
 

@@ -181,6 +181,8 @@ pub(crate) struct Viewer {
     stop: AtomicBool,
     /// When the cancellation flag was last set.
     cancelled_at: Mutex<Option<Instant>>,
+    /// The farm's report after the last frame (`--slaves`, `--listen-farm`).
+    farm_report: Mutex<Option<serde_json::Value>>,
     /// The SHA-256 of the token a request must present (`--token-file`), if any.
     pub(crate) token: Option<Vec<u8>>,
     started: Instant,
@@ -249,6 +251,7 @@ pub(crate) fn view(args: ViewArgs) -> Result<()> {
         animation: Mutex::default(),
         stop: AtomicBool::new(false),
         cancelled_at: Mutex::new(None),
+        farm_report: Mutex::new(None),
         started: Instant::now(),
     });
     let (started_tx, started_rx) = std::sync::mpsc::channel();

@@ -112,6 +112,12 @@ impl Viewer {
                 job.quality.frame(job.frame, job.scale),
                 job.quality,
             );
+            // The farm's report (slaves, their speeds, the last frames' splits), for the
+            // status; its history bounded.
+            fields.forget_frames(8);
+            if let Some(r) = fields.stats() {
+                *lock(&self.farm_report) = Some(r);
+            }
             c.rendering.fetch_sub(1, Ordering::SeqCst);
             let answer = match result {
                 Ok((rendered, shown)) => {

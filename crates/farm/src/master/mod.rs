@@ -222,6 +222,12 @@ impl Master {
         self.slaves.len().max(self.cfg.min_slaves).max(1)
     }
 
+    /// Keep only the last `keep` frames' reports (a viewer renders frames without end).
+    pub fn forget_fields(&mut self, keep: usize) {
+        let n = self.report.fields.len().saturating_sub(keep);
+        self.report.fields.drain(..n);
+    }
+
     /// The farm's figures so far.
     pub fn report(&self) -> FarmReport {
         let mut r = self.report.clone();
