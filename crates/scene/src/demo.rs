@@ -144,16 +144,27 @@ pub fn auto_scene(
     Ok(s)
 }
 
-/// A volume's classification by `preset`, from its value histogram: the preset's
-/// transfer function (MR presets stretched to the 1st–99th percentile), or for
-/// [`Preset::Auto`] three-class Otsu thresholds giving a translucent "tissue" and a
-/// denser "dense" material. New materials go into `materials`.
-pub fn classify_by_preset(
+/// A volume's values in `counts.len()` equal bins from `min` to `max` (both 0 for a
+/// volume without values; the largest value in the last bin).
+#[derive(Clone, Debug, PartialEq, serde::Serialize)]
+pub struct ValueHistogram {
+    /// The smallest value.
+    pub min: f32,
+    /// The largest value.
+    pub max: f32,
+    /// Voxels per bin.
+    pub counts: Vec<u64>,
+}
+
+/// The histogram of `source`'s values in `bins` bins (two passes over its slices: the
+/// range, then the counts): what the presets' percentiles and Otsu thresholds, and a
+/// viewer's transfer-function editor, read.
+pub fn value_histogram(
     source: &dyn SliceSource,
-    preset: Preset,
-    materials: &mut crate::MaterialDb,
-) -> Result<Classification, VolumeError> {
+    bins: usize,
+) -> Result<ValueHistogram, VolumeError> {
     let info = source.info();
+    let bins = bins.max(1);
     let mut slice = Vec::with_capacity(info.slice_len());
     let (mut lo, mut hi) = (f32::INFINITY, f32::NEG_INFINITY);
     for k in 0..info.dims[2] {
@@ -167,8 +178,7 @@ pub fn classify_by_preset(
     if lo > hi {
         (lo, hi) = (0.0, 0.0);
     }
-    let bins = 256usize;
-    let mut hist = vec![0u64; bins];
+    let mut counts = vec![0u64; bins];
     let scale = if hi > lo {
         bins as f32 / (hi - lo)
     } else {
@@ -178,9 +188,32 @@ pub fn classify_by_preset(
         slice.clear();
         source.read_slice(k, &mut slice)?;
         for &v in &slice {
-            hist[(((v - lo) * scale) as usize).min(bins - 1)] += 1;
+            counts[(((v - lo) * scale) as usize).min(bins - 1)] += 1;
         }
     }
+    Ok(ValueHistogram {
+        min: lo,
+        max: hi,
+        counts,
+    })
+}
+
+/// A volume's classification by `preset`, from its value histogram: the preset's
+/// transfer function (MR presets stretched to the 1st–99th percentile), or for
+/// [`Preset::Auto`] three-class Otsu thresholds giving a translucent "tissue" and a
+/// denser "dense" material. New materials go into `materials`.
+pub fn classify_by_preset(
+    source: &dyn SliceSource,
+    preset: Preset,
+    materials: &mut crate::MaterialDb,
+) -> Result<Classification, VolumeError> {
+    let info = source.info();
+    let bins = 256usize;
+    let ValueHistogram {
+        min: lo,
+        max: hi,
+        counts: hist,
+    } = value_histogram(source, bins)?;
     let spacing = info.spacing.min_element();
     let top = hi + (hi - lo) / bins as f32;
     let p = crate::presets::percentiles(&hist, lo, top, &[0.01, 0.99]);

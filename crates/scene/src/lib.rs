@@ -13,7 +13,7 @@ mod presets;
 mod quality;
 
 pub use anatomy::AnatomicalView;
-pub use demo::{auto_scene, classify_by_preset, demo, demo_with};
+pub use demo::{auto_scene, classify_by_preset, demo, demo_with, value_histogram, ValueHistogram};
 pub use material::{Material, MaterialDb, Shading};
 pub use presets::{percentiles, Preset};
 pub use quality::{

@@ -3,14 +3,6 @@
 
 use super::*;
 
-/// The volume's value histogram, for the transfer-function editor.
-#[derive(Clone, Debug, Serialize)]
-pub(crate) struct Histogram {
-    pub(crate) min: f32,
-    pub(crate) max: f32,
-    pub(crate) counts: Vec<u64>,
-}
-
 impl Viewer {
     /// The world point under pixel (x, y) of the last full frame, if a surface or
     /// opaque tissue is there.
@@ -26,13 +18,14 @@ impl Viewer {
     }
 
     /// The volume's histogram (256 bins), computed on first use.
-    pub(crate) fn histogram(&self) -> Result<Histogram, String> {
+    pub(crate) fn histogram(&self) -> Result<brewster_scene::ValueHistogram, String> {
         self.histogram
             .get_or_init(|| {
                 let Some(layer) = &self.base.scene.volume else {
                     return Err("the scene has no volume".into());
                 };
-                histogram(layer.source.as_ref()).map_err(|e| e.to_string())
+                brewster_scene::value_histogram(layer.source.as_ref(), 256)
+                    .map_err(|e| e.to_string())
             })
             .clone()
     }
@@ -190,40 +183,4 @@ impl Viewer {
             .cloned()
             .ok_or_else(|| format!("preset {name} makes no transfer function"))
     }
-}
-
-/// 256 bins of the values of `source` between its smallest and largest.
-fn histogram(source: &dyn SliceSource) -> Result<Histogram, brewster_volume::VolumeError> {
-    let info = source.info();
-    let mut slice = Vec::with_capacity(info.slice_len());
-    let (mut lo, mut hi) = (f32::INFINITY, f32::NEG_INFINITY);
-    for k in 0..info.dims[2] {
-        slice.clear();
-        source.read_slice(k, &mut slice)?;
-        for &v in slice.iter().filter(|v| v.is_finite()) {
-            lo = lo.min(v);
-            hi = hi.max(v);
-        }
-    }
-    let mut counts = vec![0u64; 256];
-    if lo > hi {
-        return Ok(Histogram {
-            min: 0.0,
-            max: 0.0,
-            counts,
-        });
-    }
-    let scale = if hi > lo { 256.0 / (hi - lo) } else { 0.0 };
-    for k in 0..info.dims[2] {
-        slice.clear();
-        source.read_slice(k, &mut slice)?;
-        for &v in slice.iter().filter(|v| v.is_finite()) {
-            counts[(((v - lo) * scale) as usize).min(255)] += 1;
-        }
-    }
-    Ok(Histogram {
-        min: lo,
-        max: hi,
-        counts,
-    })
 }

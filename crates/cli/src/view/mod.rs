@@ -15,7 +15,6 @@ mod info;
 mod worker;
 
 pub(crate) use animation::Animation;
-pub(crate) use info::Histogram;
 
 use super::*;
 use brewster_script::{FrameDesc, SavedView, ViewInput};
@@ -173,7 +172,7 @@ pub(crate) struct Viewer {
     counters: Counters,
     last: Mutex<Option<(u32, u32, f64, Quality)>>,
     shown: Mutex<Option<Shown>>,
-    histogram: OnceLock<Result<Histogram, String>>,
+    histogram: OnceLock<Result<brewster_scene::ValueHistogram, String>>,
     animation: Mutex<Animation>,
     /// "local" or "farm (N slaves)".
     mode: String,

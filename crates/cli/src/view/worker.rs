@@ -19,62 +19,29 @@ impl Viewer {
             .volume
             .as_ref()
             .is_some_and(|v| !v.source.in_memory());
-        let mut renderer;
-        let mut local;
-        // The slave processes and their token live as long as the worker.
-        let _farm_parts;
-        let mut farm_fields: Option<farm::Farm> = None;
-        let fields: &mut dyn Fields = if let Some(addr) = self.args.listen_farm {
-            match farm::master_config(addr, &self.args.farm, &render_args)
-                .and_then(|cfg| Ok(brewster_farm::Master::start(cfg)?))
-            {
-                Ok(master) => {
-                    eprintln!(
-                        "brewster: view's master listening on {}",
-                        master.local_addr()
-                    );
-                    let mut master = master;
-                    // Frame after frame of the same data: shipped whole once, each
-                    // region rendered in core.
-                    master.set_whole_data_regions(true);
-                    farm_fields.insert(farm::Farm(master))
-                }
-                Err(e) => {
-                    let _ = started.send(Err(e));
-                    return;
-                }
+        let (mut renderer, mut local);
+        let (mut farm_fields, _farm_parts) = match self.farm(&render_args) {
+            Ok(Some((f, parts))) => (Some(f), parts),
+            Ok(None) => (None, None),
+            Err(e) => {
+                let _ = started.send(Err(e));
+                return;
             }
-        } else if self.args.slaves > 0 {
-            match self.start_farm(&render_args) {
-                Ok(f) => {
-                    let farm::LocalFarm {
-                        master,
-                        children,
-                        token_dir,
-                    } = f;
-                    _farm_parts = (children, token_dir);
-                    let mut master = master;
-                    // Frame after frame of the same data: shipped whole once, each
-                    // region rendered in core.
-                    master.set_whole_data_regions(true);
-                    farm_fields.insert(farm::Farm(master))
-                }
-                Err(e) => {
-                    let _ = started.send(Err(e));
-                    return;
-                }
+        };
+        let fields: &mut dyn Fields = match farm_fields.as_mut() {
+            Some(f) => f,
+            None => {
+                renderer = match Renderer::new(self.args.threads) {
+                    Ok(r) => r,
+                    Err(e) => {
+                        let _ = started.send(Err(e.into()));
+                        return;
+                    }
+                };
+                renderer.set_cancel(Some(self.cancel.clone()));
+                local = Local(&mut renderer);
+                &mut local
             }
-        } else {
-            renderer = match Renderer::new(self.args.threads) {
-                Ok(r) => r,
-                Err(e) => {
-                    let _ = started.send(Err(e.into()));
-                    return;
-                }
-            };
-            renderer.set_cancel(Some(self.cancel.clone()));
-            local = Local(&mut renderer);
-            &mut local
         };
         if let (true, Some(available)) = (streamed, brewster_volume::load::memory_available()) {
             fields.stream_within(available / 2);
@@ -160,17 +127,43 @@ impl Viewer {
         }
     }
 
-    /// The farm of `--slaves` local processes.
-    fn start_farm(&self, render: &RenderArgs) -> Result<farm::LocalFarm> {
-        let cli = Cli::try_parse_from(["brewster", "cluster"])?;
-        let Command::Cluster(mut cluster) = cli.command else {
-            bail!("internal error: not a cluster command");
+    /// The farm behind the viewer, if it has one: a master for slaves that connect to
+    /// `--listen-farm`, or one with `--slaves` local processes (whose children and token
+    /// come along, to live as long as the worker).
+    #[allow(clippy::type_complexity)]
+    fn farm(
+        &self,
+        render: &RenderArgs,
+    ) -> Result<Option<(farm::Farm, Option<(farm::Children, tempfile::TempDir)>)>> {
+        let (mut master, parts) = if let Some(addr) = self.args.listen_farm {
+            let master =
+                brewster_farm::Master::start(farm::master_config(addr, &self.args.farm, render)?)?;
+            eprintln!(
+                "brewster: view's master listening on {}",
+                master.local_addr()
+            );
+            (master, None)
+        } else if self.args.slaves > 0 {
+            let cli = Cli::try_parse_from(["brewster", "cluster"])?;
+            let Command::Cluster(mut cluster) = cli.command else {
+                bail!("internal error: not a cluster command");
+            };
+            cluster.slaves = self.args.slaves;
+            cluster.slave_threads = self.args.slave_threads;
+            cluster.farm = self.args.farm.clone();
+            let farm::LocalFarm {
+                master,
+                children,
+                token_dir,
+            } = farm::LocalFarm::start(&cluster, render)?;
+            (master, Some((children, token_dir)))
+        } else {
+            return Ok(None);
         };
-        cluster.slaves = self.args.slaves;
-        cluster.slave_threads = self.args.slave_threads;
-        cluster.farm = self.args.farm.clone();
-        let farm = farm::LocalFarm::start(&cluster, render)?;
-        Ok(farm)
+        // Frame after frame of the same data: shipped whole once, each region rendered
+        // in core.
+        master.set_whole_data_regions(true);
+        Ok(Some((farm::Farm(master), parts)))
     }
 
     /// One frame through `fields` and the picture `brewster render` would write of it.
