@@ -225,9 +225,7 @@ fn a_burst_of_camera_changes_renders_one_frame_at_a_time_and_answers_the_newest(
 
 #[test]
 fn bad_requests_are_refused_with_their_cause_and_change_nothing() {
-    let dir = tempfile::tempdir().unwrap();
-    let vol = test_volume(dir.path());
-    let v = Viewer::start(&[vol.to_str().unwrap(), "--threads", "2"], dir.path());
+    let (_dir, v) = volume_viewer();
     let cam = json!({"from": [0.0, -300.0, 0.0], "at": [0.0, 0.0, 0.0], "up": [0.0, 0.0, 1.0], "fov": 30.0});
     let before = v.get("/api/scene").text();
     for (path, body, cause) in [
@@ -265,9 +263,7 @@ fn brightness(png: &[u8]) -> f64 {
 
 #[test]
 fn edits_change_the_picture_as_asked_and_the_saved_scene_keeps_them() {
-    let dir = tempfile::tempdir().unwrap();
-    let vol = test_volume(dir.path());
-    let v = Viewer::start(&[vol.to_str().unwrap(), "--threads", "2"], dir.path());
+    let (dir, v) = volume_viewer();
     let cam = json!({"from": [40.0, -300.0, 80.0], "at": [0.0, 0.0, 0.0], "up": [0.0, 0.0, 1.0], "fov": 30.0});
     let base = v.frame(&cam, 96, 96);
 
@@ -399,21 +395,14 @@ fn edits_change_the_picture_as_asked_and_the_saved_scene_keeps_them() {
     );
 }
 
-#[test]
-fn render_animation_writes_a_turntable_whose_first_frame_is_the_view() {
-    let dir = tempfile::tempdir().unwrap();
-    let vol = test_volume(dir.path());
-    let v = Viewer::start(&[vol.to_str().unwrap(), "--threads", "2"], dir.path());
-    let cam = json!({"from": [0.0, -300.0, 60.0], "at": [0.0, 0.0, 0.0], "up": [0.0, 0.0, 1.0], "fov": 30.0});
-    let shown = v.frame(&cam, 80, 64);
-    let r = v.post("/api/animation", &json!({"frames": 4}).to_string());
-    assert_eq!(r.status, 200, "{}", r.text());
-    // The animation runs in its own process; its progress is in the status.
+/// The status once the animation's process has ended (it runs in a process of its own;
+/// its progress is in the status), bounded by 120 s.
+fn animation_ended(v: &Viewer) -> Value {
     let end = std::time::Instant::now() + std::time::Duration::from_secs(120);
-    let status = loop {
+    loop {
         let s = v.json("/api/status");
         if s["animation"]["running"] == false {
-            break s;
+            return s;
         }
         assert!(
             std::time::Instant::now() < end,
@@ -421,7 +410,25 @@ fn render_animation_writes_a_turntable_whose_first_frame_is_the_view() {
         );
         // Polling another process's progress.
         std::thread::sleep(std::time::Duration::from_millis(50));
-    };
+    }
+}
+
+/// A viewer of the test volume in a fresh directory (kept alive with it).
+fn volume_viewer() -> (tempfile::TempDir, Viewer) {
+    let dir = tempfile::tempdir().unwrap();
+    let vol = test_volume(dir.path());
+    let v = Viewer::start(&[vol.to_str().unwrap(), "--threads", "2"], dir.path());
+    (dir, v)
+}
+
+#[test]
+fn render_animation_writes_a_turntable_whose_first_frame_is_the_view() {
+    let (dir, v) = volume_viewer();
+    let cam = json!({"from": [0.0, -300.0, 60.0], "at": [0.0, 0.0, 0.0], "up": [0.0, 0.0, 1.0], "fov": 30.0});
+    let shown = v.frame(&cam, 80, 64);
+    let r = v.post("/api/animation", &json!({"frames": 4}).to_string());
+    assert_eq!(r.status, 200, "{}", r.text());
+    let status = animation_ended(&v);
     assert_eq!(status["animation"]["error"], Value::Null, "{status}");
     assert_eq!(status["animation"]["done"], 4, "{status}");
     let frames = dir.path().join("frames");
@@ -442,16 +449,7 @@ fn render_animation_writes_a_turntable_whose_first_frame_is_the_view() {
         &json!({"frames": 3, "path": [cam, key]}).to_string(),
     );
     assert_eq!(r.status, 200, "{}", r.text());
-    let end = std::time::Instant::now() + std::time::Duration::from_secs(120);
-    let status = loop {
-        let s = v.json("/api/status");
-        if s["animation"]["running"] == false {
-            break s;
-        }
-        assert!(std::time::Instant::now() < end, "the path did not end: {s}");
-        // Polling another process's progress.
-        std::thread::sleep(std::time::Duration::from_millis(50));
-    };
+    let status = animation_ended(&v);
     assert_eq!(status["animation"]["error"], Value::Null, "{status}");
     assert_eq!(std::fs::read(frames.join("turn_0000.png")).unwrap(), shown);
     let last = std::fs::read(frames.join("turn_0002.png")).unwrap();
