@@ -68,11 +68,11 @@ enum End {
 }
 
 /// What the render thread is asked to do.
-struct Work {
+pub(crate) struct Work {
     job: Job,
     scene: brewster_scene::Scene,
     absent: Vec<Arc<brewster_geometry::Absent>>,
-    out: tmpsc::UnboundedSender<bytes::Bytes>,
+    out: tmpsc::Sender<bytes::Bytes>,
     cancelled: Arc<Mutex<HashSet<u64>>>,
     received: Instant,
     /// The shadow maps the region is lit with (light index, map).
@@ -207,7 +207,8 @@ async fn session(
     let id = handshake::join(&mut conn, &cfg.token, info).await?;
     tracing::info!(slave = id, master = %cfg.connect, "joined the farm");
     let (mut send, mut recv) = conn.split();
-    let (tx, mut rx) = tmpsc::unbounded_channel::<bytes::Bytes>();
+    // Bounded: the render thread waits while the link is slower than its results.
+    let (tx, mut rx) = tmpsc::channel::<bytes::Bytes>(RESULT_QUEUE);
     let beat = (cfg.heartbeat_timeout / 4).max(Duration::from_millis(50));
     let writer = tokio::spawn(async move {
         let Ok(hb) = brewster_protocol::encode(&Message::Heartbeat) else {
@@ -233,57 +234,27 @@ async fn session(
             Ok(Err(e)) => break End::Lost(e.to_string()),
             Ok(Ok((m, _))) => m,
         };
-        match msg {
-            Message::Heartbeat => {}
-            Message::Volume { id, info } => store.volume(id, info),
-            Message::Slices {
-                volume,
-                layer,
-                slices,
-            } => {
-                if let Err(e) = store.slices(volume, layer, slices) {
-                    break End::Lost(format!("bad slices from the master: {e}"));
-                }
-            }
-            Message::Drop { volume, slices } => store.drop_slices(volume, &slices),
-            Message::Shape { id, shape } => store.shape(id, shape),
-            Message::ShadowMaps { id, layouts } => store.shadow_maps(id, &layouts),
-            Message::ShadowTiles { id, light, tiles } => {
-                if let Err(e) = store.shadow_tiles(id, light, tiles) {
-                    break End::Lost(format!("bad shadow tiles from the master: {e}"));
-                }
-            }
-            Message::Job(job) => {
-                let received = Instant::now();
-                let maps = match job.maps {
-                    Some(id) => store.maps(id),
-                    None => Ok(Vec::new()),
-                };
-                match store.scene(&job.scene).and_then(|s| Ok((s, maps?))) {
-                    Ok(((scene, absent), maps)) => {
-                        let w = Work {
-                            job: *job,
-                            scene,
-                            absent,
-                            out: tx.clone(),
-                            cancelled: cancelled.clone(),
-                            received,
-                            maps,
-                        };
-                        if work.send(w).is_err() {
-                            break End::Lost("render thread stopped".into());
-                        }
+        match take(&mut store, msg) {
+            Err(why) => break End::Lost(why),
+            Ok(Order::Nothing) => {}
+            Ok(Order::Job(job)) => match prepare(&store, *job, &tx, &cancelled) {
+                Ok(w) => {
+                    if work.send(w).is_err() {
+                        break End::Lost("render thread stopped".into());
                     }
-                    Err(e) => send_failed(&tx, job.id, e.to_string()),
                 }
-            }
-            Message::Cancel { job } => {
+                Err(failed) => {
+                    if let Ok(b) = brewster_protocol::encode(&failed) {
+                        let _ = tx.send(b).await;
+                    }
+                }
+            },
+            Ok(Order::Cancel(job)) => {
                 if let Ok(mut c) = cancelled.lock() {
                     c.insert(job);
                 }
             }
-            Message::Shutdown => break End::Shutdown,
-            m => break End::Lost(format!("unexpected {} from the master", m.kind())),
+            Ok(Order::Shutdown) => break End::Shutdown,
         }
     };
     // Let queued results drain before the writer goes (bounded: the writer ends when
@@ -297,16 +268,91 @@ async fn session(
     Ok(end)
 }
 
-fn send(out: &tmpsc::UnboundedSender<bytes::Bytes>, m: &Message) {
+/// What a message from the master asks of the session, once the store has taken
+/// what it ships.
+pub(crate) enum Order {
+    /// Shipped data (or a heartbeat): nothing more to do.
+    Nothing,
+    /// A job to render.
+    Job(Box<Job>),
+    /// Drop this job if it has not been sent back yet.
+    Cancel(u64),
+    /// Exit.
+    Shutdown,
+}
+
+/// Put what `msg` ships into the store and say what else it asks; `Err` when the
+/// master sent something the slave cannot take (the connection is then dropped).
+pub(crate) fn take(store: &mut Store, msg: Message) -> Result<Order, String> {
+    match msg {
+        Message::Heartbeat => {}
+        Message::Volume { id, info } => store.volume(id, info),
+        Message::Slices {
+            volume,
+            layer,
+            slices,
+        } => store
+            .slices(volume, layer, slices)
+            .map_err(|e| format!("bad slices from the master: {e}"))?,
+        Message::Drop { volume, slices } => store.drop_slices(volume, &slices),
+        Message::Shape { id, shape } => store.shape(id, shape),
+        Message::ShadowMaps { id, layouts } => store.shadow_maps(id, &layouts),
+        Message::ShadowTiles { id, light, tiles } => store
+            .shadow_tiles(id, light, tiles)
+            .map_err(|e| format!("bad shadow tiles from the master: {e}"))?,
+        Message::Job(job) => return Ok(Order::Job(job)),
+        Message::Cancel { job } => return Ok(Order::Cancel(job)),
+        Message::Shutdown => return Ok(Order::Shutdown),
+        m => return Err(format!("unexpected {} from the master", m.kind())),
+    }
+    Ok(Order::Nothing)
+}
+
+/// A job made ready for the render thread: its scene rebuilt from the store, its
+/// shadow maps found; else the `Failed` message to send back (boxed: it is large).
+pub(crate) fn prepare(
+    store: &Store,
+    job: Job,
+    out: &tmpsc::Sender<bytes::Bytes>,
+    cancelled: &Arc<Mutex<HashSet<u64>>>,
+) -> Result<Work, Box<Message>> {
+    let received = Instant::now();
+    let maps = match job.maps {
+        Some(id) => store.maps(id),
+        None => Ok(Vec::new()),
+    };
+    match store.scene(&job.scene).and_then(|s| Ok((s, maps?))) {
+        Ok(((scene, absent), maps)) => Ok(Work {
+            job,
+            scene,
+            absent,
+            out: out.clone(),
+            cancelled: cancelled.clone(),
+            received,
+            maps,
+        }),
+        Err(e) => Err(Box::new(Message::Failed {
+            job: job.id,
+            message: e.to_string(),
+        })),
+    }
+}
+
+/// Results queued for the writer at most (rows come in messages of about
+/// [`CHUNK_BYTES`]).
+const RESULT_QUEUE: usize = 16;
+
+/// Queue a result from the render thread, waiting while the writer's queue is full.
+fn send(out: &tmpsc::Sender<bytes::Bytes>, m: &Message) {
     match brewster_protocol::encode(m) {
         Ok(b) => {
-            let _ = out.send(b);
+            let _ = out.blocking_send(b);
         }
         Err(e) => tracing::error!(error = %e, "cannot encode a result"),
     }
 }
 
-fn send_failed(out: &tmpsc::UnboundedSender<bytes::Bytes>, job: u64, message: String) {
+fn send_failed(out: &tmpsc::Sender<bytes::Bytes>, job: u64, message: String) {
     send(out, &Message::Failed { job, message });
 }
 
@@ -327,110 +373,118 @@ fn render_loop(
             send_failed(&w.out, id, "injected failure (--fail-after)".into());
             continue;
         }
-        let is_cancelled = || w.cancelled.lock().map(|c| c.contains(&id)).unwrap_or(false);
-        if is_cancelled() {
-            send_failed(&w.out, id, "cancelled".into());
-            continue;
+        render_job(&mut renderer, &mut installed, &w, slowdown);
+    }
+}
+
+/// Render one job and queue its result (rows, then `Done`) or its failure. `installed`
+/// says whether the renderer holds maps assembled from the master's tiles; `slowdown`
+/// is the hidden `--slowdown` test option.
+pub(crate) fn render_job(renderer: &mut Renderer, installed: &mut bool, w: &Work, slowdown: f64) {
+    let id = w.job.id;
+    let is_cancelled = || w.cancelled.lock().map(|c| c.contains(&id)).unwrap_or(false);
+    if is_cancelled() {
+        send_failed(&w.out, id, "cancelled".into());
+        return;
+    }
+    let _span = tracing::info_span!("send_image", job = id).entered();
+    let t = Instant::now();
+    renderer.set_options(w.job.options.into());
+    if let Some(layout) = &w.job.shadow {
+        shadow_job(renderer, w, layout, t);
+        return;
+    }
+    // A whole frame builds its own maps (it holds all the data), never lit with the
+    // tiles a region was sent; a region is lit with the master's tiles.
+    if w.job.whole {
+        if *installed {
+            renderer.clear_shadow_maps();
+            *installed = false;
         }
-        let _span = tracing::info_span!("send_image", job = id).entered();
-        let t = Instant::now();
-        renderer.set_options(w.job.options.into());
-        if let Some(layout) = &w.job.shadow {
-            shadow_job(&mut renderer, &w, layout, t);
-            continue;
+    } else if !w.maps.is_empty() {
+        renderer.install_shadow_maps(&w.scene, &w.maps);
+        *installed = true;
+    }
+    // A bug must cost the job, not the slave: a panic becomes a failed job the master
+    // re-issues elsewhere.
+    let frame = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+        let full = Region::full(w.job.view.width, w.job.view.height);
+        if w.job.whole && w.job.region == full {
+            renderer.render_view(&w.scene, &w.job.view, &w.job.name)
+        } else if w.job.whole {
+            renderer.render_region_whole(&w.scene, &w.job.view, w.job.region, &w.job.name)
+        } else {
+            renderer.render_region(&w.scene, &w.job.view, w.job.region, &w.job.name)
         }
-        // A whole frame builds its own maps (it holds all the data), never lit with the
-        // tiles a region was sent; a region is lit with the master's tiles.
-        if w.job.whole {
-            if installed {
-                renderer.clear_shadow_maps();
-                installed = false;
-            }
-        } else if !w.maps.is_empty() {
-            renderer.install_shadow_maps(&w.scene, &w.maps);
-            installed = true;
+    }));
+    let compute = t.elapsed();
+    let frame = match frame {
+        Ok(Ok(f)) => f,
+        Ok(Err(e)) => {
+            send_failed(&w.out, id, e.to_string());
+            return;
         }
-        // A bug must cost the job, not the slave: a panic becomes a failed job the master
-        // re-issues elsewhere.
-        let frame = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
-            let full = Region::full(w.job.view.width, w.job.view.height);
-            if w.job.whole && w.job.region == full {
-                renderer.render_view(&w.scene, &w.job.view, &w.job.name)
-            } else if w.job.whole {
-                renderer.render_region_whole(&w.scene, &w.job.view, w.job.region, &w.job.name)
-            } else {
-                renderer.render_region(&w.scene, &w.job.view, w.job.region, &w.job.name)
-            }
-        }));
-        let compute = t.elapsed();
-        let frame = match frame {
-            Ok(Ok(f)) => f,
-            Ok(Err(e)) => {
-                send_failed(&w.out, id, e.to_string());
-                continue;
-            }
-            Err(_) => {
-                send_failed(&w.out, id, "the renderer panicked on this region".into());
-                continue;
-            }
-        };
-        if let Some(i) = w.absent.iter().position(|a| a.touched()) {
-            send_failed(
-                &w.out,
-                id,
-                format!("the region needed object {i}, which was not shipped to this slave"),
-            );
-            continue;
+        Err(_) => {
+            send_failed(&w.out, id, "the renderer panicked on this region".into());
+            return;
         }
-        if slowdown > 1.0 {
-            // The hidden --slowdown test option: a slave (F − 1)× slower than it is.
-            std::thread::sleep(compute.mul_f64(slowdown - 1.0));
-        }
-        if is_cancelled() {
-            send_failed(&w.out, id, "cancelled".into());
-            continue;
-        }
-        let width = frame.width as usize;
-        let rows_per = (CHUNK_BYTES / (width * 24).max(1)).max(1);
-        let mut y = 0usize;
-        while y < frame.height as usize {
-            let n = rows_per.min(frame.height as usize - y);
-            let (a, b) = (y * width, (y + n) * width);
-            let color: Vec<[f32; 3]> = frame.color[a..b].iter().map(|c| c.to_array()).collect();
-            send(
-                &w.out,
-                &Message::Rows {
-                    job: id,
-                    y0: y as u32,
-                    rows: n as u32,
-                    data: brewster_protocol::rows::pack_rows(
-                        &color,
-                        &frame.alpha[a..b],
-                        &frame.depth[a..b],
-                        &frame.cost[a..b],
-                    ),
-                },
-            );
-            y += n;
-        }
-        let s = &frame.stats;
+    };
+    if let Some(i) = w.absent.iter().position(|a| a.touched()) {
+        send_failed(
+            &w.out,
+            id,
+            format!("the region needed object {i}, which was not shipped to this slave"),
+        );
+        return;
+    }
+    if slowdown > 1.0 {
+        // The hidden --slowdown test option: a slave (F − 1)× slower than it is.
+        std::thread::sleep(compute.mul_f64(slowdown - 1.0));
+    }
+    if is_cancelled() {
+        send_failed(&w.out, id, "cancelled".into());
+        return;
+    }
+    let width = frame.width as usize;
+    let rows_per = (CHUNK_BYTES / (width * 24).max(1)).max(1);
+    let mut y = 0usize;
+    while y < frame.height as usize {
+        let n = rows_per.min(frame.height as usize - y);
+        let (a, b) = (y * width, (y + n) * width);
+        let color: Vec<[f32; 3]> = frame.color[a..b].iter().map(|c| c.to_array()).collect();
         send(
             &w.out,
-            &Message::Done {
+            &Message::Rows {
                 job: id,
-                stats: TileStats {
-                    rays: s.rays,
-                    volume_samples: s.volume_samples,
-                    samples_skipped: s.samples_skipped,
-                    geometry_tests: s.geometry_tests,
-                    blocks_loaded: s.blocks_loaded,
-                    slices_read: s.slices_read,
-                    compute_s: compute.as_secs_f64(),
-                    wall_s: w.received.elapsed().as_secs_f64(),
-                },
+                y0: y as u32,
+                rows: n as u32,
+                data: brewster_protocol::rows::pack_rows(
+                    &color,
+                    &frame.alpha[a..b],
+                    &frame.depth[a..b],
+                    &frame.cost[a..b],
+                ),
             },
         );
+        y += n;
     }
+    let s = &frame.stats;
+    send(
+        &w.out,
+        &Message::Done {
+            job: id,
+            stats: TileStats {
+                rays: s.rays,
+                volume_samples: s.volume_samples,
+                samples_skipped: s.samples_skipped,
+                geometry_tests: s.geometry_tests,
+                blocks_loaded: s.blocks_loaded,
+                slices_read: s.slices_read,
+                compute_s: compute.as_secs_f64(),
+                wall_s: w.received.elapsed().as_secs_f64(),
+            },
+        },
+    );
 }
 
 /// A share of the distributed Shadow_Calculation: the job's texels of a light's map,

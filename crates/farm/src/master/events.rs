@@ -36,7 +36,7 @@ impl Master {
         &mut self,
         id: u32,
         info: SlaveInfo,
-        tx: tmpsc::UnboundedSender<bytes::Bytes>,
+        tx: tmpsc::Sender<bytes::Bytes>,
         peer: SocketAddr,
     ) {
         tracing::info!(slave = id, %peer, host = %info.host, threads = info.threads, memory_mib = info.memory_bytes >> 20, "slave joined");
@@ -261,6 +261,8 @@ impl Master {
             return;
         }
         task.done = true;
+        self.pace.0 += task.units;
+        self.pace.1 += a.started.elapsed().as_secs_f64();
         let fw = &mut work[task.field];
         if fw.shadow.is_some() {
             if let Some(p) = a.part {
@@ -409,9 +411,14 @@ impl Master {
             .collect();
         failures.sort();
         let r = t.region;
+        let fw = &work[t.field];
+        let what = match &fw.shadow {
+            Some(l) => format!("the shadow map of light {}", l.light),
+            None => "region".to_owned(),
+        };
         let job = format!(
-            "frame {} (region x {}..{}, y {}..{})",
-            work[t.field].name, r.x0, r.x1, r.y0, r.y1
+            "frame {} ({what} x {}..{}, y {}..{})",
+            fw.name, r.x0, r.x1, r.y0, r.y1
         );
         tracing::error!(%job, last = %t.last_error, "every slave failed the job; stopping");
         Err(FarmError::JobFailed {

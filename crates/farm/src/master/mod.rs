@@ -16,6 +16,8 @@ mod reports;
 mod schedule;
 mod shadow;
 mod state;
+#[cfg(test)]
+mod tests;
 
 pub use frames::{Deliver, FrameItem, ViewsFn};
 
@@ -108,6 +110,9 @@ pub struct Master {
     stamp: u64,
     costs: HashMap<usize, CostMap>,
     report: FarmReport,
+    /// Predicted units and seconds (dispatch to result) of the tasks finished in the
+    /// current schedule: the pace a straggler is measured against.
+    pace: (f64, f64),
     /// (field, slave, units, seconds) of every tile used in the current run.
     tiles: Vec<(usize, u32, f64, f64)>,
     /// Renders the low-resolution calibration frames.
@@ -182,10 +187,20 @@ impl Master {
             cfg.heartbeat_timeout,
         ));
         tracing::info!(%addr, tls = cfg.tls.is_some(), "master listening");
-        Ok(Master {
+        Ok(Master::assemble(rt, addr, erx, cfg))
+    }
+
+    /// A master over its runtime and the receiving end of its slaves' events.
+    fn assemble(
+        rt: tokio::runtime::Runtime,
+        addr: SocketAddr,
+        events: mpsc::Receiver<Event>,
+        cfg: MasterConfig,
+    ) -> Master {
+        Master {
             rt,
             addr,
-            events: erx,
+            events,
             cfg,
             slaves: BTreeMap::new(),
             gone: Vec::new(),
@@ -194,6 +209,7 @@ impl Master {
             stamp: 0,
             costs: HashMap::new(),
             report: FarmReport::default(),
+            pace: (0.0, 0.0),
             tiles: Vec::new(),
             calibrator: None,
             calib_speed: None,
@@ -201,9 +217,8 @@ impl Master {
             next_maps: 1,
             preview: None,
             whole_data: false,
-
             started: Instant::now(),
-        })
+        }
     }
 
     /// The address slaves connect to (the bound port when listening on port 0).
@@ -251,7 +266,7 @@ impl Master {
     pub fn shutdown(mut self) {
         if let Ok(bye) = encode(&Message::Shutdown) {
             for s in self.slaves.values() {
-                let _ = s.tx.send(bye.clone());
+                let _ = s.tx.try_send(bye.clone());
             }
         }
         let deadline = Instant::now() + Duration::from_secs(3);
@@ -361,7 +376,7 @@ impl Master {
             self.shadow = None;
             None
         } else {
-            Some(self.shadow_pass(scene)?)
+            Some(self.shadow_pass(scene, &names[0])?)
         };
         let specs: Vec<FieldSpec> = full_views
             .iter()

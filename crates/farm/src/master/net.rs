@@ -9,6 +9,11 @@ pub(super) fn encode(m: &Message) -> Result<bytes::Bytes, FarmError> {
 
 pub(super) static NEXT_SLAVE: AtomicU32 = AtomicU32::new(1);
 
+/// Messages queued for one slave's writer at most (each up to about
+/// [`CHUNK_BYTES`]): the scheduler waits while a slave's queue is full, so shipping goes
+/// no faster than the slave's link takes it and the master's memory stays bounded.
+pub(super) const SEND_QUEUE: usize = 16;
+
 pub(super) async fn accept_loop(
     listener: tokio::net::TcpListener,
     acceptor: Option<tls::TlsAcceptor>,
@@ -64,11 +69,13 @@ pub(super) async fn serve(
     let id = NEXT_SLAVE.fetch_add(1, Ordering::Relaxed);
     conn.send(&Message::Welcome { slave: id }).await?;
     let (mut send, mut recv) = conn.split();
-    let (tx, mut rx) = tmpsc::unbounded_channel::<bytes::Bytes>();
+    let (tx, mut rx) = tmpsc::channel::<bytes::Bytes>(SEND_QUEUE);
     if events.send(Event::Joined { id, info, tx, peer }).is_err() {
         return Ok(());
     }
-    // Writer: queued messages, and a heartbeat whenever the line has been quiet.
+    // Writer: queued messages, and a heartbeat whenever the line has been quiet. A
+    // message the slave does not take within the heartbeat timeout ends the connection
+    // (a slave that stopped reading is as lost as one that went silent).
     let beat = (heartbeat / 4).max(Duration::from_millis(50));
     let writer = tokio::spawn(async move {
         let hb = match brewster_protocol::encode(&Message::Heartbeat) {
@@ -76,14 +83,16 @@ pub(super) async fn serve(
             Err(_) => return,
         };
         loop {
-            tokio::select! {
+            let b = tokio::select! {
                 m = rx.recv() => match m {
-                    Some(b) => if send.send_encoded(b).await.is_err() { return },
+                    Some(b) => b,
                     None => return,
                 },
-                _ = tokio::time::sleep(beat) => {
-                    if send.send_encoded(hb.clone()).await.is_err() { return }
-                }
+                _ = tokio::time::sleep(beat) => hb.clone(),
+            };
+            match tokio::time::timeout(heartbeat, send.send_encoded(b)).await {
+                Ok(Ok(_)) => {}
+                _ => return,
             }
         }
     });

@@ -49,6 +49,7 @@ impl Master {
         finished: &mut dyn FnMut(usize, &Frame),
     ) -> Result<(), FarmError> {
         let mut attempts: HashMap<u64, Attempt> = HashMap::new();
+        self.pace = (0.0, 0.0);
         let mut waiting_since: Option<Instant> = None;
         let deadline_check = Duration::from_millis(50);
         let mut told = vec![false; work.len()];
@@ -157,13 +158,22 @@ impl Master {
             // What a region should take on a slave, from what is known now: its own
             // measured speed, else the mean of those measured (the plan's guess for an
             // unmeasured slave can be far off), else the plan's prediction.
+            // A shadow map's share is counted in texels, not work units: only the pace of
+            // this pass's finished shares tells what it should take.
             let measured: Vec<f64> = slaves.values().filter_map(|s| s.speed).collect();
             let mean = (!measured.is_empty())
                 .then(|| measured.iter().sum::<f64>() / measured.len() as f64);
-            let expected = |t: usize, on: u32| match slaves.get(&on).and_then(|s| s.speed).or(mean)
-            {
-                Some(v) if v > 0.0 => tasks[t].units / v,
-                _ => tasks[t].predicted,
+            let (done_units, done_s) = self.pace;
+            let pace = (done_s > 0.0).then(|| done_units / done_s);
+            let expected = |t: usize, on: u32| {
+                let speed = match work[tasks[t].field].shadow {
+                    Some(_) => pace,
+                    None => slaves.get(&on).and_then(|s| s.speed).or(mean).or(pace),
+                };
+                match speed {
+                    Some(v) if v > 0.0 => tasks[t].units / v,
+                    _ => tasks[t].predicted,
+                }
             };
             let duplicate = || {
                 // Near the end of the field: copy the running region whose expected
@@ -400,18 +410,31 @@ impl Master {
             })),
             false,
         ));
+        for (m, voxels) in out {
+            let b = encode(&m)?;
+            let n = b.len() as u64 + 4;
+            if !self.send_to(slave, b) {
+                // Gone, or it stopped reading: its work goes back to the queue.
+                self.lose(
+                    slave,
+                    "its send queue stayed full for the heartbeat timeout",
+                );
+                self.orphan(slave, tasks, attempts);
+                return Ok(());
+            }
+            let s = self
+                .slaves
+                .get_mut(&slave)
+                .ok_or(FarmError::Internal("slave gone".into()))?;
+            s.report.bytes_received += n;
+            if voxels {
+                s.report.volume_bytes += n;
+            }
+        }
         let s = self
             .slaves
             .get_mut(&slave)
             .ok_or(FarmError::Internal("slave gone".into()))?;
-        for (m, voxels) in out {
-            let b = encode(&m)?;
-            s.report.bytes_received += b.len() as u64 + 4;
-            if voxels {
-                s.report.volume_bytes += b.len() as u64 + 4;
-            }
-            let _ = s.tx.send(b);
-        }
         if s.busy.is_none() {
             s.busy = Some(id);
         } else {
@@ -465,9 +488,28 @@ impl Master {
         Ok(())
     }
 
+    /// Tell `slave` to drop `job`. Never waits: with its queue full the copy just runs
+    /// to its end and its result is ignored.
     pub(super) fn cancel(&self, slave: u32, job: u64) {
         if let (Some(s), Ok(b)) = (self.slaves.get(&slave), encode(&Message::Cancel { job })) {
-            let _ = s.tx.send(b);
+            let _ = s.tx.try_send(b);
+        }
+    }
+
+    /// Queue `b` for `slave`, waiting while its queue is full (back-pressure) for at
+    /// most the heartbeat timeout. False when the slave is gone or took nothing in that
+    /// time.
+    pub(super) fn send_to(&self, slave: u32, b: bytes::Bytes) -> bool {
+        let Some(s) = self.slaves.get(&slave) else {
+            return false;
+        };
+        match s.tx.try_send(b) {
+            Ok(()) => true,
+            Err(tmpsc::error::TrySendError::Closed(_)) => false,
+            Err(tmpsc::error::TrySendError::Full(b)) => {
+                let limit = self.cfg.heartbeat_timeout;
+                self.rt.block_on(s.tx.send_timeout(b, limit)).is_ok()
+            }
         }
     }
 }

@@ -9,7 +9,13 @@ impl Master {
     /// among the slaves like a frame — each renders its texels from the blocks its part
     /// of the light's view needs — and assemble the maps here. Frames then ship each
     /// slave the tiles its regions look up.
-    pub(super) fn shadow_pass(&mut self, scene: &Scene) -> Result<StageState, FarmError> {
+    /// The distributed Shadow_Calculation for `frame` (its name, for errors): every
+    /// shadow-casting light's map cut among the slaves, or those of the last frame reused.
+    pub(super) fn shadow_pass(
+        &mut self,
+        scene: &Scene,
+        frame: &str,
+    ) -> Result<StageState, FarmError> {
         let casting = scene.lights.iter().filter(|l| l.casts_shadows()).count();
         if casting == 0 {
             self.shadow = None;
@@ -40,12 +46,12 @@ impl Master {
         let mut work: Vec<FieldWork> = layouts
             .iter()
             .map(|l| {
-                let name = format!("shadow_map_{}", l.light);
+                // Named after the frame it lights (the job's name, in errors and logs).
                 FieldWork {
                     wire: wire.clone(),
                     view: l.view,
-                    frame: empty_frame(&name, 0, 0),
-                    name,
+                    frame: empty_frame(frame, 0, 0),
+                    name: frame.to_owned(),
                     shadow: Some(l.clone()),
                     parts: Vec::new(),
                     shadow_inputs: None,
@@ -82,7 +88,7 @@ impl Master {
             let map = ShadowMap::assemble(l, &fw.parts)
                 .map_err(|e| FarmError::Internal(format!("shadow map of light {light}: {e}")))?;
             self.report.shadow_maps.push(ShadowReport {
-                name: fw.name,
+                name: format!("shadow_map_{light}"),
                 resolution: res,
                 regions,
                 wall_s: start.elapsed().as_secs_f64(),

@@ -7,7 +7,7 @@ pub(super) enum Event {
     Joined {
         id: u32,
         info: SlaveInfo,
-        tx: tmpsc::UnboundedSender<bytes::Bytes>,
+        tx: tmpsc::Sender<bytes::Bytes>,
         peer: SocketAddr,
     },
     Msg {
@@ -22,7 +22,8 @@ pub(super) enum Event {
 
 pub(super) struct SlaveState {
     pub(super) info: SlaveInfo,
-    pub(super) tx: tmpsc::UnboundedSender<bytes::Bytes>,
+    /// Its writer's queue (bounded: [`SEND_QUEUE`]).
+    pub(super) tx: tmpsc::Sender<bytes::Bytes>,
     pub(super) last_seen: Instant,
     /// Work units per second, damped.
     pub(super) speed: Option<f64>,
