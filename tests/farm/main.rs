@@ -5,10 +5,12 @@
 //! a file, an exit) with a deadline.
 //!
 //! Helpers and the rendering tests are here; the security tests (tokens, hostile frames,
-//! TLS, floods) are in `security.rs`, the preview in a headless browser in `preview.rs`.
+//! TLS, floods) are in `security.rs`, the preview in a headless browser in `preview.rs`,
+//! the 300-frame soak with killed slaves and a killed master in `soak.rs`.
 
 mod preview;
 mod security;
+mod soak;
 
 use std::io::{BufRead, BufReader, Read, Write};
 use std::net::{SocketAddr, TcpStream};
