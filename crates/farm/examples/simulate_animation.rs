@@ -1,0 +1,215 @@
+//! The animation side of the scheduler simulation (`docs/farm.md`): the makespan of a
+//! 300-frame orbit on farms of 16 to 1000 slaves under the master's present policy, as
+//! a model — no sockets, no threads, an event loop over predicted and true costs:
+//!
+//! - frames are handed over in batches (`batch`: eight per slave, within 256 MiB of
+//!   pictures at 48 bytes a pixel, as `brewster master` does); each batch ends before the
+//!   next starts;
+//! - a batch with at least a frame per slave goes out as whole frames: consecutive frames
+//!   planned per slave, each slave's next frame queued behind the one it renders (no
+//!   latency between them), an idle slave taking the last unstarted frame planned for a
+//!   busy one;
+//! - otherwise frame by frame, each cut into one region per slave by the speed-aware
+//!   partition of the previous frame's cost map (the first frame by its own, as the
+//!   calibration render gives it), each region paying its slave's latency.
+//!
+//! (Copies of stragglers are left out: with speeds known, a copy started at 1.5× a
+//! region's due time never finishes first.) Costs are real: the orbit's frames rendered
+//! here at 128², every pixel standing for (W / 128)² pixels of a W² frame.
+//!
+//! `cargo run --release -p brewster-farm --example simulate_animation`
+
+use brewster_farm::partition::{partition, Axis, CostMap};
+use brewster_math::{CameraDesc, Vec3};
+use brewster_render::Region;
+use std::sync::Arc;
+
+const FRAMES: usize = 300;
+const MAP: u32 = 128;
+
+/// Deterministic uniform in [0, 1) from an index.
+fn u(i: u64, salt: u64) -> f64 {
+    let mut x = i.wrapping_mul(0x9E37_79B9_7F4A_7C15) ^ salt.wrapping_mul(0xD1B5_4A32_D192_ED03);
+    x ^= x >> 31;
+    x = x.wrapping_mul(0xBF58_476D_1CE4_E5B9);
+    x ^= x >> 29;
+    (x >> 11) as f64 / (1u64 << 53) as f64
+}
+
+/// The master's batch size for `slaves` slaves and W² frames.
+fn batch(slaves: usize, width: u64) -> usize {
+    let fit = (256u64 << 20) / (width * width * 48);
+    (8 * slaves).min(fit.max(1) as usize)
+}
+
+/// Seconds to render `frames` (each `scale` × its map's cost) under the policy above.
+fn makespan(maps: &[CostMap], scale: f64, speeds: &[f64], lat: &[f64], batch: usize) -> f64 {
+    let n = speeds.len();
+    let mut t = 0.0;
+    for (b0, group) in maps.chunks(batch).enumerate().map(|(k, g)| (k * batch, g)) {
+        if group.len() >= n {
+            t += whole_frames(group, scale, speeds, lat);
+        } else {
+            for (i, m) in group.iter().enumerate() {
+                let f = b0 + i;
+                let predicted = if f == 0 { m } else { &maps[f - 1] };
+                let regions = partition(predicted, speeds, Axis::Rows);
+                t += regions
+                    .iter()
+                    .zip(speeds.iter().zip(lat))
+                    .filter(|(r, _)| r.pixels() > 0)
+                    .map(|(r, (&v, &l))| l + scale * m.sum(r) / v)
+                    .fold(0.0, f64::max);
+            }
+        }
+    }
+    t
+}
+
+/// Whole frames: planned in runs, queued behind each other, the idle stealing the last
+/// unstarted frame planned for a busy slave.
+fn whole_frames(group: &[CostMap], scale: f64, speeds: &[f64], lat: &[f64]) -> f64 {
+    let (n, len) = (speeds.len(), group.len());
+    let cost: Vec<f64> = group
+        .iter()
+        .map(|m| scale * m.sum(&Region::full(m.width, m.height)))
+        .collect();
+    // Each slave's planned frames, in order, front first.
+    let mut plan: Vec<std::collections::VecDeque<usize>> = vec![Default::default(); n];
+    for i in 0..len {
+        plan[i * n / len].push_back(i);
+    }
+    // Free at: the first job pays the latency, the queued ones do not.
+    let mut free: Vec<f64> = lat.to_vec();
+    let mut end: f64 = 0.0;
+    loop {
+        // The slave free first takes its next frame, else steals.
+        let s = (0..n)
+            .min_by(|&a, &b| free[a].total_cmp(&free[b]))
+            .expect("slaves");
+        let frame = match plan[s].pop_front() {
+            Some(f) => Some(f),
+            None => {
+                let victim = (0..n)
+                    .filter(|&v| !plan[v].is_empty())
+                    .max_by(|&a, &b| plan[a].len().cmp(&plan[b].len()));
+                victim.and_then(|v| plan[v].pop_back()).inspect(|_| {
+                    free[s] += lat[s]; // a stolen frame is a new round trip
+                })
+            }
+        };
+        let Some(f) = frame else {
+            break;
+        };
+        free[s] += cost[f] / speeds[s];
+        end = end.max(free[s]);
+    }
+    end
+}
+
+/// The policy the farm needs at scale, for comparison: every frame in one batch, the
+/// slaves in `g` groups of about equal summed speed (greedy, fastest first), each group
+/// taking the next frame when it is free and cutting it among its slaves (one latency
+/// per group: later frames are queued behind); `g` chosen by the predicted makespan.
+fn grouped(maps: &[CostMap], scale: f64, speeds: &[f64], lat: &[f64]) -> (f64, usize) {
+    let n = speeds.len();
+    let mut best = (f64::INFINITY, 1);
+    let mut g = n.min(maps.len());
+    while g >= 1 {
+        let mut order: Vec<usize> = (0..n).collect();
+        order.sort_by(|&a, &b| speeds[b].total_cmp(&speeds[a]));
+        let mut groups: Vec<(f64, Vec<usize>)> = vec![(0.0, Vec::new()); g];
+        for s in order {
+            let k = (0..g)
+                .min_by(|&a, &b| groups[a].0.total_cmp(&groups[b].0))
+                .expect("groups");
+            groups[k].0 += speeds[s];
+            groups[k].1.push(s);
+        }
+        let mut free: Vec<f64> = groups
+            .iter()
+            .map(|(_, m)| m.iter().map(|&s| lat[s]).fold(0.0, f64::max))
+            .collect();
+        for (f, m) in maps.iter().enumerate() {
+            let k = (0..g)
+                .min_by(|&a, &b| free[a].total_cmp(&free[b]))
+                .expect("groups");
+            let members = &groups[k].1;
+            let v: Vec<f64> = members.iter().map(|&s| speeds[s]).collect();
+            let predicted = if f == 0 { m } else { &maps[f - 1] };
+            let took = partition(predicted, &v, Axis::Rows)
+                .iter()
+                .zip(&v)
+                .filter(|(r, _)| r.pixels() > 0)
+                .map(|(r, &v)| scale * m.sum(r) / v)
+                .fold(0.0, f64::max);
+            free[k] += took;
+        }
+        let span = free.iter().copied().fold(0.0, f64::max);
+        if span < best.0 {
+            best = (span, g);
+        }
+        g = if g == 1 { 0 } else { g * 3 / 4 };
+    }
+    best
+}
+
+fn main() {
+    let grid = Arc::new(brewster_volume::phantom::head([96, 118, 124], 1.9));
+    let mut s = brewster_scene::demo_with(grid);
+    s.settings.width = MAP;
+    s.settings.height = MAP;
+    let mut r = brewster_render::Renderer::new(0).expect("threads");
+    let (mut units, mut secs) = (0.0, 0.0);
+    let maps: Vec<CostMap> = (0..FRAMES)
+        .map(|i| {
+            let a = (1.2 * i as f32).to_radians();
+            s.camera = CameraDesc {
+                from: Vec3::new(
+                    560.0 * a.sin(),
+                    -10.0 - 560.0 * a.cos(),
+                    5.0 + 0.5 * i as f32,
+                ),
+                at: Vec3::new(0.0, -10.0, 5.0),
+                up: Vec3::Z,
+                fov_deg: 32.0,
+                ..s.camera
+            };
+            let f = r.render(&s, "cost").expect("render");
+            units += f.cost.iter().map(|&c| c as f64).sum::<f64>();
+            secs += f.stats.wall_s;
+            let mut m = CostMap::uniform(MAP, MAP);
+            m.paste(&Region::full(MAP, MAP), &f.cost);
+            m
+        })
+        .collect();
+    // Work units per second of one slave of speed 1: one core of this machine.
+    let unit_speed = units / secs / r.threads() as f64;
+    let total: f64 = maps.iter().map(|m| m.sum(&Region::full(MAP, MAP))).sum();
+    println!(
+        "{FRAMES} frames, cost maps {MAP}² ({total:.3e} units); one core ≈ {unit_speed:.3e} units/s"
+    );
+    println!();
+    println!("| frame | slaves | speeds | batch | ideal (s) | makespan (s) | efficiency | grouped: groups | makespan (s) | efficiency |");
+    println!("|---:|---:|---|---:|---:|---:|---:|---:|---:|---:|");
+    for &w in &[256u64, 1024] {
+        let scale = (w * w) as f64 / (MAP * MAP) as f64;
+        for &n in &[16usize, 100, 1000] {
+            for (label, spread) in [("equal", 0.0), ("0.25–4×", 1.0)] {
+                let speeds: Vec<f64> = (0..n)
+                    .map(|i| unit_speed * 4f64.powf(spread * (2.0 * u(i as u64, 1) - 1.0)))
+                    .collect();
+                let lat: Vec<f64> = (0..n).map(|i| 0.001 + 0.019 * u(i as u64, 2)).collect();
+                let b = batch(n, w);
+                let ideal = scale * total / speeds.iter().sum::<f64>();
+                let span = makespan(&maps, scale, &speeds, &lat, b);
+                let (gspan, groups) = grouped(&maps, scale, &speeds, &lat);
+                println!(
+                    "| {w}² | {n} | {label} | {b} | {ideal:.3} | {span:.3} | {:.0} % | {groups} | {gspan:.3} | {:.0} % |",
+                    100.0 * ideal / span,
+                    100.0 * ideal / gspan
+                );
+            }
+        }
+    }
+}
