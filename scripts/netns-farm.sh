@@ -120,5 +120,10 @@ print(f"| mean frame time after frame 0 (s) | {sum(f['wall_s'] for f in fa[1:])/
 print(f"| bytes sent to slaves | {total(a,'bytes_received')/1e6:.2f} MB | {total(b,'bytes_received')/1e6:.2f} MB |")
 print(f"| of which voxels | {total(a,'volume_bytes')/1e6:.2f} MB | {total(b,'volume_bytes')/1e6:.2f} MB |")
 print(f"| of which shadow-map tiles | {total(a,'shadow_bytes')/1e6:.2f} MB | {total(b,'shadow_bytes')/1e6:.2f} MB |")
+# Ideal: each batch's work at the slaves' summed measured speed (`ideal_s` per field);
+# against the whole run, start-up, handshakes, shipping and calibration included.
+ideal = lambda d: sum(f["ideal_s"] for f in d["fields"] if not f["calibration"])
+print(f"| ideal (work ÷ summed slave speed, s) | {ideal(a):.2f} | {ideal(b):.2f} |")
+print(f"| throughput ÷ ideal | {ideal(a)/net:.2f} | {ideal(b)/lo:.2f} |")
 print("\nImages identical on both: yes.")
 PY

@@ -74,7 +74,6 @@ pub(crate) struct Work {
     absent: Vec<Arc<brewster_geometry::Absent>>,
     out: tmpsc::Sender<bytes::Bytes>,
     cancelled: Arc<Mutex<HashSet<u64>>>,
-    received: Instant,
     /// The shadow maps the region is lit with (light index, map).
     maps: Vec<(usize, Arc<brewster_render::ShadowMap>)>,
 }
@@ -316,7 +315,6 @@ pub(crate) fn prepare(
     out: &tmpsc::Sender<bytes::Bytes>,
     cancelled: &Arc<Mutex<HashSet<u64>>>,
 ) -> Result<Work, Box<Message>> {
-    let received = Instant::now();
     let maps = match job.maps {
         Some(id) => store.maps(id),
         None => Ok(Vec::new()),
@@ -328,7 +326,6 @@ pub(crate) fn prepare(
             absent,
             out: out.clone(),
             cancelled: cancelled.clone(),
-            received,
             maps,
         }),
         Err(e) => Err(Box::new(Message::Failed {
@@ -481,7 +478,7 @@ pub(crate) fn render_job(renderer: &mut Renderer, installed: &mut bool, w: &Work
                 blocks_loaded: s.blocks_loaded,
                 slices_read: s.slices_read,
                 compute_s: compute.as_secs_f64(),
-                wall_s: w.received.elapsed().as_secs_f64(),
+                wall_s: t.elapsed().as_secs_f64(),
             },
         },
     );
@@ -530,7 +527,7 @@ fn shadow_job(
             job: id,
             stats: TileStats {
                 compute_s: t.elapsed().as_secs_f64(),
-                wall_s: w.received.elapsed().as_secs_f64(),
+                wall_s: t.elapsed().as_secs_f64(),
                 ..TileStats::default()
             },
         },

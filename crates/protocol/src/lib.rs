@@ -113,8 +113,8 @@ pub struct TileStats {
     pub slices_read: u64,
     /// Seconds the render took.
     pub compute_s: f64,
-    /// Seconds from receiving the job to sending the last row (compute plus any
-    /// throttling).
+    /// Seconds from starting the job (not counting time queued behind the job before
+    /// it) to queuing the last row: compute plus any throttling.
     pub wall_s: f64,
 }
 
