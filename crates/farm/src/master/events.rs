@@ -18,7 +18,7 @@ impl Master {
                     Message::Heartbeat => {}
                     // The report of a copy cancelled when its region finished elsewhere.
                     Message::Done { job, .. } | Message::Failed { job, .. } if s.has(job) => {
-                        s.finished(job)
+                        let _ = s.finished(job);
                     }
                     Message::Rows { job, .. } if s.has(job) => {}
                     Message::Rows { job, .. }
@@ -196,7 +196,7 @@ impl Master {
             }
             Message::Done { job, stats } => {
                 let was_busy = s.has(job);
-                s.finished(job);
+                started(s.finished(job), attempts);
                 let Some(a) = attempts.get(&job).filter(|a| a.slave == id) else {
                     if was_busy {
                         return Ok(()); // a copy cancelled in an earlier field
@@ -223,7 +223,7 @@ impl Master {
             }
             Message::Failed { job, message } => {
                 let was_busy = s.has(job);
-                s.finished(job);
+                started(s.finished(job), attempts);
                 match attempts.get(&job) {
                     Some(a) if a.slave == id && a.cancelled => {
                         attempts.remove(&job);
@@ -342,7 +342,7 @@ impl Master {
         }
         if let Some(s) = self.slaves.get_mut(&a.slave) {
             s.report.failures += 1;
-            s.finished(job);
+            started(s.finished(job), attempts);
         }
         t.planned = None;
     }
@@ -426,5 +426,13 @@ impl Master {
             failures: failures.join(", "),
             last: t.last_error.clone(),
         })
+    }
+}
+
+/// A job that was queued behind another starts now: what it takes is measured from here
+/// (a straggler is one late against its own start, not its dispatch).
+fn started(job: Option<u64>, attempts: &mut HashMap<u64, Attempt>) {
+    if let Some(a) = job.and_then(|j| attempts.get_mut(&j)) {
+        a.started = Instant::now();
     }
 }

@@ -55,13 +55,15 @@ impl SlaveState {
     }
 
     /// It reported `job` done or failed: the job queued behind it, if any, is now the
-    /// one it works on.
-    pub(super) fn finished(&mut self, job: u64) {
+    /// one it works on, and is returned (its clock starts now).
+    pub(super) fn finished(&mut self, job: u64) -> Option<u64> {
         if self.busy == Some(job) {
             self.busy = self.queued.take();
+            return self.busy;
         } else if self.queued == Some(job) {
             self.queued = None;
         }
+        None
     }
 }
 
