@@ -208,9 +208,14 @@ impl Fields for Farm {
     /// Eight frames per slave (whole frames go to slaves in consecutive runs), within
     /// 256 MiB of frames in flight.
     fn batch(&self, pixels: u64) -> usize {
-        // Colour, coverage, depth and cost: 24 bytes a pixel, twice for stereo pairs.
-        let fit = (256u64 << 20) / (pixels.max(1) * 48);
-        (8 * self.0.planned_slaves()).min(fit.max(1) as usize)
+        // The master holds the pictures of the frames in flight and of those finished
+        // before an earlier one (colour, coverage, depth and cost: 24 bytes a pixel,
+        // twice for stereo pairs): eight frames a slave within 1 GiB of them, but never
+        // fewer than two a slave, so that whole frames and slave groups keep every slave
+        // busy however large the frames.
+        let slaves = self.0.planned_slaves();
+        let fit = ((1u64 << 30) / (pixels.max(1) * 48)) as usize;
+        (8 * slaves).min(fit.max(2 * slaves))
     }
 
     fn render_batch(

@@ -1,17 +1,16 @@
 //! The animation side of the scheduler simulation (`docs/farm.md`): the makespan of a
-//! 300-frame orbit on farms of 16 to 1000 slaves under the master's present policy, as
-//! a model — no sockets, no threads, an event loop over predicted and true costs:
+//! 300-frame orbit on farms of 16 to 1000 slaves, as a model — no sockets, no threads,
+//! an event loop over predicted and true costs — of two policies:
 //!
-//! - frames are handed over in batches (`batch`: eight per slave, within 256 MiB of
-//!   pictures at 48 bytes a pixel, as `brewster master` does); each batch ends before the
-//!   next starts;
-//! - a batch with at least a frame per slave goes out as whole frames: consecutive frames
-//!   planned per slave, each slave's next frame queued behind the one it renders (no
-//!   latency between them), an idle slave taking the last unstarted frame planned for a
-//!   busy one;
-//! - otherwise frame by frame, each cut into one region per slave by the speed-aware
-//!   partition of the previous frame's cost map (the first frame by its own, as the
-//!   calibration render gives it), each region paying its slave's latency.
+//! - before slave groups (`makespan`): frames handed over in batches of eight per slave
+//!   within 256 MiB of pictures at 48 bytes a pixel, each batch finished before the next;
+//!   a batch with at least a frame per slave as whole frames (consecutive frames planned
+//!   per slave, each slave's next frame queued behind the one it renders, an idle slave
+//!   taking the last unstarted frame planned for a busy one); otherwise frame by frame,
+//!   each cut into one region per slave by the speed-aware partition of the previous
+//!   frame's cost map (the first frame by its own), each region paying its latency;
+//! - the master's now (`grouped`): the groups of `brewster_farm::groups::plan_groups`,
+//!   the same planner the master runs.
 //!
 //! (Copies of stragglers are left out: with speeds known, a copy started at 1.5× a
 //! region's due time never finishes first.) Costs are real: the orbit's frames rendered
@@ -107,37 +106,40 @@ fn whole_frames(group: &[CostMap], scale: f64, speeds: &[f64], lat: &[f64]) -> f
     end
 }
 
-/// The policy the farm needs at scale, for comparison: every frame in one batch, the
-/// slaves in `g` groups of about equal summed speed (greedy, fastest first), each group
-/// taking the next frame when it is free and cutting it among its slaves (one latency
-/// per group: later frames are queued behind); `g` chosen by the predicted makespan.
-fn grouped(maps: &[CostMap], scale: f64, speeds: &[f64], lat: &[f64]) -> (f64, usize) {
+/// The master's policy now: batches of `min(8 × slaves, max(1 GiB / (48 B × W²), 2 ×
+/// slaves))` frames; in each, the slave groups `brewster_farm::groups::plan_groups`
+/// chooses from the predicted frame costs and the speeds, each group taking the next
+/// frame when free and cutting it among its members by the one map the batch is planned
+/// from (the frame before the batch; the first batch, its first frame's calibration);
+/// the first frame a group takes pays its latency, the next ones are queued behind.
+fn grouped(maps: &[CostMap], scale: f64, speeds: &[f64], lat: &[f64], width: u64) -> (f64, usize) {
     let n = speeds.len();
-    let mut best = (f64::INFINITY, 1);
-    let mut g = n.min(maps.len());
-    while g >= 1 {
-        let mut order: Vec<usize> = (0..n).collect();
-        order.sort_by(|&a, &b| speeds[b].total_cmp(&speeds[a]));
-        let mut groups: Vec<(f64, Vec<usize>)> = vec![(0.0, Vec::new()); g];
-        for s in order {
-            let k = (0..g)
-                .min_by(|&a, &b| groups[a].0.total_cmp(&groups[b].0))
-                .expect("groups");
-            groups[k].0 += speeds[s];
-            groups[k].1.push(s);
-        }
-        let mut free: Vec<f64> = groups
-            .iter()
-            .map(|(_, m)| m.iter().map(|&s| lat[s]).fold(0.0, f64::max))
+    let fit = ((1u64 << 30) / (width * width * 48)) as usize;
+    let batch = (8 * n).min(fit.max(2 * n));
+    let full = Region::full(MAP, MAP);
+    let mut t = 0.0;
+    let mut most = 0;
+    for (b0, group) in maps.chunks(batch).enumerate().map(|(k, g)| (k * batch, g)) {
+        // The master plans a batch from one map: the last frame before it, or for the
+        // first batch the calibration render of its first frame.
+        let predicted = |_: usize| if b0 == 0 { &maps[0] } else { &maps[b0 - 1] };
+        let costs: Vec<f64> = (0..group.len())
+            .map(|i| scale * predicted(b0 + i).sum(&full))
             .collect();
-        for (f, m) in maps.iter().enumerate() {
-            let k = (0..g)
+        let plan = brewster_farm::groups::plan_groups(&costs, speeds, 0.005);
+        most = most.max(plan.groups.len());
+        let mut free: Vec<f64> = plan
+            .groups
+            .iter()
+            .map(|m| m.iter().map(|&s| lat[s]).fold(0.0, f64::max))
+            .collect();
+        for (i, m) in group.iter().enumerate() {
+            let k = (0..free.len())
                 .min_by(|&a, &b| free[a].total_cmp(&free[b]))
                 .expect("groups");
-            let members = &groups[k].1;
+            let members = &plan.groups[k];
             let v: Vec<f64> = members.iter().map(|&s| speeds[s]).collect();
-            let predicted = if f == 0 { m } else { &maps[f - 1] };
-            let took = partition(predicted, &v, Axis::Rows)
+            let took = partition(predicted(b0 + i), &v, Axis::Rows)
                 .iter()
                 .zip(&v)
                 .filter(|(r, _)| r.pixels() > 0)
@@ -145,13 +147,9 @@ fn grouped(maps: &[CostMap], scale: f64, speeds: &[f64], lat: &[f64]) -> (f64, u
                 .fold(0.0, f64::max);
             free[k] += took;
         }
-        let span = free.iter().copied().fold(0.0, f64::max);
-        if span < best.0 {
-            best = (span, g);
-        }
-        g = if g == 1 { 0 } else { g * 3 / 4 };
+        t += free.iter().copied().fold(0.0, f64::max);
     }
-    best
+    (t, most)
 }
 
 fn main() {
@@ -190,7 +188,7 @@ fn main() {
         "{FRAMES} frames, cost maps {MAP}² ({total:.3e} units); one core ≈ {unit_speed:.3e} units/s"
     );
     println!();
-    println!("| frame | slaves | speeds | batch | ideal (s) | makespan (s) | efficiency | grouped: groups | makespan (s) | efficiency |");
+    println!("| frame | slaves | speeds | batch before | ideal (s) | before (s) | efficiency | now: groups | makespan (s) | efficiency |");
     println!("|---:|---:|---|---:|---:|---:|---:|---:|---:|---:|");
     for &w in &[256u64, 1024] {
         let scale = (w * w) as f64 / (MAP * MAP) as f64;
@@ -203,7 +201,7 @@ fn main() {
                 let b = batch(n, w);
                 let ideal = scale * total / speeds.iter().sum::<f64>();
                 let span = makespan(&maps, scale, &speeds, &lat, b);
-                let (gspan, groups) = grouped(&maps, scale, &speeds, &lat);
+                let (gspan, groups) = grouped(&maps, scale, &speeds, &lat, w);
                 println!(
                     "| {w}² | {n} | {label} | {b} | {ideal:.3} | {span:.3} | {:.0} % | {groups} | {gspan:.3} | {:.0} % |",
                     100.0 * ideal / span,

@@ -12,6 +12,7 @@
 
 #![forbid(unsafe_code)]
 
+pub mod groups;
 pub mod master;
 pub mod partition;
 mod registry;

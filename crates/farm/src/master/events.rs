@@ -148,6 +148,13 @@ impl Master {
                     self.fail(job, "malformed rows", tasks, attempts);
                     return Ok(());
                 };
+                if a.color.is_empty() {
+                    let all = r.pixels() as usize;
+                    a.color = vec![Vec3::ZERO; all];
+                    a.alpha = vec![0.0; all];
+                    a.depth = vec![0.0; all];
+                    a.cost = vec![0; all];
+                }
                 let at = y0 * wpx;
                 for (i, c) in color.iter().enumerate() {
                     a.color[at + i] = Vec3::from_array(*c);
@@ -288,6 +295,7 @@ impl Master {
             );
         }
         let f = &mut fw.frame;
+        ensure_pixels(f);
         let w = r.width() as usize;
         for y in 0..r.height() as usize {
             let src = y * w;

@@ -24,13 +24,18 @@ pub struct FrameItem<'a> {
 /// finished: its index in the batch and its fields.
 pub type Deliver<'a> = &'a mut dyn FnMut(usize, Vec<Frame>);
 
+/// Seconds a frame costs beyond its work (a round trip, its assembly): what the group
+/// plan weighs against the tail a slow group makes.
+const FRAME_OVERHEAD_S: f64 = 0.005;
+
 impl Master {
     /// Render a batch of frames, each field bit-identical to a stand-alone render, and
     /// hand each frame to `deliver` in order as soon as it and those before it are done
-    /// (so a run that stops keeps them): whole frames spread over the slaves where the
-    /// batch has at least a frame per slave, its frames share their shadow maps, and
-    /// each frame's voxels fit in every slave's memory; otherwise frame by frame, each
-    /// split into regions.
+    /// (so a run that stops keeps them). Frames whose voxels fit every slave's memory are
+    /// shared among slave groups ([`crate::groups`]): a group of one renders whole
+    /// frames, a larger group cuts each of its frames among its members, every region in
+    /// core. A lone frame, or one whose data does not fit, is cut into regions among all
+    /// slaves from the slices each region needs.
     pub fn render_frames(
         &mut self,
         items: &[FrameItem<'_>],
@@ -45,35 +50,32 @@ impl Master {
             };
             self.wait_for_slaves(want)?;
             let rest = &items[at..];
-            let group = self.whole_frame_group(rest);
-            if group == 0 {
+            let n = self.shared_run(rest);
+            if n == 0 {
                 let it = &rest[0];
                 deliver(at, self.render_fields(it.scene, it.views, it.names)?);
                 at += 1;
                 continue;
             }
             let base = at;
-            self.render_whole(&rest[..group], &mut |i, f| deliver(base + i, f))?;
-            at += group;
+            self.render_grouped(&rest[..n], &mut |i, f| deliver(base + i, f))?;
+            at += n;
         }
         Ok(())
     }
-    /// How many of `items`, from the first, to render as whole frames: the run whose
-    /// voxels fit every slave's memory, if it holds at least a frame per slave (or
-    /// `--split frames` says so); none with `--split regions`.
-    fn whole_frame_group(&self, items: &[FrameItem<'_>]) -> usize {
-        let slaves = self.slaves.len();
-        if slaves == 0 {
-            return 0;
-        }
-        if self.cfg.split == Split::Regions {
+
+    /// How many of `items`, from the first, to share among slave groups: the run whose
+    /// voxels fit every slave's memory, if it holds more than one frame (or `--split
+    /// frames` says so); none with `--split regions`.
+    fn shared_run(&self, items: &[FrameItem<'_>]) -> usize {
+        if self.slaves.is_empty() || self.cfg.split == Split::Regions {
             return 0;
         }
         let n = items
             .iter()
             .take_while(|it| self.fits_every_slave(it.scene))
             .count();
-        if n >= slaves || self.cfg.split == Split::Frames {
+        if n >= 2 || self.cfg.split == Split::Frames {
             n
         } else {
             0
@@ -92,12 +94,47 @@ impl Master {
         self.slaves.values().all(|s| bytes <= s.info.memory_bytes)
     }
 
-    /// Render `items` as whole frames: consecutive frames planned for the same slave,
-    /// an idle slave taking frames planned for a busy one; each frame delivered in order.
-    /// Each slave builds the shadow maps its frames need itself, from the data it holds
-    /// (kept while lights and data stay, as a stand-alone render keeps them), so no
-    /// shadow pass waits between frames.
-    fn render_whole(
+    /// Each slave's speed for planning: measured, else its threads at the measured (or
+    /// calibrated) speed per thread, else its threads.
+    fn planning_speeds(&self, ids: &[u32]) -> Vec<f64> {
+        let (units, threads) = self
+            .slaves
+            .values()
+            .filter_map(|s| s.speed.map(|v| (v, s.info.threads.max(1) as f64)))
+            .fold((0.0, 0.0), |(u, t), (v, n)| (u + v, t + n));
+        let per_thread = if threads > 0.0 {
+            units / threads
+        } else {
+            self.calib_speed.unwrap_or(1.0)
+        };
+        ids.iter()
+            .map(|i| {
+                let s = &self.slaves[i];
+                s.speed.unwrap_or(per_thread * s.info.threads.max(1) as f64)
+            })
+            .collect()
+    }
+
+    /// The predicted work of a frame: the last measured cost maps of its fields, else a
+    /// uniform map of its size.
+    fn predicted_units(&self, it: &FrameItem<'_>) -> f64 {
+        let (w, h) = (it.scene.settings.width, it.scene.settings.height);
+        (0..it.names.len())
+            .map(|k| match self.costs.get(&k) {
+                Some(m) if (m.width, m.height) == (w, h) => m.sum(&Region::full(w, h)),
+                _ => (w as f64) * (h as f64) * BASE_COST as f64,
+            })
+            .sum()
+    }
+
+    /// Render `items` shared among slave groups: the plan with the least predicted
+    /// makespan (`--split frames`: every slave alone), each group given a consecutive run
+    /// of frames in proportion to what the plan has it do (the data and shadow maps it
+    /// holds serve the next), an idle slave taking work planned for a busy one; each
+    /// frame delivered in order. In core, each slave builds the shadow maps its frames
+    /// need itself and keeps them while lights and data stay, so no shadow pass waits
+    /// between frames.
+    fn render_grouped(
         &mut self,
         items: &[FrameItem<'_>],
         deliver: Deliver<'_>,
@@ -105,29 +142,68 @@ impl Master {
         let start = Instant::now();
         self.shadow = None;
         let ids: Vec<u32> = self.slaves.keys().copied().collect();
+        let plan = |m: &Self| {
+            let speeds = m.planning_speeds(&ids);
+            let costs: Vec<f64> = items.iter().map(|it| m.predicted_units(it)).collect();
+            let groups: Vec<Vec<u32>> = if m.cfg.split == Split::Frames {
+                ids.iter().map(|&i| vec![i]).collect()
+            } else {
+                let plan = crate::groups::plan_groups(&costs, &speeds, FRAME_OVERHEAD_S);
+                plan.groups
+                    .iter()
+                    .map(|g| g.iter().map(|&k| ids[k]).collect())
+                    .collect()
+            };
+            (speeds, costs, groups)
+        };
+        let (mut speeds, mut costs, mut groups) = plan(self);
+        // Frames cut among a group follow a cost map: without one of this size, the first
+        // frame's calibration gives it (and the plan is made again with it).
+        let first = &items[0];
+        let (w, h) = (first.scene.settings.width, first.scene.settings.height);
+        let known = self
+            .costs
+            .get(&0)
+            .is_some_and(|m| (m.width, m.height) == (w, h));
+        if groups.iter().any(|g| g.len() > 1) && !known {
+            self.calibrate(first.scene, first.views, first.names)?;
+            (speeds, costs, groups) = plan(self);
+        }
+        let owner = frame_owners(&costs, &groups, &ids, &speeds);
+        tracing::info!(
+            frames = items.len(),
+            groups = groups.len(),
+            largest = groups.iter().map(Vec::len).max().unwrap_or(0),
+            "frames shared among slave groups"
+        );
         let mut specs = Vec::new();
         // Per spec, its frame; per frame, its fields as they finish.
-        let mut owner = Vec::new();
+        let mut of_spec = Vec::new();
         let mut fields: Vec<Vec<Option<Frame>>> = Vec::with_capacity(items.len());
         for (i, it) in items.iter().enumerate() {
-            let slave = ids[i * ids.len() / items.len()];
+            let group = &groups[owner[i]];
             let views = (it.views)(it.scene).map_err(FarmError::Views)?;
             fields.push(vec![None; views.len()]);
             for (key, (view, name)) in views.iter().zip(it.names).enumerate() {
-                owner.push((i, key));
+                of_spec.push((i, key));
+                let (whole, group) = match group.as_slice() {
+                    [one] => (Some(*one), None),
+                    _ => (None, Some(group.clone())),
+                };
                 specs.push(FieldSpec {
                     scene: it.scene,
                     view: *view,
                     name: name.clone(),
                     key,
-                    whole: Some(slave),
+                    whole,
+                    group,
                     all_data: false,
                 });
             }
         }
         let mut next = 0;
         let mut finished = |k: usize, frame: &Frame| {
-            let (i, key) = owner[k];
+            let (i, key) = of_spec[k];
             let mut f = frame.clone();
             f.stats.wall_s = start.elapsed().as_secs_f64();
             fields[i][key] = Some(f);
@@ -136,7 +212,35 @@ impl Master {
                 next += 1;
             }
         };
-        self.run(&specs, false, &mut finished)?;
+        self.run(&specs, false, &mut finished, true)?;
         Ok(())
     }
+}
+
+/// Which group each frame is planned for: consecutive runs, each group's run as long as
+/// the number of frames it takes when every group, as it comes free, takes the next.
+fn frame_owners(costs: &[f64], groups: &[Vec<u32>], ids: &[u32], speeds: &[f64]) -> Vec<usize> {
+    let speed: Vec<f64> = groups
+        .iter()
+        .map(|g| {
+            g.iter()
+                .map(|s| speeds[ids.iter().position(|i| i == s).unwrap_or(0)])
+                .sum::<f64>()
+                .max(1e-12)
+        })
+        .collect();
+    let mut free = vec![0.0f64; groups.len()];
+    let mut count = vec![0usize; groups.len()];
+    for &c in costs {
+        let k = (0..groups.len())
+            .min_by(|&a, &b| free[a].total_cmp(&free[b]))
+            .unwrap_or(0);
+        free[k] += FRAME_OVERHEAD_S + c / speed[k];
+        count[k] += 1;
+    }
+    count
+        .iter()
+        .enumerate()
+        .flat_map(|(k, &n)| std::iter::repeat_n(k, n))
+        .collect()
 }

@@ -319,12 +319,53 @@ impl Master {
             1
         };
         self.wait_for_slaves(want)?;
-        let (w, h) = (scene.settings.width, scene.settings.height);
         let full_views = views(scene).map_err(FarmError::Views)?;
-        // Calibration: fields with no cost map of this size are first rendered at a
-        // quarter of the resolution, split evenly; that measures the slaves' speeds and
-        // the cost map the real split uses.
-        let need_cal: Vec<usize> = (0..full_views.len())
+        self.calibrate(scene, views, names)?;
+        // With the whole volume on every slave, each builds its maps itself (the run
+        // records whether it did), and no distributed shadow pass runs.
+        let all_data = self.whole_data && self.fits_every_slave(scene);
+        let shadows = if all_data {
+            self.shadow = None;
+            None
+        } else {
+            Some(self.shadow_pass(scene, &names[0])?)
+        };
+        let specs: Vec<FieldSpec> = full_views
+            .iter()
+            .zip(names)
+            .enumerate()
+            .map(|(key, (view, name))| FieldSpec {
+                scene,
+                view: *view,
+                name: name.clone(),
+                key,
+                whole: None,
+                group: None,
+                all_data,
+            })
+            .collect();
+        let mut frames = self.run(&specs, false, &mut |_, _| {}, false)?;
+        if let Some(shadows) = shadows {
+            for f in &mut frames {
+                f.stats.stage("shadow_calculation", shadows);
+            }
+        }
+        Ok(frames)
+    }
+
+    /// Calibration: fields with no cost map of this size are first rendered at a quarter
+    /// of the resolution on the master (from its own copy of the data: nothing crosses the
+    /// network for it), stretched to full size; that gives the cost map the first real
+    /// split follows, and the speed per thread slaves are assumed to have until measured.
+    fn calibrate(
+        &mut self,
+        scene: &Scene,
+        views: &dyn Fn(&Scene) -> Result<Vec<View>, String>,
+        names: &[String],
+    ) -> Result<(), FarmError> {
+        let (w, h) = (scene.settings.width, scene.settings.height);
+        let fields = names.len();
+        let need_cal: Vec<usize> = (0..fields)
             .filter(|f| {
                 self.costs
                     .get(f)
@@ -369,35 +410,7 @@ impl Master {
                 });
             }
         }
-        // With the whole volume on every slave, each builds its maps itself (the run
-        // records whether it did), and no distributed shadow pass runs.
-        let all_data = self.whole_data && self.fits_every_slave(scene);
-        let shadows = if all_data {
-            self.shadow = None;
-            None
-        } else {
-            Some(self.shadow_pass(scene, &names[0])?)
-        };
-        let specs: Vec<FieldSpec> = full_views
-            .iter()
-            .zip(names)
-            .enumerate()
-            .map(|(key, (view, name))| FieldSpec {
-                scene,
-                view: *view,
-                name: name.clone(),
-                key,
-                whole: None,
-                all_data,
-            })
-            .collect();
-        let mut frames = self.run(&specs, false, &mut |_, _| {})?;
-        if let Some(shadows) = shadows {
-            for f in &mut frames {
-                f.stats.stage("shadow_calculation", shadows);
-            }
-        }
-        Ok(frames)
+        Ok(())
     }
 
     /// Where the volume fits every slave, ship all of it once and have each slave render
@@ -479,11 +492,15 @@ impl Master {
     /// Render the fields `specs` describe: each cut into regions for the slaves, or
     /// (where a spec names a slave) rendered whole by that slave; `finished(k, frame)`
     /// hears of each field as soon as it is whole.
+    /// With `release`, a field's pixels are dropped once `finished` has had them (its
+    /// returned frame keeps only its statistics): a long batch then holds only the frames
+    /// in flight.
     fn run(
         &mut self,
         specs: &[FieldSpec<'_>],
         calibration: bool,
         finished: &mut dyn FnMut(usize, &Frame),
+        release: bool,
     ) -> Result<Vec<Frame>, FarmError> {
         let start = Instant::now();
         let mut work: Vec<FieldWork> = Vec::with_capacity(specs.len());
@@ -493,6 +510,7 @@ impl Master {
                 wire: self.registry.wire(sp.scene)?,
                 view: sp.view,
                 name: sp.name.clone(),
+                key: sp.key,
                 frame: {
                     let mut f = empty_frame(&sp.name, w, h);
                     f.stats.describe(sp.scene);
@@ -520,13 +538,23 @@ impl Master {
                 (false, Some(m)) if (m.width, m.height) == (w, h) => m.clone(),
                 _ => CostMap::uniform(w, h),
             };
-            let live = match sp.whole {
-                Some(slave) => vec![(slave, Region::full(w, h))],
-                None => live_regions(&ids, &partition(&map, &speeds, cut_axis(scene, &fw.view))),
+            let live = match (sp.whole, &sp.group) {
+                (Some(slave), _) => vec![(slave, Region::full(w, h))],
+                (None, Some(group)) => {
+                    let v: Vec<f64> = group
+                        .iter()
+                        .map(|g| speeds[ids.iter().position(|i| i == g).unwrap_or(0)])
+                        .collect();
+                    live_regions(group, &partition(&map, &v, cut_axis(scene, &fw.view)))
+                }
+                (None, None) => {
+                    live_regions(&ids, &partition(&map, &speeds, cut_axis(scene, &fw.view)))
+                }
             };
             let rs: Vec<Region> = live.iter().map(|x| x.1).collect();
             let whole = sp.whole.is_some();
-            let in_core = all_data(sp);
+            let grouped = sp.group.is_some() && !calibration;
+            let in_core = all_data(sp) || grouped;
             let needs = if whole || in_core {
                 // In core, the slave reads every slice of the volume, and its shadow maps
                 // may see every object: no footprints to work out.
@@ -552,12 +580,17 @@ impl Master {
                 let mut task = Task::planned(k, *region, needs, *slave, map.sum(region), sp, tiles);
                 task.whole = whole;
                 task.in_core = in_core && !whole;
+                task.queueable = whole || grouped;
                 tasks.push(task);
             }
             field_reports.push(FieldReport {
                 name: fw.name.clone(),
                 calibration,
-                split: if whole { "frame" } else { "regions" },
+                split: match (whole, grouped) {
+                    (true, _) => "frame",
+                    (false, true) => "group",
+                    (false, false) => "regions",
+                },
                 regions: live,
                 wall_s: 0.0,
                 volume_bytes: 0,
@@ -572,7 +605,7 @@ impl Master {
             .sum::<u64>()
             + self.gone.iter().map(|s| s.volume_bytes).sum::<u64>();
         self.tiles.clear();
-        self.schedule(&mut work, &mut tasks, finished)?;
+        self.schedule(&mut work, &mut tasks, finished, release)?;
         // Each slave's throughput on this run, and each field's ideal time from it.
         let mut per_slave: HashMap<u32, (f64, f64)> = HashMap::new();
         for &(_, s, u, t) in &self.tiles {
@@ -607,6 +640,9 @@ impl Master {
         // The measured costs become the next frame's prediction.
         if !calibration {
             for (fw, sp) in work.iter().zip(specs) {
+                if fw.frame.cost.is_empty() {
+                    continue; // released: its costs were kept when it was handed over
+                }
                 let (w, h) = (fw.frame.width, fw.frame.height);
                 let mut m = CostMap::uniform(w, h);
                 m.paste(&Region::full(w, h), &fw.frame.cost);
@@ -643,8 +679,9 @@ fn validate(a: &Attempt) -> Result<(), String> {
     Ok(())
 }
 
+/// A field's frame before any region arrived: its statistics, no pixels yet
+/// ([`ensure_pixels`] makes them when the first region is pasted).
 fn empty_frame(name: &str, w: u32, h: u32) -> Frame {
-    let n = w as usize * h as usize;
     let mut stats = FrameStats::new(name, w, h);
     // Every stage ran on some slave, except those the scene did not call for.
     for s in brewster_render::STAGES {
@@ -656,10 +693,29 @@ fn empty_frame(name: &str, w: u32, h: u32) -> Frame {
         width: w,
         height: h,
         region: Region::full(w, h),
-        color: vec![Vec3::ZERO; n],
-        alpha: vec![0.0; n],
-        depth: vec![f32::INFINITY; n],
-        cost: vec![0; n],
+        color: Vec::new(),
+        alpha: Vec::new(),
+        depth: Vec::new(),
+        cost: Vec::new(),
         stats,
     }
+}
+
+/// Give a field's frame its pixels (nothing covered yet: no colour, no coverage, no depth).
+fn ensure_pixels(f: &mut Frame) {
+    let n = f.width as usize * f.height as usize;
+    if f.color.len() != n {
+        f.color = vec![Vec3::ZERO; n];
+        f.alpha = vec![0.0; n];
+        f.depth = vec![f32::INFINITY; n];
+        f.cost = vec![0; n];
+    }
+}
+
+/// Drop a delivered field's pixels, keeping its statistics.
+fn release_pixels(f: &mut Frame) {
+    f.color = Vec::new();
+    f.alpha = Vec::new();
+    f.depth = Vec::new();
+    f.cost = Vec::new();
 }

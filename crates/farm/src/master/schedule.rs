@@ -47,6 +47,7 @@ impl Master {
         work: &mut [FieldWork],
         tasks: &mut [Task],
         finished: &mut dyn FnMut(usize, &Frame),
+        release: bool,
     ) -> Result<(), FarmError> {
         let mut attempts: HashMap<u64, Attempt> = HashMap::new();
         self.pace = (0.0, 0.0);
@@ -59,6 +60,19 @@ impl Master {
                 if !told[k] && of_k.peek().is_some() && of_k.all(|t| t.done) {
                     told[k] = true;
                     finished(k, &fw.frame);
+                }
+            }
+            if release {
+                // Frames handed over: their pixels go, their costs stay as the next
+                // prediction (the frames of a batch are in order, the last one wins).
+                for (k, fw) in work.iter_mut().enumerate() {
+                    if told[k] && !fw.frame.color.is_empty() {
+                        let (w, h) = (fw.frame.width, fw.frame.height);
+                        let mut m = CostMap::uniform(w, h);
+                        m.paste(&Region::full(w, h), &fw.frame.cost);
+                        self.costs.insert(fw.key, m);
+                        release_pixels(&mut fw.frame);
+                    }
                 }
             }
             if tasks.iter().all(|t| t.done) {
@@ -106,7 +120,7 @@ impl Master {
                 None => Some((i, false)),
                 Some(b)
                     if s.queued.is_none()
-                        && attempts.get(&b).is_some_and(|a| tasks[a.task].whole) =>
+                        && attempts.get(&b).is_some_and(|a| tasks[a.task].queueable) =>
                 {
                     Some((i, true))
                 }
@@ -129,7 +143,7 @@ impl Master {
                     .copied()
                     .filter(|&t| f(&tasks[t]))
                     .max_by(
-                        |&a, &b| match (tasks[a].whole && tasks[b].whole, from_end) {
+                        |&a, &b| match (tasks[a].queueable && tasks[b].queueable, from_end) {
                             (true, false) => b.cmp(&a),
                             (true, true) => a.cmp(&b),
                             (false, _) => tasks[a].predicted.total_cmp(&tasks[b].predicted),
@@ -199,7 +213,7 @@ impl Master {
             let (pick, dup) = match (behind, own.or_else(orphan)) {
                 // Behind a frame: its own next frame or an orphan, nothing taken from
                 // others (they may yet get to it first).
-                (true, next) => (next.filter(|&t| tasks[t].whole), false),
+                (true, next) => (next.filter(|&t| tasks[t].queueable), false),
                 (false, Some(t)) => (Some(t), false),
                 (false, None) => match steal() {
                     Some(t) => (Some(t), false),
@@ -441,10 +455,10 @@ impl Master {
             s.queued = Some(id);
         }
         let shadow = fw.shadow.is_some();
-        // A whole frame's shadow maps: built by the slave, or those of its last frame
-        // (as its first dispatch found them; a late copy does not change the record).
-        if (task.whole || task.in_core) && !work[task.field].shadow_told {
-            work[task.field].shadow_told = true;
+        // In core, a slave builds its shadow maps itself, or keeps those of its last job;
+        // the field records what its first dispatch found (a late copy or another member
+        // of its group does not change the record).
+        if task.whole || task.in_core {
             let state = match &work[task.field].shadow_inputs {
                 None => StageState::Skipped,
                 Some(i) if s.own_maps.as_ref().is_some_and(|o| o.same(i)) => StageState::Reused,
@@ -453,14 +467,16 @@ impl Master {
                     StageState::Ran
                 }
             };
-            work[task.field]
-                .frame
-                .stats
-                .stage("shadow_calculation", state);
+            if !work[task.field].shadow_told {
+                work[task.field].shadow_told = true;
+                work[task.field]
+                    .frame
+                    .stats
+                    .stage("shadow_calculation", state);
+            }
         } else if maps.is_some() {
             s.own_maps = None;
         }
-        let n = task.region.pixels() as usize;
         attempts.insert(
             id,
             Attempt {
@@ -476,10 +492,12 @@ impl Master {
                         task.region.height() as usize
                     }
                 ],
-                color: vec![Vec3::ZERO; if shadow { 0 } else { n }],
-                alpha: vec![0.0; if shadow { 0 } else { n }],
-                depth: vec![0.0; if shadow { 0 } else { n }],
-                cost: vec![0; if shadow { 0 } else { n }],
+                // Pixels are allocated when the first rows arrive: a job queued behind
+                // another holds no result memory while it waits.
+                color: Vec::new(),
+                alpha: Vec::new(),
+                depth: Vec::new(),
+                cost: Vec::new(),
                 part: None,
                 shadow,
             },

@@ -52,6 +52,7 @@ impl Master {
                     view: l.view,
                     frame: empty_frame(frame, 0, 0),
                     name: frame.to_owned(),
+                    key: 0,
                     shadow: Some(l.clone()),
                     parts: Vec::new(),
                     shadow_inputs: None,
@@ -82,7 +83,7 @@ impl Master {
             }
             reports.push((l.light, res, live));
         }
-        self.schedule(&mut work, &mut tasks, &mut |_, _| {})?;
+        self.schedule(&mut work, &mut tasks, &mut |_, _| {}, false)?;
         let mut maps = Vec::new();
         for ((l, fw), (light, res, regions)) in layouts.iter().zip(work).zip(reports) {
             let map = ShadowMap::assemble(l, &fw.parts)

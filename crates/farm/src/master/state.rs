@@ -87,6 +87,9 @@ pub(super) struct Task {
     /// A region rendered in core from every slice (also `Job::whole` on the wire), not
     /// a whole frame to the scheduler.
     pub(super) in_core: bool,
+    /// Part of an animation's plan (a whole frame, or a region of a group's frame): the
+    /// next one may be queued behind it on its slave, and they are taken in order.
+    pub(super) queueable: bool,
 }
 
 impl Task {
@@ -114,6 +117,7 @@ impl Task {
             tiles,
             whole: false,
             in_core: false,
+            queueable: false,
         }
     }
 }
@@ -173,6 +177,9 @@ pub(super) struct FieldSpec<'a> {
     pub(super) name: String,
     pub(super) key: usize,
     pub(super) whole: Option<u32>,
+    /// The slave group it is cut among, each region rendered in core (an animation's
+    /// frame shared by a group, [`crate::groups`]).
+    pub(super) group: Option<Vec<u32>>,
     /// Its regions rendered in core from the whole volume (`set_whole_data_regions`).
     pub(super) all_data: bool,
 }
@@ -182,6 +189,8 @@ pub(super) struct FieldWork {
     pub(super) wire: brewster_protocol::SceneWire,
     pub(super) view: View,
     pub(super) name: String,
+    /// Its cost map's key (its index among its frame's fields).
+    pub(super) key: usize,
     pub(super) frame: Frame,
     pub(super) shadow: Option<ShadowLayout>,
     pub(super) parts: Vec<ShadowPart>,

@@ -312,6 +312,33 @@ fn an_animation_goes_out_as_whole_frames_queued_behind_each_other() {
     end(m, [a.1, b.1]);
 }
 
+/// Three frames, six slaves: three groups of two, each frame cut between its group's
+/// slaves and rendered in core, the next region queued behind the one a slave renders;
+/// every frame the stand-alone render.
+#[test]
+fn fewer_frames_than_slaves_are_each_cut_among_a_group_in_core() {
+    let (mut m, ev) = scripted(config(6));
+    let (logs, threads): (Vec<Log>, Vec<_>) =
+        (1..=6).map(|i| join(&ev, i, |_, _| Act::Render)).unzip();
+    let scenes: Vec<Scene> = (0..3).map(scene).collect();
+    let frames = render_batch(&mut m, &scenes).unwrap();
+    assert_alone(&frames, &scenes);
+    let report = m.report();
+    // The cuts follow a cost map: the first frame's calibration gave it.
+    let (cal, fields): (Vec<&FieldReport>, Vec<&FieldReport>) =
+        report.fields.iter().partition(|f| f.calibration);
+    assert_eq!(cal.len(), 1, "{:?}", report.fields);
+    assert!(fields.iter().all(|f| f.split == "group"), "{fields:?}");
+    for f in &fields {
+        assert_eq!(f.regions.len(), 2, "{f:?}");
+        let pixels: u64 = f.regions.iter().map(|r| r.1.pixels()).sum();
+        assert_eq!(pixels, 40 * 40);
+    }
+    let given: Vec<(u64, String, Region, bool)> = logs.iter().flat_map(jobs).collect();
+    assert!(given.iter().all(|j| j.3), "in core: {given:?}");
+    end(m, threads);
+}
+
 /// A lone frame with three slaves is cut into three regions, one planned per slave, that
 /// cover it once; the frame is the stand-alone render.
 #[test]
