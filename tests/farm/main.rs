@@ -261,8 +261,10 @@ fn farm_renders_with_one_two_and_three_slaves_are_byte_identical_mono_and_stereo
                     assert!(s[key].is_number(), "{key} missing: {s}");
                 }
             }
-            // Three frames, at least one per slave: each slave rendered whole frames
-            // (both fields of a stereo frame on one slave), none split into regions.
+            // Three frames shared by slave groups as the predicted makespan says: one
+            // slave or three render whole frames (both fields of a stereo frame on one
+            // slave); two would take two frames against one, so both cut every frame
+            // between them, in core. Never regions from the needed slices.
             let fields = doc["farm"]["fields"].as_array().unwrap();
             let real: Vec<_> = fields
                 .iter()
@@ -270,19 +272,19 @@ fn farm_renders_with_one_two_and_three_slaves_are_byte_identical_mono_and_stereo
                 .collect();
             let per_frame = if tag == "mono" { 1 } else { 2 };
             assert_eq!(real.len(), 3 * per_frame, "{doc}");
+            let (split, parts) = if n == 2 { ("group", 2) } else { ("frame", 1) };
             assert!(
                 real.iter()
-                    .all(|f| f["split"] == "frame" && f["regions"].as_array().unwrap().len() == 1),
+                    .all(|f| f["split"] == split && f["regions"].as_array().unwrap().len() == parts),
                 "{doc}"
             );
-            assert!(
-                fields.iter().all(|f| f["calibration"] == false),
-                "whole frames need no calibration: {doc}"
-            );
+            // Only cuts need a cost map: the first frame's calibration.
+            let calibrated = fields.iter().filter(|f| f["calibration"] == true).count();
+            assert_eq!(calibrated, if n == 2 { per_frame } else { 0 }, "{doc}");
 
-            // The orbit's light casts shadows. Whole frames: each slave builds the map
-            // itself with its first frame and reuses it for the next (the light and
-            // data stay); no distributed pass, no tiles shipped.
+            // The orbit's light casts shadows. In core: each slave builds the map itself
+            // with its first job and reuses it for the next (the light and data stay);
+            // no distributed pass, no tiles shipped.
             assert!(
                 doc["farm"]["shadow_maps"].as_array().unwrap().is_empty(),
                 "{doc}"
@@ -569,13 +571,16 @@ for i in 0..3 {
     let od = out.to_string_lossy().into_owned();
     let stats = t.path().join("s.json");
     let st = stats.to_string_lossy().into_owned();
-    // Four slaves for three frames: each frame split into regions, its map by the farm.
+    // Each frame split into regions (as a lone frame, or data too large for a slave,
+    // would be), its map by the farm.
     let mut args = vec![
         "cluster",
         "--slaves",
         "4",
         "--slave-threads",
         "1",
+        "--split",
+        "regions",
         s.as_str(),
         "--out-dir",
         od.as_str(),

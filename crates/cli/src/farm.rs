@@ -52,9 +52,11 @@ pub(crate) struct FarmArgs {
     /// Seconds to wait for a slave when none is connected.
     #[arg(long, default_value_t = 600.0)]
     pub slave_wait: f64,
-    /// How frames are shared: `auto` (whole frames, consecutive ones per slave, where an
-    /// animation has at least a frame per slave and the data fits each slave's memory;
-    /// else each frame cut into regions), `regions` or `frames`.
+    /// How frames are shared: `auto` (an animation whose data fits each slave's memory
+    /// shared among slave groups by predicted makespan — a group of one renders whole
+    /// frames, a larger one cuts each of its frames among its members; a lone frame cut
+    /// into regions), `regions` (every frame cut among all slaves) or `frames` (whole
+    /// frames, one slave each).
     #[arg(long, value_enum, default_value_t = SplitFlag::Auto)]
     pub split: SplitFlag,
 }

@@ -72,7 +72,8 @@ pub struct MasterConfig {
 /// How the master shares an animation's frames among its slaves.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub enum Split {
-    /// Whole frames where a batch has a frame per slave and the data fits, else regions.
+    /// Where the data fits, an animation's frames shared among slave groups chosen by
+    /// predicted makespan ([`crate::groups`]); a lone frame cut into regions.
     #[default]
     Auto,
     /// Every frame cut into regions, one per slave.
