@@ -109,9 +109,10 @@ fn whole_frames(group: &[CostMap], scale: f64, speeds: &[f64], lat: &[f64]) -> f
 /// The master's policy now: batches of `min(8 × slaves, max(1 GiB / (48 B × W²), 2 ×
 /// slaves))` frames; in each, the slave groups `brewster_farm::groups::plan_groups`
 /// chooses from the predicted frame costs and the speeds, each group taking the next
-/// frame when free and cutting it among its members by the one map the batch is planned
-/// from (the frame before the batch; the first batch, its first frame's calibration);
-/// the first frame a group takes pays its latency, the next ones are queued behind.
+/// frame when free and cutting it among its members by the latest frame finished when it
+/// was queued, at the start of the group's frame before (else the map the batch is planned from: the frame before the batch, or the
+/// first batch's calibration of its first frame); the first frame a group takes pays its
+/// latency, the next ones are queued behind.
 fn grouped(maps: &[CostMap], scale: f64, speeds: &[f64], lat: &[f64], width: u64) -> (f64, usize) {
     let n = speeds.len();
     let fit = ((1u64 << 30) / (width * width * 48)) as usize;
@@ -133,19 +134,33 @@ fn grouped(maps: &[CostMap], scale: f64, speeds: &[f64], lat: &[f64], width: u64
             .iter()
             .map(|m| m.iter().map(|&s| lat[s]).fold(0.0, f64::max))
             .collect();
+        // (finish time, frame) of the batch's frames done so far; when each group queued
+        // its next frame (behind the one it starts, so at that one's start).
+        let mut done: Vec<(f64, usize)> = Vec::new();
+        let mut queued = vec![0.0f64; free.len()];
         for (i, m) in group.iter().enumerate() {
             let k = (0..free.len())
                 .min_by(|&a, &b| free[a].total_cmp(&free[b]))
                 .expect("groups");
             let members = &plan.groups[k];
             let v: Vec<f64> = members.iter().map(|&s| speeds[s]).collect();
-            let took = partition(predicted(b0 + i), &v, Axis::Rows)
+            // Cut by the latest frame finished when it was queued (`recut_unstarted`),
+            // else by the map the batch was planned from.
+            let latest = done
+                .iter()
+                .filter(|d| d.0 <= queued[k])
+                .max_by(|a, b| a.0.total_cmp(&b.0))
+                .map(|d| &maps[d.1]);
+            let cut = latest.unwrap_or_else(|| predicted(b0 + i));
+            let took = partition(cut, &v, Axis::Rows)
                 .iter()
                 .zip(&v)
                 .filter(|(r, _)| r.pixels() > 0)
                 .map(|(r, &v)| scale * m.sum(r) / v)
                 .fold(0.0, f64::max);
+            queued[k] = free[k];
             free[k] += took;
+            done.push((free[k], b0 + i));
         }
         t += free.iter().copied().fold(0.0, f64::max);
     }

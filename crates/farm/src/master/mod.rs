@@ -526,6 +526,8 @@ impl Master {
                     .any(|l| l.casts_shadows())
                     .then(|| ShadowInputs::of(sp.scene)),
                 shadow_told: false,
+                group: sp.group.clone().filter(|_| !calibration),
+                axis: cut_axis(sp.scene, &sp.view),
             });
         }
         let (ids, speeds) = self.planned_speeds(calibration);
@@ -628,6 +630,17 @@ impl Master {
         let wall = start.elapsed().as_secs_f64();
         let per_field = shipped.saturating_sub(shipped_before) / field_reports.len().max(1) as u64;
         for (k, mut r) in field_reports.into_iter().enumerate() {
+            // The regions as rendered (a group's frame may have been cut again).
+            let final_regions: Vec<Region> = tasks
+                .iter()
+                .filter(|t| t.field == k)
+                .map(|t| t.region)
+                .collect();
+            if final_regions.len() == r.regions.len() {
+                for (planned, region) in r.regions.iter_mut().zip(final_regions) {
+                    planned.1 = region;
+                }
+            }
             r.wall_s = wall;
             r.volume_bytes = per_field;
             r.units = self.tiles.iter().filter(|t| t.0 == k).map(|t| t.2).sum();

@@ -64,7 +64,9 @@ impl Master {
             }
             if release {
                 // Frames handed over: their pixels go, their costs stay as the next
-                // prediction (the frames of a batch are in order, the last one wins).
+                // prediction (the latest finished wins), and the group frames not yet
+                // started are cut again by them.
+                let mut measured = false;
                 for (k, fw) in work.iter_mut().enumerate() {
                     if told[k] && !fw.frame.color.is_empty() {
                         let (w, h) = (fw.frame.width, fw.frame.height);
@@ -72,7 +74,11 @@ impl Master {
                         m.paste(&Region::full(w, h), &fw.frame.cost);
                         self.costs.insert(fw.key, m);
                         release_pixels(&mut fw.frame);
+                        measured = true;
                     }
+                }
+                if measured {
+                    self.recut_unstarted(work, tasks, &attempts);
                 }
             }
             if tasks.iter().all(|t| t.done) {
@@ -100,6 +106,56 @@ impl Master {
             }
             self.check_heartbeats(tasks, &mut attempts);
             self.give_up_on_failed(work, tasks)?;
+        }
+    }
+
+    /// Cut every group frame none of whose regions has started again, by the latest
+    /// measured cost map of its size and the slaves' latest speeds: the plan was made
+    /// from the costs before the batch, and an orbit's frames change as it turns. Only
+    /// where the new cut has as many regions as the old (each stays with its slave).
+    fn recut_unstarted(
+        &self,
+        work: &[FieldWork],
+        tasks: &mut [Task],
+        attempts: &HashMap<u64, Attempt>,
+    ) {
+        let (ids, speeds) = self.planned_speeds(false);
+        let speed_of = |s: u32| speeds[ids.iter().position(|&i| i == s).unwrap_or(0)];
+        let mut started = vec![false; work.len()];
+        for a in attempts.values() {
+            started[tasks[a.task].field] = true;
+        }
+        for (k, fw) in work.iter().enumerate() {
+            let Some(group) = &fw.group else {
+                continue;
+            };
+            let (w, h) = (fw.frame.width, fw.frame.height);
+            let Some(map) = self
+                .costs
+                .get(&fw.key)
+                .filter(|m| (m.width, m.height) == (w, h))
+            else {
+                continue;
+            };
+            let mine: Vec<usize> = (0..tasks.len()).filter(|&t| tasks[t].field == k).collect();
+            if started[k] || mine.iter().any(|&t| tasks[t].done) {
+                continue;
+            }
+            let v: Vec<f64> = group.iter().map(|&s| speed_of(s)).collect();
+            let live = live_regions(group, &partition(map, &v, fw.axis));
+            if live.len() != mine.len() {
+                continue;
+            }
+            for (&t, (slave, region)) in mine.iter().zip(live) {
+                let task = &mut tasks[t];
+                task.region = region;
+                task.units = map.sum(&region);
+                task.predicted = task.units / speed_of(slave).max(1e-9);
+                // (A task given up by its slave stays open to any.)
+                if task.planned.is_some() {
+                    task.planned = Some(slave);
+                }
+            }
         }
     }
 

@@ -57,6 +57,8 @@ impl Master {
                     parts: Vec::new(),
                     shadow_inputs: None,
                     shadow_told: false,
+                    group: None,
+                    axis: Axis::Rows,
                 }
             })
             .collect();

@@ -199,6 +199,11 @@ pub(super) struct FieldWork {
     pub(super) shadow_inputs: Option<ShadowInputs>,
     /// Its `shadow_calculation` stage was recorded (at its first dispatch).
     pub(super) shadow_told: bool,
+    /// The slave group it is cut among, if it is a group's frame (its cuts are made
+    /// again from the latest measured costs until its first region starts).
+    pub(super) group: Option<Vec<u32>>,
+    /// The direction its regions are cut across.
+    pub(super) axis: Axis,
 }
 
 /// The shadow maps the farm built, with what they were built from.

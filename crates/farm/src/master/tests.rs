@@ -339,6 +339,28 @@ fn fewer_frames_than_slaves_are_each_cut_among_a_group_in_core() {
     end(m, threads);
 }
 
+/// Six frames, four slaves: whole frames would leave two slaves a second frame each
+/// while the others wait, so two groups of two take three frames each, the later ones
+/// cut again by the costs measured on the first (`recut_unstarted`); every frame still
+/// the stand-alone render.
+#[test]
+fn a_group_s_later_frames_are_cut_again_and_stay_identical() {
+    let (mut m, ev) = scripted(config(4));
+    let threads: Vec<_> = (1..=4)
+        .map(|i| join(&ev, i, |_, _| Act::Render).1)
+        .collect();
+    let scenes: Vec<Scene> = (0..6).map(scene).collect();
+    let frames = render_batch(&mut m, &scenes).unwrap();
+    assert_alone(&frames, &scenes);
+    let report = m.report();
+    for f in report.fields.iter().filter(|f| !f.calibration) {
+        assert_eq!((f.split, f.regions.len()), ("group", 2), "{f:?}");
+        let pixels: u64 = f.regions.iter().map(|r| r.1.pixels()).sum();
+        assert_eq!(pixels, 40 * 40, "{f:?}");
+    }
+    end(m, threads);
+}
+
 /// A lone frame with three slaves is cut into three regions, one planned per slave, that
 /// cover it once; the frame is the stand-alone render.
 #[test]
