@@ -213,11 +213,12 @@ impl Fields for Farm {
         // The master holds the pictures of the frames in flight and of those finished
         // before an earlier one (colour, coverage, depth and cost: 24 bytes a pixel,
         // twice for stereo pairs): eight frames a slave within 1 GiB of them, but never
-        // fewer than two a slave, so that whole frames and slave groups keep every slave
-        // busy however large the frames.
+        // fewer than four a slave, so that whole frames and slave groups keep every slave
+        // busy however large the frames, with few batch ends (each waits for its last
+        // frame).
         let slaves = self.0.planned_slaves();
         let fit = ((1u64 << 30) / (pixels.max(1) * 48)) as usize;
-        (8 * slaves).min(fit.max(2 * slaves))
+        (8 * slaves).min(fit.max(4 * slaves))
     }
 
     fn render_batch(

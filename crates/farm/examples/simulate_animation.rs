@@ -106,7 +106,7 @@ fn whole_frames(group: &[CostMap], scale: f64, speeds: &[f64], lat: &[f64]) -> f
     end
 }
 
-/// The master's policy now: batches of `min(8 × slaves, max(1 GiB / (48 B × W²), 2 ×
+/// The master's policy now: batches of `min(8 × slaves, max(1 GiB / (48 B × W²), 4 ×
 /// slaves))` frames; in each, the slave groups `brewster_farm::groups::plan_groups`
 /// chooses from the predicted frame costs and the speeds, each group taking the next
 /// frame when free and cutting it among its members by the latest frame finished when it
@@ -116,7 +116,7 @@ fn whole_frames(group: &[CostMap], scale: f64, speeds: &[f64], lat: &[f64]) -> f
 fn grouped(maps: &[CostMap], scale: f64, speeds: &[f64], lat: &[f64], width: u64) -> (f64, usize) {
     let n = speeds.len();
     let fit = ((1u64 << 30) / (width * width * 48)) as usize;
-    let batch = (8 * n).min(fit.max(2 * n));
+    let batch = (8 * n).min(fit.max(4 * n));
     let full = Region::full(MAP, MAP);
     let mut t = 0.0;
     let mut most = 0;

@@ -68,9 +68,26 @@ pub fn predict(costs: &[f64], groups: &[Vec<usize>], speeds: &[f64], overhead: f
 /// groups (fewer cuts).
 pub fn plan_groups(costs: &[f64], speeds: &[f64], overhead: f64) -> GroupPlan {
     let most = speeds.len().min(costs.len()).max(1);
-    let mut best: Option<GroupPlan> = None;
+    // Counts tried, most first: every count up to 16; above, steps of a tenth, and the
+    // counts that give every group the same number of frames (frames ÷ k, rounded up).
+    let mut counts: Vec<usize> = Vec::new();
     let mut g = most;
     loop {
+        counts.push(g);
+        if g == 1 {
+            break;
+        }
+        g = if g <= 16 { g - 1 } else { g * 9 / 10 };
+    }
+    counts.extend(
+        (1..=costs.len())
+            .map(|k| costs.len().div_ceil(k))
+            .filter(|&g| g <= most),
+    );
+    counts.sort_unstable_by(|a, b| b.cmp(a));
+    counts.dedup();
+    let mut best: Option<GroupPlan> = None;
+    for g in counts {
         let groups = form_groups(speeds, g);
         let makespan = predict(costs, &groups, speeds, overhead);
         if best
@@ -79,11 +96,6 @@ pub fn plan_groups(costs: &[f64], speeds: &[f64], overhead: f64) -> GroupPlan {
         {
             best = Some(GroupPlan { groups, makespan });
         }
-        if g == 1 {
-            break;
-        }
-        // Every count near the top, then in steps of a tenth (a thousand slaves: ~70 tried).
-        g = if g <= 16 { g - 1 } else { g * 9 / 10 };
     }
     best.unwrap_or(GroupPlan {
         groups: vec![(0..speeds.len()).collect()],
