@@ -42,6 +42,8 @@ impl Tracer<'_> {
         let mut ga = a.grad.map(Vec3A::from);
         // Where the previous sample's value lies in the transfer function's table.
         let mut loc_a = pre.locate4(Vec4::splat(va));
+        // The integral functions of the previous quad's backs, where it needed them.
+        let mut ints_a = None;
         let (mut r_a, mut n_a) = (None, None);
         let k0 = k;
         let mut next = None;
@@ -79,6 +81,7 @@ impl Tracer<'_> {
             let mut arg = [0.0f32; LANES];
             let (mut v_front, mut l_front, mut g_front) = (va, la, ga);
             let mut loc_front = loc_a;
+            let mut ints_front = ints_a;
             let half = Vec4::splat(0.5);
             for h in 0..QUADS {
                 if 4 * h >= n {
@@ -105,7 +108,14 @@ impl Tracer<'_> {
                 let vb = Vec4::from_array(std::array::from_fn(|i| b.r[4 * h + i].x));
                 let loc_b = pre.locate4(vb);
                 let va4 = Vec4::new(v_front, vb.x, vb.y, vb.z);
-                let (tau, albedo) = pre.slabs(tab, va4, vb, &loc_b.after(&loc_front), &loc_b);
+                let (tau, albedo) = pre.slabs_carried(
+                    tab,
+                    va4,
+                    vb,
+                    &loc_b.after(&loc_front),
+                    &loc_b,
+                    &mut ints_front,
+                );
                 loc_front = loc_b;
                 // (`Lighting::mean` of the ends, its `mean` with the middle, `apply`.)
                 let ends_d = d.after(l_front.diffuse).add(d).scale(half);
@@ -140,6 +150,7 @@ impl Tracer<'_> {
                 (ta, va, ga) = (ts[l], b.r[l].x, Some(grads[q].lane(j)));
                 // (Only a whole batch goes on to the next, whose front is lane 7.)
                 loc_a = loc_front;
+                ints_a = ints_front;
                 (r_a, n_a) = (Some(b.r[l]), ok[j].then(|| nq.lane(j).into()));
                 k += taken as f32;
             }

@@ -25,7 +25,7 @@
 
 use crate::lattice::trunc4;
 use crate::simd::Vec3x4;
-use brewster_math::{Vec3, Vec3A, Vec4};
+use brewster_math::{BVec4A, Vec3, Vec3A, Vec4};
 use rayon::prelude::*;
 
 /// Nodes a side of the self-attenuation table (over the transfer function's range).
@@ -187,6 +187,24 @@ impl Loc4 {
 }
 
 impl Integrals4 {
+    /// Lane 3 of `before`, then lanes 0–2: the fronts' integrals of four consecutive
+    /// slabs whose backs are these lanes (as [`Loc4::after`]).
+    #[inline(always)]
+    pub fn after(&self, before: &Integrals4) -> Integrals4 {
+        let shift_u = |v: [u32; 4], p: [u32; 4]| [p[3], v[0], v[1], v[2]];
+        let shift = |v: Vec4, p: Vec4| Vec4::new(p.w, v.x, v.y, v.z);
+        Integrals4 {
+            entry: shift_u(self.entry, before.entry),
+            run: shift_u(self.run, before.run),
+            sigma: shift(self.sigma, before.sigma),
+            color: Vec3x4 {
+                x: shift(self.color.x, before.color.x),
+                y: shift(self.color.y, before.color.y),
+                z: shift(self.color.z, before.color.z),
+            },
+        }
+    }
+
     /// Lane `l` on its own.
     #[inline(always)]
     fn lane(&self, l: usize) -> Integrals {
@@ -461,15 +479,39 @@ impl PreIntegral {
     /// extinction and colour is that entry's; the others are integrated ([`Self::slab4`]).
     #[inline(always)]
     pub fn slabs(&self, tf: &TfTable, va: Vec4, vb: Vec4, la: &Loc4, lb: &Loc4) -> (Vec4, Vec3x4) {
+        self.slabs_carried(tf, va, vb, la, lb, &mut None)
+    }
+
+    /// [`Self::slabs`] for a run of consecutive quads, the backs of one the fronts of the
+    /// next: `carried` holds the integral functions of the previous quad's backs, when it
+    /// needed them, and is left holding this quad's. A sample's integrals are worked out
+    /// once, not for both of its slabs (the same bits: they depend on the sample alone).
+    #[inline(always)]
+    pub fn slabs_carried(
+        &self,
+        tf: &TfTable,
+        va: Vec4,
+        vb: Vec4,
+        la: &Loc4,
+        lb: &Loc4,
+        carried: &mut Option<Integrals4>,
+    ) -> (Vec4, Vec3x4) {
         let flat: [bool; 4] =
             std::array::from_fn(|l| la.flat[l] == lb.flat[l] && la.flat[l] != NO_RUN);
         // SAFETY: entries are in the table.
         let own: [Vec4; 4] =
             std::array::from_fn(|l| unsafe { *self.entries.get_unchecked(la.entry[l] as usize) });
         if flat.iter().all(|&f| f) {
+            *carried = None;
             return Vec3x4::from_wxyz(own);
         }
-        let (tau, albedo) = self.slab4(tf, &self.integrals4(la), &self.integrals4(lb), va, vb);
+        let fb = self.integrals4(lb);
+        let fa = match carried {
+            Some(before) => fb.after(before),
+            None => self.integrals4(la),
+        };
+        *carried = Some(fb);
+        let (tau, albedo) = self.slab4(tf, &fa, &fb, va, vb);
         if !flat.iter().any(|&f| f) {
             return (tau, albedo);
         }
@@ -514,10 +556,7 @@ impl PreIntegral {
         // colour that changes within the slab (the self-attenuation shift).
         let single = dv.cmpeq(Vec4::ZERO) | !dv.abs().cmplt(Vec4::INFINITY);
         let clear = ds.cmpeq(Vec4::ZERO);
-        let varying: [bool; 4] = std::array::from_fn(|l| {
-            self.shift.is_some() && !(fa.run[l] == fb.run[l] && fa.run[l] & VARYING == 0)
-        });
-        if single.any() || clear.any() || varying.iter().any(|&v| v) {
+        if single.any() || clear.any() {
             let mut lanes = albedo.lanes();
             let mut t = tau.to_array();
             for l in 0..4 {
@@ -526,36 +565,57 @@ impl PreIntegral {
                     let ((sa, ca), (sb, cb)) = (tf.lookup(a), tf.lookup(b));
                     t[l] = (sa + sb) * 0.5;
                     lanes[l] = ((ca + cb) * 0.5).into();
-                    continue;
-                }
-                if clear.test(l) {
+                } else if clear.test(l) {
                     lanes[l] = tf.lookup(a + (b - a) * 0.5).1.into();
-                }
-                if let (true, Some(s)) = (varying[l], &self.shift) {
-                    lanes[l] = (lanes[l] + Vec3A::from(self.shift_at(s, a, b))).max(Vec3A::ZERO);
                 }
             }
             albedo = Vec3x4::from_lanes(lanes);
             tau = Vec4::from_array(t);
         }
+        if let Some(s) = &self.shift {
+            let varying = BVec4A::from_array(std::array::from_fn(|l| {
+                !(fa.run[l] == fb.run[l] && fa.run[l] & VARYING == 0)
+            })) & !single;
+            if varying.any() {
+                let shifted = albedo.add(self.shift4(s, va, vb));
+                let zero = Vec4::ZERO;
+                let shifted = Vec3x4 {
+                    x: shifted.x.max(zero),
+                    y: shifted.y.max(zero),
+                    z: shifted.z.max(zero),
+                };
+                albedo = Vec3x4::select(varying, shifted, albedo);
+            }
+        }
         (tau, albedo)
     }
 
-    /// The self-attenuation table's colour shift at (front `va`, back `vb`), bilinear.
+    /// The self-attenuation table's colour shift at four (front, back) pairs, bilinear.
     /// The grid spans the transfer function's range; a slab reaching beyond it within
-    /// one step takes the shift at its edge.
+    /// one step takes the shift at its edge. The grid places four lanes at a time.
     #[inline(always)]
-    fn shift_at(&self, s: &[Vec4], va: f32, vb: f32) -> Vec3 {
-        let top = (GRID - 1) as f32;
-        let x = ((va - self.grid_lo) * self.grid_scale).clamp(0.0, top);
-        let y = ((vb - self.grid_lo) * self.grid_scale).clamp(0.0, top);
-        let (i, j) = ((x as usize).min(GRID - 2), (y as usize).min(GRID - 2));
-        let (fx, fy) = (x - i as f32, y - j as f32);
-        let at = |a: usize, b: usize| s[a * GRID + b];
-        let near = at(i, j) + (at(i, j + 1) - at(i, j)) * fy;
-        let far = at(i + 1, j) + (at(i + 1, j + 1) - at(i + 1, j)) * fy;
-        let v = near + (far - near) * fx;
-        Vec3::new(v.x, v.y, v.z)
+    fn shift4(&self, s: &[Vec4], va: Vec4, vb: Vec4) -> Vec3x4 {
+        let top = Vec4::splat((GRID - 1) as f32);
+        let place = |v: Vec4| {
+            // `f32::clamp`'s comparisons (NaN stays NaN), then `as usize` (NaN as 0) and
+            // the clamp to the last pair of nodes: exact, the lanes being in range.
+            let x = (v - Vec4::splat(self.grid_lo)) * self.grid_scale;
+            let x = Vec4::select(x.cmplt(Vec4::ZERO), Vec4::ZERO, x);
+            let x = Vec4::select(x.cmpgt(top), top, x);
+            let (i, whole) = trunc4(Vec4::select(x.cmpeq(x), x, Vec4::ZERO).min(top - Vec4::ONE));
+            (i, x - whole)
+        };
+        let ((i, fx), (j, fy)) = (place(va), place(vb));
+        let lanes: [Vec3A; 4] = std::array::from_fn(|l| {
+            let (i, j) = (i[l] as usize, j[l] as usize);
+            // SAFETY: `i` and `j` are at most `GRID − 2`, so every node is in the table.
+            let at = |a: usize, b: usize| unsafe { *s.get_unchecked(a * GRID + b) };
+            let near = at(i, j) + (at(i, j + 1) - at(i, j)) * fy[l];
+            let far = at(i + 1, j) + (at(i + 1, j + 1) - at(i + 1, j)) * fy[l];
+            let v = near + (far - near) * fx[l];
+            Vec3A::new(v.x, v.y, v.z)
+        });
+        Vec3x4::from_lanes(lanes)
     }
 
     /// For each (front, back) node pair, the shift of a slab `step` long: its colour
@@ -603,159 +663,4 @@ impl PreIntegral {
 }
 
 #[cfg(test)]
-mod tests {
-    use super::*;
-    use brewster_scene::Transfer;
-
-    fn table(opacity: Vec<(f32, f32)>, color: Vec<(f32, [f32; 3])>) -> TfTable {
-        TfTable::new(&Transfer::new(opacity, color, 1.0).expect("transfer"))
-    }
-
-    /// A fine midpoint-rule reference of the slab's opacity and colour (composited front
-    /// to back) through the table's own lookups.
-    fn reference(tf: &TfTable, va: f32, vb: f32, len: f64) -> (f64, [f64; 3]) {
-        let n = 20_000;
-        let (mut tr, mut col) = (1.0f64, [0.0f64; 3]);
-        for m in 0..n {
-            let u = (m as f64 + 0.5) / n as f64;
-            let (s, c) = tf.lookup((va as f64 + (vb - va) as f64 * u) as f32);
-            let a = 1.0 - (-(s as f64) * len / n as f64).exp();
-            for (k, ck) in [c.x, c.y, c.z].into_iter().enumerate() {
-                col[k] += tr * a * ck as f64;
-            }
-            tr *= 1.0 - a;
-        }
-        (1.0 - tr, col)
-    }
-
-    #[test]
-    fn a_slab_matches_its_fine_integral_in_opacity_and_colour() {
-        let tf = table(
-            vec![(0.0, 0.0), (40.0, 0.2), (60.0, 0.9), (100.0, 0.4)],
-            vec![
-                (0.0, [1.0, 0.2, 0.1]),
-                (50.0, [0.9, 0.9, 0.8]),
-                (100.0, [0.1, 0.3, 1.0]),
-            ],
-        );
-        let len = 2.0;
-        let pre = PreIntegral::new(&tf, len);
-        assert!(pre.shift.is_some(), "colour varies, so the table is kept");
-        for (va, vb) in [
-            (10.0, 90.0),
-            (90.0, 10.0),
-            (45.0, 55.0),
-            (30.0, 31.0),
-            (0.0, 100.0),
-        ] {
-            let Slab { tau, albedo: c, .. } = pre.slab_of(&tf, va, vb);
-            let alpha = 1.0 - (-(tau as f64) * len as f64).exp();
-            let (ra, rc) = reference(&tf, va, vb, len as f64);
-            assert!(
-                (alpha - ra).abs() < 1e-4,
-                "{va}→{vb}: opacity {alpha} vs {ra}"
-            );
-            for (k, ck) in [c.x, c.y, c.z].into_iter().enumerate() {
-                let got = ck as f64 * alpha;
-                assert!(
-                    (got - rc[k]).abs() < 2e-3,
-                    "{va}→{vb}: colour {k} {got} vs {}",
-                    rc[k]
-                );
-            }
-        }
-    }
-
-    #[test]
-    fn one_colour_needs_no_attenuation_table_and_equal_values_read_the_entry() {
-        let tf = table(vec![(0.0, 0.0), (10.0, 1.0)], vec![(0.0, [0.5, 0.5, 0.5])]);
-        let pre = PreIntegral::new(&tf, 1.0);
-        assert!(pre.shift.is_none());
-        let sl = pre.slab_of(&tf, 3.0, 3.0);
-        assert_eq!((sl.tau, sl.albedo), tf.lookup(3.0));
-        // Not a number: the plain mean of the two lookups, as plain sampling has it.
-        let (sa, _) = tf.lookup(f32::NAN);
-        let tau = pre.slab_of(&tf, f32::NAN, 3.0).tau;
-        assert_eq!(tau.to_bits(), ((sa + tf.lookup(3.0).0) * 0.5).to_bits());
-    }
-}
-
-#[cfg(test)]
-mod table_tests {
-    use super::*;
-    use proptest::prelude::*;
-
-    /// The reference scene's transfer function (a ramp from 40 to 255).
-    fn table() -> TfTable {
-        let tf = brewster_scene::Transfer::new(
-            vec![
-                (40.0, 0.0),
-                (45.0, 0.05),
-                (80.0, 0.05),
-                (90.0, 0.3),
-                (255.0, 0.3),
-            ],
-            vec![(0.0, [0.9, 0.75, 0.6]), (90.0, [1.0, 0.88, 0.86])],
-            1.0,
-        )
-        .expect("valid");
-        TfTable::new(&tf)
-    }
-
-    /// Values of every kind a blend can give: inside the table, beyond both ends, ±0,
-    /// ±∞ and NaN.
-    fn value() -> impl Strategy<Value = f32> {
-        prop_oneof![
-            8 => -20.0f32..300.0,
-            1 => Just(0.0f32),
-            1 => Just(-0.0f32),
-            1 => Just(f32::INFINITY),
-            1 => Just(f32::NEG_INFINITY),
-            1 => Just(f32::NAN),
-        ]
-    }
-
-    proptest! {
-        /// Four values looked up at once give, lane by lane, the bits of the one-value
-        /// lookup: inside the table, beyond its ends, ±0, ±∞ and NaN.
-        #[test]
-        fn four_lookups_in_registers_are_the_one_value_lookups(
-            v in proptest::array::uniform4(value()),
-        ) {
-            let t = table();
-            let (sigma, color) = t.lookup_x4(Vec4::from_array(v));
-            let colors = color.lanes();
-            for i in 0..4 {
-                let (s, c) = t.lookup(v[i]);
-                prop_assert_eq!(sigma[i].to_bits(), s.to_bits(), "lane {} at {}", i, v[i]);
-                let c4 = Vec3::from(colors[i]);
-                prop_assert_eq!(c4.to_array().map(f32::to_bits), c.to_array().map(f32::to_bits));
-            }
-        }
-
-        /// Four slabs at once give, lane by lane, the bits of the one-slab
-        /// pre-integration (the lean loop's and the general path's), whatever the values.
-        #[test]
-        fn four_slabs_in_registers_are_the_one_slab_results(
-            a in proptest::array::uniform4(value()),
-            b in proptest::array::uniform4(value()),
-            near in any::<[bool; 4]>(),
-        ) {
-            let t = table();
-            let pre = PreIntegral::new(&t, 0.5);
-            // (Some backs a hair from their fronts: thin slabs, one entry, one value.)
-            let b: [f32; 4] = std::array::from_fn(|i| if near[i] { a[i] + (b[i] - a[i]) * 1e-3 } else { b[i] });
-            let (va, vb) = (Vec4::from_array(a), Vec4::from_array(b));
-            let (tau, albedo) = pre.slabs(&t, va, vb, &pre.locate4(va), &pre.locate4(vb));
-            let albedo = albedo.lanes();
-            for i in 0..4 {
-                let one = pre.slab_of(&t, a[i], b[i]);
-                prop_assert_eq!(tau[i].to_bits(), one.tau.to_bits(), "lane {} {} → {}", i, a[i], b[i]);
-                prop_assert_eq!(
-                    Vec3::from(albedo[i]).to_array().map(f32::to_bits),
-                    one.albedo.to_array().map(f32::to_bits)
-                );
-            }
-        }
-    }
-}
+mod tests;
