@@ -117,7 +117,19 @@ pub(super) enum Plan {
     },
 }
 
+/// Bytes of a rendered field a pixel: colour, coverage, depth and cost
+/// (`brewster_render::Frame`).
+const WRITTEN_BYTES_PER_PIXEL: u64 = 24;
+
 impl Plan {
+    /// The fields a frame of this plan renders.
+    fn fields(&self) -> usize {
+        match self {
+            Plan::Pair { .. } => 2,
+            Plan::Mono | Plan::Auto { .. } => 1,
+        }
+    }
+
     pub(super) fn new(stereo: Option<&StereoDesc>) -> Result<Plan> {
         let Some(st) = stereo else {
             return Ok(Plan::Mono);
@@ -273,12 +285,6 @@ pub(crate) fn run(args: &RenderArgs, fields: &mut dyn Fields, mode: RunMode) -> 
     };
     let total = jobs.len() as u64;
     let mut stats = Vec::new();
-    let (tx, rx) = std::sync::mpsc::sync_channel::<Written>(2);
-    let wargs = args.clone();
-    let writer = std::thread::Builder::new()
-        .name("brewster-write".into())
-        .spawn(move || write_loop(&wargs, rx, depth, manifest, &sink))
-        .context("cannot start the writer thread")?;
     let mut failed = None;
     let mut stopped: Option<anyhow::Error> = None;
     let mut plans = Vec::with_capacity(jobs.len());
@@ -297,6 +303,25 @@ pub(crate) fn run(args: &RenderArgs, fields: &mut dyn Fields, mode: RunMode) -> 
         };
         plans.push(Plan::new(stereo.as_ref())?);
     }
+    // Frames waiting for the writer: as many as fit in 256 MiB (at least two), so that a
+    // farm handing over several finished frames at once is not held up by their files.
+    let frame_bytes = jobs
+        .iter()
+        .zip(&plans)
+        .map(|(j, p)| {
+            let s = &j.scene.settings;
+            s.width as u64 * s.height as u64 * WRITTEN_BYTES_PER_PIXEL * p.fields() as u64
+        })
+        .max()
+        .unwrap_or(0)
+        .max(1);
+    let queue = ((256u64 << 20) / frame_bytes).clamp(2, 32) as usize;
+    let (tx, rx) = std::sync::mpsc::sync_channel::<Written>(queue);
+    let wargs = args.clone();
+    let writer = std::thread::Builder::new()
+        .name("brewster-write".into())
+        .spawn(move || write_loop(&wargs, rx, depth, manifest, &sink))
+        .context("cannot start the writer thread")?;
     // Frames go to `fields` in batches as large as it takes (the farm renders a batch's
     // frames side by side; this process one after another), each batch's pictures to
     // the writer in order.
