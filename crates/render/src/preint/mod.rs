@@ -132,7 +132,7 @@ impl TfTable {
 /// Marks a run whose colour varies (one entry of a colour ramp).
 const VARYING: u32 = 1 << 31;
 
-/// No run of one extinction and colour ([`PreIntegral::flat`]).
+/// No run of one extinction and colour ([`PreIntegral::runs`]).
 const NO_RUN: u32 = u32::MAX;
 
 /// The integral functions at one value — `∫σ dv` and `∫σ·(r, g, b) dv` from the table's
@@ -160,7 +160,7 @@ pub(crate) struct Integrals4 {
 
 /// Where four values lie in the transfer function's table: entry, fraction of the way
 /// to the next, below the first entry, and the runs they lie in (of one colour,
-/// [`PreIntegral::runs`]; of one extinction and colour, [`PreIntegral::flat`]).
+/// and of one extinction and colour, [`PreIntegral::runs`]).
 #[derive(Clone, Copy, Debug, Default)]
 pub(crate) struct Loc4 {
     entry: [u32; 4],
@@ -244,16 +244,16 @@ pub(crate) struct PreIntegral {
     /// The largest colour of the table: a slab's mean colour lies below it (a guard for
     /// slabs whose extinction is all but zero).
     top: Vec3,
-    /// Per entry, the run of entries of one colour it starts (its value up to the next
-    /// entry; the last, its value and beyond): a slab within one run has one colour and
-    /// needs no self-attenuation shift. Entries whose colour changes to the next are
-    /// runs of their own, marked [`VARYING`].
-    runs: Box<[u32]>,
-    /// Per entry, the run of entries of one extinction and one colour it lies in
-    /// ([`NO_RUN`] where either changes to the next entry): a slab within one such
-    /// run integrates to that entry exactly, with nothing to integrate. Transfer
-    /// functions are mostly plateaus, so most slabs take this way.
-    flat: Box<[u32]>,
+    /// Per entry, two runs it lies in (side by side: one read gives both):
+    /// - `[0]`, the run of entries of one colour it starts (its value up to the next
+    ///   entry; the last, its value and beyond): a slab within one run has one colour and
+    ///   needs no self-attenuation shift. Entries whose colour changes to the next are
+    ///   runs of their own, marked [`VARYING`].
+    /// - `[1]`, the run of entries of one extinction and one colour ([`NO_RUN`] where
+    ///   either changes to the next entry): a slab within one such run integrates to
+    ///   that entry exactly, with nothing to integrate. Transfer functions are mostly
+    ///   plateaus, so most slabs take this way.
+    runs: Box<[[u32; 2]]>,
     /// The self-attenuation table, `GRID × GRID` (front-major), xyz the colour shift;
     /// `None` when it is negligible everywhere.
     shift: Option<Box<[Vec4]>>,
@@ -318,8 +318,7 @@ impl PreIntegral {
             entries,
             cum: cum.into_boxed_slice(),
             top,
-            runs: runs.into_boxed_slice(),
-            flat: flat.into_boxed_slice(),
+            runs: runs.into_iter().zip(flat).map(|(r, f)| [r, f]).collect(),
             shift: None,
             grid_lo: lo,
             grid_scale: (GRID - 1) as f32 / span.max(f32::MIN_POSITIVE * 1e3),
@@ -354,18 +353,9 @@ impl PreIntegral {
         let number = x.cmpeq(x);
         let entry = i.map(|i| (i as usize).min(last) as u32);
         // SAFETY: entries are at most `last`.
-        let (run, flat) = unsafe {
-            (
-                entry.map(|i| *self.runs.get_unchecked(i as usize)),
-                std::array::from_fn(|l| {
-                    if number.test(l) {
-                        *self.flat.get_unchecked(entry[l] as usize)
-                    } else {
-                        NO_RUN
-                    }
-                }),
-            )
-        };
+        let runs = entry.map(|i| unsafe { *self.runs.get_unchecked(i as usize) });
+        let run = runs.map(|r| r[0]);
+        let flat = std::array::from_fn(|l| if number.test(l) { runs[l][1] } else { NO_RUN });
         Loc4 {
             entry,
             f: x - whole,
@@ -515,14 +505,13 @@ impl PreIntegral {
         if !flat.iter().any(|&f| f) {
             return (tau, albedo);
         }
-        let (mut t, mut c) = (tau.to_array(), albedo.lanes());
-        for l in 0..4 {
-            if flat[l] {
-                let e = own[l];
-                (t[l], c[l]) = (e.x, Vec3A::new(e.y, e.z, e.w));
-            }
-        }
-        (Vec4::from_array(t), Vec3x4::from_lanes(c))
+        // The plateau lanes take their entries, four lanes at a time.
+        let (own_tau, own_albedo) = Vec3x4::from_wxyz(own);
+        let on = BVec4A::from_array(flat);
+        (
+            Vec4::select(on, own_tau, tau),
+            Vec3x4::select(on, own_albedo, albedo),
+        )
     }
 
     /// Four slabs, lane `l` from value `va[l]` (integral functions `fa`, [`Self::at4`])
