@@ -1,6 +1,6 @@
 //! The animation side of the scheduler simulation (`docs/farm.md`): the makespan of a
 //! 300-frame orbit on farms of 16 to 1000 slaves, as a model — no sockets, no threads,
-//! an event loop over predicted and true costs — of two policies:
+//! an event loop over predicted and true costs — of two policies and an experiment:
 //!
 //! - before slave groups (`makespan`): frames handed over in batches of eight per slave
 //!   within 256 MiB of pictures at 48 bytes a pixel, each batch finished before the next;
@@ -10,7 +10,9 @@
 //!   each cut into one region per slave by the speed-aware partition of the previous
 //!   frame's cost map (the first frame by its own), each region paying its latency;
 //! - the master's now (`grouped`): the groups of `brewster_farm::groups::plan_groups`,
-//!   the same planner the master runs.
+//!   the same planner the master runs;
+//! - `spans`, an experiment: the frames end to end by predicted cost, one span of that
+//!   line per slave, sized by its speed and latency.
 //!
 //! (Copies of stragglers are left out: with speeds known, a copy started at 1.5× a
 //! region's due time never finishes first.) Costs are real: the orbit's frames rendered
@@ -167,6 +169,69 @@ fn grouped(maps: &[CostMap], scale: f64, speeds: &[f64], lat: &[f64], width: u64
     (t, most)
 }
 
+/// An experiment, not (yet) the master's policy: the batch's frames laid end to end by
+/// predicted cost, and that line cut among the slaves by what each can do by a common
+/// end `T` — its speed times `T` less its latency — so each slave renders one span of
+/// it: the rows of one to a few consecutive frames, cut by the speed-aware partition of
+/// the predicted map with the spans' overlaps as weights, queued one behind the other
+/// (the first pays the latency).
+fn spans(maps: &[CostMap], scale: f64, speeds: &[f64], lat: &[f64], width: u64) -> f64 {
+    let n = speeds.len();
+    let fit = ((1u64 << 30) / (width * width * 48)) as usize;
+    let batch = (8 * n).min(fit.max(4 * n));
+    let full = Region::full(MAP, MAP);
+    let mut t = 0.0;
+    for (b0, group) in maps.chunks(batch).enumerate().map(|(k, g)| (k * batch, g)) {
+        let predicted = if b0 == 0 { &maps[0] } else { &maps[b0 - 1] };
+        let per_frame = scale * predicted.sum(&full);
+        let total = per_frame * group.len() as f64;
+        // The common end: Σ (T − latᵢ)·sᵢ = total over the slaves whose latency is below it.
+        let mut live: Vec<usize> = (0..n).collect();
+        let end = loop {
+            let s: f64 = live.iter().map(|&i| speeds[i]).sum();
+            let t_end = (total + live.iter().map(|&i| lat[i] * speeds[i]).sum::<f64>()) / s;
+            let before = live.len();
+            live.retain(|&i| lat[i] < t_end);
+            if live.len() == before {
+                break t_end;
+            }
+        };
+        // Each live slave's span of the line, in predicted work.
+        let mut at = 0.0;
+        let spans: Vec<(usize, f64, f64)> = live
+            .iter()
+            .map(|&i| {
+                let w = (end - lat[i]) * speeds[i];
+                let s = (i, at, at + w);
+                at += w;
+                s
+            })
+            .collect();
+        let mut busy = vec![0.0f64; n];
+        for (f, m) in group.iter().enumerate() {
+            let (a, b) = (f as f64 * per_frame, (f + 1) as f64 * per_frame);
+            let on: Vec<(usize, f64)> = spans
+                .iter()
+                .filter_map(|&(i, x0, x1)| {
+                    let w = x1.min(b) - x0.max(a);
+                    (w > 0.0).then_some((i, w))
+                })
+                .collect();
+            let weights: Vec<f64> = on.iter().map(|x| x.1).collect();
+            for ((i, _), r) in on.iter().zip(partition(predicted, &weights, Axis::Rows)) {
+                if r.pixels() > 0 {
+                    busy[*i] += scale * m.sum(&r) / speeds[*i];
+                }
+            }
+        }
+        t += (0..n)
+            .filter(|&i| busy[i] > 0.0)
+            .map(|i| lat[i] + busy[i])
+            .fold(0.0, f64::max);
+    }
+    t
+}
+
 fn main() {
     let grid = Arc::new(brewster_volume::phantom::head([96, 118, 124], 1.9));
     let mut s = brewster_scene::demo_with(grid);
@@ -203,8 +268,8 @@ fn main() {
         "{FRAMES} frames, cost maps {MAP}² ({total:.3e} units); one core ≈ {unit_speed:.3e} units/s"
     );
     println!();
-    println!("| frame | slaves | speeds | batch before | ideal (s) | before (s) | efficiency | now: groups | makespan (s) | efficiency |");
-    println!("|---:|---:|---|---:|---:|---:|---:|---:|---:|---:|");
+    println!("| frame | slaves | speeds | batch before | ideal (s) | before (s) | efficiency | now: groups | makespan (s) | efficiency | spans (experiment) | efficiency |");
+    println!("|---:|---:|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|");
     for &w in &[256u64, 1024] {
         let scale = (w * w) as f64 / (MAP * MAP) as f64;
         for &n in &[16usize, 100, 1000] {
@@ -217,10 +282,12 @@ fn main() {
                 let ideal = scale * total / speeds.iter().sum::<f64>();
                 let span = makespan(&maps, scale, &speeds, &lat, b);
                 let (gspan, groups) = grouped(&maps, scale, &speeds, &lat, w);
+                let sspan = spans(&maps, scale, &speeds, &lat, w);
                 println!(
-                    "| {w}² | {n} | {label} | {b} | {ideal:.3} | {span:.3} | {:.0} % | {groups} | {gspan:.3} | {:.0} % |",
+                    "| {w}² | {n} | {label} | {b} | {ideal:.3} | {span:.3} | {:.0} % | {groups} | {gspan:.3} | {:.0} % | {sspan:.3} | {:.0} % |",
                     100.0 * ideal / span,
-                    100.0 * ideal / gspan
+                    100.0 * ideal / gspan,
+                    100.0 * ideal / sspan
                 );
             }
         }
