@@ -174,8 +174,17 @@ fn grouped(maps: &[CostMap], scale: f64, speeds: &[f64], lat: &[f64], width: u64
 /// end `T` — its speed times `T` less its latency — so each slave renders one span of
 /// it: the rows of one to a few consecutive frames, cut by the speed-aware partition of
 /// the predicted map with the spans' overlaps as weights, queued one behind the other
-/// (the first pays the latency).
-fn spans(maps: &[CostMap], scale: f64, speeds: &[f64], lat: &[f64], width: u64) -> f64 {
+/// (the first pays the latency). With `pieces` > 1 each slave's share of a frame is that
+/// many regions, and a slave out of work takes the last region of the slave with the
+/// most left, where it would finish it before that slave gets to it (a new round trip).
+fn spans(
+    maps: &[CostMap],
+    scale: f64,
+    speeds: &[f64],
+    lat: &[f64],
+    width: u64,
+    pieces: usize,
+) -> f64 {
     let n = speeds.len();
     let fit = ((1u64 << 30) / (width * width * 48)) as usize;
     let batch = (8 * n).min(fit.max(4 * n));
@@ -207,7 +216,8 @@ fn spans(maps: &[CostMap], scale: f64, speeds: &[f64], lat: &[f64], width: u64) 
                 s
             })
             .collect();
-        let mut busy = vec![0.0f64; n];
+        // Per slave, its regions in order, as their true work (units).
+        let mut queue: Vec<std::collections::VecDeque<f64>> = vec![Default::default(); n];
         for (f, m) in group.iter().enumerate() {
             let (a, b) = (f as f64 * per_frame, (f + 1) as f64 * per_frame);
             let on: Vec<(usize, f64)> = spans
@@ -217,17 +227,58 @@ fn spans(maps: &[CostMap], scale: f64, speeds: &[f64], lat: &[f64], width: u64) 
                     (w > 0.0).then_some((i, w))
                 })
                 .collect();
-            let weights: Vec<f64> = on.iter().map(|x| x.1).collect();
-            for ((i, _), r) in on.iter().zip(partition(predicted, &weights, Axis::Rows)) {
+            // Each slave's share of the frame in `pieces` regions (stealing moves them).
+            let weights: Vec<f64> = on
+                .iter()
+                .flat_map(|x| std::iter::repeat_n(x.1 / pieces as f64, pieces))
+                .collect();
+            let regions = partition(predicted, &weights, Axis::Rows);
+            for (k, r) in regions.iter().enumerate() {
                 if r.pixels() > 0 {
-                    busy[*i] += scale * m.sum(&r) / speeds[*i];
+                    queue[on[k / pieces].0].push_back(scale * m.sum(r));
                 }
             }
         }
-        t += (0..n)
-            .filter(|&i| busy[i] > 0.0)
-            .map(|i| lat[i] + busy[i])
-            .fold(0.0, f64::max);
+        // Each slave takes its next region when free; an idle one takes the last region
+        // of the slave with the most work left (a new round trip).
+        let mut free: Vec<f64> = lat.to_vec();
+        let mut end: f64 = 0.0;
+        let mut left: Vec<f64> = queue.iter().map(|q| q.iter().sum()).collect();
+        // (Without stealing, a slave with nothing planned has nothing to do.)
+        let mut active: Vec<usize> = (0..n)
+            .filter(|&i| pieces > 1 || !queue[i].is_empty())
+            .collect();
+        while let Some(&s) = active.iter().min_by(|&&a, &&b| free[a].total_cmp(&free[b])) {
+            let job = match queue[s].pop_front() {
+                Some(c) => Some(c),
+                None if pieces > 1 => {
+                    let victim = (0..n)
+                        .filter(|&v| queue[v].len() > 1)
+                        .max_by(|&a, &b| (left[a] / speeds[a]).total_cmp(&(left[b] / speeds[b])));
+                    // Only where the thief would finish it before its owner gets to it.
+                    victim.and_then(|v| {
+                        let c = *queue[v].back()?;
+                        let owner_done = free[v] + left[v] / speeds[v];
+                        if free[s] + lat[s] + c / speeds[s] >= owner_done {
+                            return None;
+                        }
+                        queue[v].pop_back();
+                        left[v] -= c;
+                        free[s] += lat[s];
+                        Some(c)
+                    })
+                }
+                None => None,
+            };
+            let Some(c) = job else {
+                active.retain(|&a| a != s);
+                continue;
+            };
+            left[s] = (left[s] - c).max(0.0);
+            free[s] += c / speeds[s];
+            end = end.max(free[s]);
+        }
+        t += end;
     }
     t
 }
@@ -268,8 +319,8 @@ fn main() {
         "{FRAMES} frames, cost maps {MAP}² ({total:.3e} units); one core ≈ {unit_speed:.3e} units/s"
     );
     println!();
-    println!("| frame | slaves | speeds | batch before | ideal (s) | before (s) | efficiency | now: groups | makespan (s) | efficiency | spans (experiment) | efficiency |");
-    println!("|---:|---:|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|");
+    println!("| frame | slaves | speeds | batch before | ideal (s) | before (s) | efficiency | now: groups | makespan (s) | efficiency | spans (experiment) | efficiency | spans of 4, stealing | efficiency |");
+    println!("|---:|---:|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|");
     for &w in &[256u64, 1024] {
         let scale = (w * w) as f64 / (MAP * MAP) as f64;
         for &n in &[16usize, 100, 1000] {
@@ -282,12 +333,14 @@ fn main() {
                 let ideal = scale * total / speeds.iter().sum::<f64>();
                 let span = makespan(&maps, scale, &speeds, &lat, b);
                 let (gspan, groups) = grouped(&maps, scale, &speeds, &lat, w);
-                let sspan = spans(&maps, scale, &speeds, &lat, w);
+                let sspan = spans(&maps, scale, &speeds, &lat, w, 1);
+                let stolen = spans(&maps, scale, &speeds, &lat, w, 4);
                 println!(
-                    "| {w}² | {n} | {label} | {b} | {ideal:.3} | {span:.3} | {:.0} % | {groups} | {gspan:.3} | {:.0} % | {sspan:.3} | {:.0} % |",
+                    "| {w}² | {n} | {label} | {b} | {ideal:.3} | {span:.3} | {:.0} % | {groups} | {gspan:.3} | {:.0} % | {sspan:.3} | {:.0} % | {stolen:.3} | {:.0} % |",
                     100.0 * ideal / span,
                     100.0 * ideal / gspan,
-                    100.0 * ideal / sspan
+                    100.0 * ideal / sspan,
+                    100.0 * ideal / stolen
                 );
             }
         }
