@@ -180,6 +180,16 @@ fn read_json(path: impl AsRef<Path>) -> serde_json::Value {
     serde_json::from_slice(&bytes).unwrap_or_else(|e| panic!("{}: {e}", p.display()))
 }
 
+/// The slaves a run's `--stats-json` shows as gone (lost or stopped before the end).
+fn slaves_lost(doc: &serde_json::Value) -> usize {
+    doc["farm"]["slaves"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .filter(|s| s["connected"] == false)
+        .count()
+}
+
 fn same_files(a: &Path, b: &Path, names: &[String]) {
     for n in names {
         let x = std::fs::read(a.join(n)).unwrap_or_else(|e| panic!("{}: {e}", a.join(n).display()));
@@ -345,13 +355,7 @@ fn a_slave_killed_mid_animation_loses_no_frame_and_changes_no_byte() {
         .permissions()
         .readonly());
     let doc: serde_json::Value = read_json(&stats);
-    let lost = doc["farm"]["slaves"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .filter(|s| s["connected"] == false)
-        .count();
-    assert_eq!(lost, 1, "{doc}");
+    assert_eq!(slaves_lost(&doc), 1, "{doc}");
     assert!(log.contains("slave lost"), "{log}");
 }
 

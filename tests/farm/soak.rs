@@ -100,12 +100,7 @@ fn three_hundred_frames_survive_killed_slaves_and_a_killed_master() {
     assert_eq!(all.len(), FRAMES, "frames missing");
     assert!(first_done.len() >= 150 && !second.is_empty());
     // The second master saw slaves go (those killed after its start).
-    let lost = doc["farm"]["slaves"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .filter(|s| s["connected"] == false)
-        .count();
+    let lost = slaves_lost(&doc);
     assert!(
         lost >= 1 && slave_kills >= 8,
         "lost {lost}, kills {slave_kills}"

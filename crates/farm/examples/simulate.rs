@@ -9,14 +9,8 @@ use brewster_farm::partition::{simulate, Axis, CostMap};
 use brewster_math::{CameraDesc, Vec3};
 use std::sync::Arc;
 
-/// Deterministic uniform in [0, 1) from an index.
-fn u(i: u64, salt: u64) -> f64 {
-    let mut x = i.wrapping_mul(0x9E37_79B9_7F4A_7C15) ^ salt.wrapping_mul(0xD1B5_4A32_D192_ED03);
-    x ^= x >> 31;
-    x = x.wrapping_mul(0xBF58_476D_1CE4_E5B9);
-    x ^= x >> 29;
-    (x >> 11) as f64 / (1u64 << 53) as f64
-}
+mod common;
+use common::u;
 
 fn main() {
     let grid = Arc::new(brewster_volume::phantom::head([96, 118, 124], 1.9));
